@@ -1,0 +1,15 @@
+//! # nereis
+//!
+//! Simulation and control of undulatory robots: planar chains of rigid links that crawl and swim
+//! by travelling body waves, tail-to-head like the polychaete worm *Nereis* or head-to-tail like
+//! an eel or a snake.
+//!
+//! This facade re-exports the workspace's small crates under short names, so one dependency
+//! gives the whole system. Each module is the corresponding crate, unchanged; see its own
+//! documentation for the mathematics it implements.
+//!
+//! The physics follows M. Sfakiotakis and D. P. Tsakiris, "Polychaete-like undulatory robotic
+//! locomotion in unstructured substrates" (reduced Lagrangian dynamics on SE(2), resistive
+//! environment forces, travelling-wave gaits).
+
+#![deny(missing_docs)]
