@@ -13,3 +13,8 @@
 //! environment forces, travelling-wave gaits).
 
 #![deny(missing_docs)]
+
+pub use gaits;
+pub use lie_se2 as se2;
+pub use protocol_pololu as pololu;
+pub use resistive_friction as friction;
