@@ -18,3 +18,4 @@ pub use gaits;
 pub use lie_se2 as se2;
 pub use protocol_pololu as pololu;
 pub use resistive_friction as friction;
+pub use chain_dynamics as dynamics;

@@ -1,0 +1,93 @@
+//! # chain-dynamics
+//!
+//! Reduced Lagrangian dynamics of a planar serial chain of `N` rigid links on SE(2), moved by a
+//! prescribed shape trajectory (a gait) against resistive environment forces: how the body moves
+//! on the plane, and the joint torques the shape motion needs. This is the model of
+//! M. Sfakiotakis and D. P. Tsakiris, "Polychaete-like undulatory robotic locomotion in
+//! unstructured substrates", eq. (2), with the conventions of the workspace's `MODEL.md`.
+//!
+//! ## Conventions
+//! * Links `0..N` tail first (the paper's `1..N`); joint `k` joins the front of link `k` to the
+//!   back of link `k + 1`, `phi_k = th_{k+1} - th_k`. Tangents `t_i` point towards link `N - 1`
+//!   (the head for polychaete-like motion), normals `n_i = J t_i` (+90 deg).
+//! * The group variable `g = (x, y, th)` is the pose of the central link `(N - 1) / 2` (0-based;
+//!   see [`Chain`] for even `N`), `xi = g^-1 g' = (v_x, v_y, omega)` its body velocity, in its own
+//!   frame. SI units throughout: m, kg, s, rad, N, N m.
+//! * The shape `r = (phi_0 .. phi_{N-2})` is prescribed with `r, r', r''` (kinematic shape
+//!   control); joint torques are outputs.
+//!
+//! ## Equations
+//! With `G_i = [I_2 | J p_i]` mapping the body velocity to link `i`'s centre velocity
+//! (`p_i` its centre in the body frame), the locked inertia tensor is
+//! `I(r) = sum_i m_i G_i^T G_i + J_i e_3 e_3^T` and the body momentum `p = I(r) (xi + A(r) r')`
+//! with the local mechanical connection `A(r)`. The reduced equations (2) read
+//!
+//! ```text
+//! g'  = g (-A(r) r' + I(r)^-1 p)
+//! p'  = ad*_xi p + f,        ad*_xi = ad_xi^T,   f = sum_i (F_i, p_i x F_i)
+//! ```
+//!
+//! where `F_i` is the environment force on link `i` (from its centre velocity split into
+//! tangential and normal parts, `resistive-friction`). The third equation of (2) is replaced by
+//! its equivalent, the inverse dynamics of the prescribed shape: [`inverse_dynamics`] gives the
+//! torques by a moment balance sweep from the tail.
+//!
+//! Two independent formulations of the forward dynamics are provided and cross-checked in the
+//! tests: [`forward_dynamics_reduced`] (the momentum equation above) and [`forward_dynamics`]
+//! (Newton-Euler on the whole body's group block).
+//!
+//! ## Simulation
+//! [`Simulation`] integrates the full dynamics with an implicit momentum step (BDF2 in the world
+//! frame, Newton on the three group velocities, pose reconstruction on the group) that handles
+//! Coulomb-type laws soundly; see its docs for the scheme and [`Accuracy`] for the one set of
+//! knobs. [`QuasiStatic`] is the inertia-free fast path (MODEL.md §7): the viscous resistive
+//! connection, and the Coulomb box law by convex dissipation minimisation.
+//!
+//! ## Example: the 11-link robot on fine sand for two cycles
+//! ```
+//! use chain_dynamics::{Accuracy, Chain, Environment, InitialVelocity, Simulation};
+//! use gaits::{PaperGait, one_wavelength_phase_lag};
+//! use lie_se2::Pose;
+//! use resistive_friction::Preset;
+//!
+//! let chain = Chain::prototype_11_link();
+//! let env = Environment::uniform(&chain, Preset::FineSandSingleBladeTransverse.contact_law()).unwrap();
+//! let gait = PaperGait::forward_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11)).unwrap();
+//! let mut sim = Simulation::new(chain, env, gait, Accuracy::default(), Pose::identity(),
+//!                               InitialVelocity::Rest).unwrap();
+//! sim.advance_to(1.0).unwrap();
+//! let start = sim.centre_of_mass();
+//! sim.advance_to(2.0).unwrap();
+//! let stride = sim.centre_of_mass() - start;
+//! // Polychaete-like: the body moves towards link N (the +x direction of the straight body),
+//! // the way the wave travels, by some millimetres per cycle.
+//! assert!(stride.x > 0.005 && stride.x < 0.1, "stride {stride:?}");
+//! approx::assert_relative_eq!(sim.time(), 2.0, epsilon = 1e-12);
+//! ```
+//!
+//! ## Out of scope
+//! Contact between links, out-of-plane motion, actuator dynamics (the shape is followed exactly),
+//! forces that depend on acceleration (added mass).
+
+#![deny(missing_docs)]
+
+mod chain;
+mod dynamics;
+mod environment;
+mod error;
+mod kinematics;
+mod locomotor;
+mod quasi_static;
+mod sim;
+
+pub use chain::{Chain, Link};
+pub use dynamics::{
+    body_momentum, environment_power, external_wrench, forward_dynamics, forward_dynamics_reduced,
+    inverse_dynamics, kinetic_energy, link_acceleration, link_velocity,
+};
+pub use environment::Environment;
+pub use error::ChainError;
+pub use kinematics::ChainData;
+pub use locomotor::Locomotor;
+pub use quasi_static::QuasiStatic;
+pub use sim::{Accuracy, InitialVelocity, Sample, Simulation};

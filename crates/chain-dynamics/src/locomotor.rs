@@ -1,0 +1,93 @@
+//! One interface over the dynamic and the quasi-static models, for code that measures motion.
+
+use gaits::ShapeTrajectory;
+use lie_se2::Pose;
+use nalgebra::Vector2;
+
+use crate::{Chain, ChainData, ChainError, QuasiStatic, Simulation};
+
+/// A time-stepping model of a chain's locomotion: [`Simulation`] (full dynamics) or
+/// [`QuasiStatic`] (inertia-free). Metrics and sweeps are written against this trait.
+pub trait Locomotor {
+    /// Advance by one nominal step.
+    fn step(&mut self) -> Result<(), ChainError>;
+    /// Advance to `t_end` (s), landing on it exactly.
+    fn advance_to(&mut self, t_end: f64) -> Result<(), ChainError>;
+    /// Current time (s).
+    fn time(&self) -> f64;
+    /// The nominal step (s).
+    fn nominal_step(&self) -> f64;
+    /// The period of the shape trajectory (s), if it has one.
+    fn period(&self) -> Option<f64>;
+    /// The chain.
+    fn chain(&self) -> &Chain;
+    /// Shape kinematics at the current time (joint angles and rates, link positions in the
+    /// central link's frame).
+    fn data(&self) -> &ChainData;
+    /// Pose of the central link.
+    fn pose(&self) -> Pose;
+    /// Heading of the central link (rad), unwrapped.
+    fn heading(&self) -> f64;
+    /// World position of the chain's centre of mass (m).
+    fn centre_of_mass(&self) -> Vector2<f64>;
+    /// World pose of link `i`.
+    fn link_pose(&self, i: usize) -> Option<Pose>;
+    /// Environment force on link `i`, world frame (N).
+    fn link_force(&self, i: usize) -> Option<Vector2<f64>>;
+    /// World velocity of link `i`'s centre (m/s).
+    fn link_velocity(&self, i: usize) -> Option<Vector2<f64>>;
+    /// Joint torques at the current time (N m) into `torques` (length `N - 1`).
+    fn joint_torques(&self, torques: &mut [f64]) -> Result<(), ChainError>;
+}
+
+macro_rules! forward_locomotor {
+    ($ty:ident) => {
+        impl<G: ShapeTrajectory> Locomotor for $ty<G> {
+            fn step(&mut self) -> Result<(), ChainError> {
+                $ty::step(self)
+            }
+            fn advance_to(&mut self, t_end: f64) -> Result<(), ChainError> {
+                $ty::advance_to(self, t_end)
+            }
+            fn time(&self) -> f64 {
+                $ty::time(self)
+            }
+            fn nominal_step(&self) -> f64 {
+                $ty::nominal_step(self)
+            }
+            fn period(&self) -> Option<f64> {
+                self.gait().period()
+            }
+            fn chain(&self) -> &Chain {
+                $ty::chain(self)
+            }
+            fn data(&self) -> &ChainData {
+                $ty::data(self)
+            }
+            fn pose(&self) -> Pose {
+                $ty::pose(self)
+            }
+            fn heading(&self) -> f64 {
+                $ty::heading(self)
+            }
+            fn centre_of_mass(&self) -> Vector2<f64> {
+                $ty::centre_of_mass(self)
+            }
+            fn link_pose(&self, i: usize) -> Option<Pose> {
+                $ty::link_pose(self, i)
+            }
+            fn link_force(&self, i: usize) -> Option<Vector2<f64>> {
+                $ty::link_force(self, i)
+            }
+            fn link_velocity(&self, i: usize) -> Option<Vector2<f64>> {
+                $ty::link_velocity(self, i)
+            }
+            fn joint_torques(&self, torques: &mut [f64]) -> Result<(), ChainError> {
+                $ty::joint_torques(self, torques)
+            }
+        }
+    };
+}
+
+forward_locomotor!(Simulation);
+forward_locomotor!(QuasiStatic);

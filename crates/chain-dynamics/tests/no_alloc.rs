@@ -1,0 +1,52 @@
+//! The hot path allocates nothing: a counting global allocator around `Simulation::step` and
+//! `QuasiStatic::step`.
+#![allow(unsafe_code)] // a GlobalAlloc impl is unsafe by definition; it only forwards to System.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use chain_dynamics::*;
+use gaits::{PaperGait, one_wavelength_phase_lag};
+use lie_se2::Pose;
+use resistive_friction::{ContactLaw, Preset};
+
+struct Counting;
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn stepping_does_not_allocate() {
+    let chain = Chain::prototype_11_link();
+    let gait = PaperGait::forward_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11)).unwrap();
+    let sand = Environment::uniform(&chain, Preset::FineSandSingleBladeTransverse.contact_law()).unwrap();
+    let mut sim = Simulation::new(chain.clone(), sand, gait.clone(), Accuracy::default(), Pose::identity(), InitialVelocity::Rest).unwrap();
+    let coulomb = Environment::uniform(&chain, ContactLaw::coulomb_box(0.5, 0.2).unwrap()).unwrap();
+    let mut qs = QuasiStatic::new(chain, coulomb, gait, Accuracy::default(), Pose::identity()).unwrap();
+    let mut torques = [0.0; 10];
+    sim.step().unwrap();
+    qs.step().unwrap();
+    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    for _ in 0..500 {
+        sim.step().unwrap();
+        sim.joint_torques(&mut torques).unwrap();
+        qs.step().unwrap();
+        qs.joint_torques(&mut torques).unwrap();
+    }
+    sim.advance_to(1.2345).unwrap();
+    let after = ALLOCATIONS.load(Ordering::SeqCst);
+    assert_eq!(after - before, 0, "the hot path allocated {} times", after - before);
+}

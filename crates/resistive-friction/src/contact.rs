@@ -1,0 +1,453 @@
+//! Per-link laws (two directions) and the link environment that binds a law to a link's weight.
+
+use nalgebra::{Matrix2, Vector2};
+
+use crate::STANDARD_GRAVITY;
+use crate::directional::{DirectionalLaw, GeneralLaw, Rates};
+use crate::error::{Direction, FrictionError, Parameter, Requirement, check};
+use crate::regularization::Regularization;
+
+/// The force law of one link, in the link frame (tangent `t`, normal `n`).
+///
+/// # Example
+/// ```
+/// use approx::assert_relative_eq;
+/// use nalgebra::Vector2;
+/// use resistive_friction::{ContactLaw, LinkEnvironment, Regularization};
+/// let reg = Regularization::default();
+/// let v = Vector2::new(0.01, 0.01); // diagonal motion, m/s
+/// let weight = 1.0 * 9.81;
+/// let boxed = LinkEnvironment::new(ContactLaw::coulomb_box(0.5, 0.5).unwrap(), 1.0).unwrap();
+/// let circle = LinkEnvironment::new(ContactLaw::friction_circle(0.5).unwrap(), 1.0).unwrap();
+/// // Box law (4): each component saturates on its own, |F| = sqrt(2) mu m g.
+/// assert_relative_eq!(boxed.force(&v, &reg).norm(), 2f64.sqrt() * 0.5 * weight, max_relative = 1e-14);
+/// // Friction circle: |F| = mu m g in every direction.
+/// assert_relative_eq!(circle.force(&v, &reg).norm(), 0.5 * weight, max_relative = 1e-14);
+/// ```
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub enum ContactLaw {
+    /// Independent laws per direction: `F_T = F_t(v_T)`, `F_N = F_n(v_N)`. Viscous (3) is
+    /// `Viscous` in both, the Coulomb box law (4) is `Coulomb` in both, the general law (5)
+    /// is `General` in both; any mix is allowed.
+    Separable {
+        /// Law along the tangent.
+        tangential: DirectionalLaw,
+        /// Law along the normal.
+        normal: DirectionalLaw,
+    },
+    /// Isotropic Coulomb friction (friction circle / cone): `F = -mu m g v/|v|`.
+    /// Unlike the box law (4) with `mu_T = mu_N`, its magnitude does not depend on direction.
+    FrictionCircle {
+        /// Coulomb coefficient (-, finite, >= 0).
+        mu: f64,
+    },
+    /// The anisotropic Coulomb law of PyElastica and of Hu and Shelley's snake model,
+    /// `F = -m g (mu_T u_T t + mu_N u_N n)` with `u = v/|v|` (for `mu_t = mu_n` it is the
+    /// friction circle).
+    Projected {
+        /// Tangential coefficient (-, finite, >= 0).
+        mu_t: f64,
+        /// Normal coefficient (-, finite, >= 0).
+        mu_n: f64,
+    },
+}
+
+impl ContactLaw {
+    /// Viscous law (3): `c_t`, `c_n` in kg/s.
+    ///
+    /// # Errors
+    /// [`FrictionError::InvalidParameter`] for a non-finite or negative coefficient.
+    pub fn viscous(c_t: f64, c_n: f64) -> Result<Self, FrictionError> {
+        Self::separable(
+            DirectionalLaw::Viscous { c: c_t },
+            DirectionalLaw::Viscous { c: c_n },
+        )
+    }
+
+    /// Coulomb box law (4), component-wise `sgn`.
+    ///
+    /// # Errors
+    /// [`FrictionError::InvalidParameter`] for a non-finite or negative coefficient.
+    pub fn coulomb_box(mu_t: f64, mu_n: f64) -> Result<Self, FrictionError> {
+        Self::separable(
+            DirectionalLaw::Coulomb { mu: mu_t },
+            DirectionalLaw::Coulomb { mu: mu_n },
+        )
+    }
+
+    /// Isotropic friction circle with coefficient `mu`.
+    ///
+    /// # Errors
+    /// [`FrictionError::InvalidParameter`] for a non-finite or negative `mu`.
+    pub fn friction_circle(mu: f64) -> Result<Self, FrictionError> {
+        let law = Self::FrictionCircle { mu };
+        law.validate()?;
+        Ok(law)
+    }
+
+    /// Projected anisotropic Coulomb law (PyElastica, Hu-Shelley).
+    ///
+    /// # Errors
+    /// [`FrictionError::InvalidParameter`] for a non-finite or negative coefficient.
+    pub fn projected(mu_t: f64, mu_n: f64) -> Result<Self, FrictionError> {
+        let law = Self::Projected { mu_t, mu_n };
+        law.validate()?;
+        Ok(law)
+    }
+
+    /// The general law (5) in both directions (16 parameters).
+    ///
+    /// # Errors
+    /// As [`GeneralLaw::new`], with the direction named in the error.
+    pub fn general(tangential: GeneralLaw, normal: GeneralLaw) -> Result<Self, FrictionError> {
+        Self::separable(
+            DirectionalLaw::General(tangential),
+            DirectionalLaw::General(normal),
+        )
+    }
+
+    /// Any mix of directional laws.
+    ///
+    /// # Errors
+    /// As the directional laws' constructors, with the direction named in the error.
+    pub fn separable(
+        tangential: DirectionalLaw,
+        normal: DirectionalLaw,
+    ) -> Result<Self, FrictionError> {
+        let law = Self::Separable { tangential, normal };
+        law.validate()?;
+        Ok(law)
+    }
+
+    /// Checks every parameter.
+    ///
+    /// # Errors
+    /// [`FrictionError::InvalidParameter`] or [`FrictionError::StaticBelowDynamic`].
+    pub fn validate(&self) -> Result<(), FrictionError> {
+        match self {
+            Self::Separable { tangential, normal } => {
+                tangential.validate_at(Some(Direction::Tangential))?;
+                normal.validate_at(Some(Direction::Normal))
+            }
+            Self::FrictionCircle { mu } => {
+                check(Parameter::named("mu"), *mu, Requirement::NonNegative)
+            }
+            Self::Projected { mu_t, mu_n } => {
+                check(Parameter::named("mu_t"), *mu_t, Requirement::NonNegative)?;
+                check(Parameter::named("mu_n"), *mu_n, Requirement::NonNegative)
+            }
+        }
+    }
+
+    /// Whether the law is linear viscous (3) in both directions (`F = -diag(c_t, c_n) v`).
+    pub fn is_viscous(&self) -> bool {
+        self.viscous_coefficients().is_some()
+    }
+
+    /// `(c_t, c_n)` (kg/s) when the law is viscous (3) in both directions.
+    pub fn viscous_coefficients(&self) -> Option<(f64, f64)> {
+        match self {
+            Self::Separable {
+                tangential: DirectionalLaw::Viscous { c: c_t },
+                normal: DirectionalLaw::Viscous { c: c_n },
+            } => Some((*c_t, *c_n)),
+            _ => None,
+        }
+    }
+
+    /// `(mu_t, mu_n)` when the law is the pure Coulomb box law (4) (both directions
+    /// [`DirectionalLaw::Coulomb`]; an equivalent [`GeneralLaw`] is not recognised).
+    pub fn coulomb_box_coefficients(&self) -> Option<(f64, f64)> {
+        match self {
+            Self::Separable {
+                tangential: DirectionalLaw::Coulomb { mu: mu_t },
+                normal: DirectionalLaw::Coulomb { mu: mu_n },
+            } => Some((*mu_t, *mu_n)),
+            _ => None,
+        }
+    }
+}
+
+/// The set of forces (N, link frame) a law can supply to a link at rest (`v = 0`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum RestForceSet {
+    /// A box: `F_T` in `tangential.0..=tangential.1`, `F_N` in `normal.0..=normal.1`
+    /// (separable laws; see [`DirectionalLaw::rest_bounds`] for the sign convention).
+    Box {
+        /// `(lower, upper)` tangential force (N).
+        tangential: (f64, f64),
+        /// `(lower, upper)` normal force (N).
+        normal: (f64, f64),
+    },
+    /// A centred filled ellipse `(F_T/a_t)^2 + (F_N/a_n)^2 <= 1` (friction circle: `a_t = a_n`;
+    /// projected law: `a = mu m g` per direction).
+    Ellipse {
+        /// Tangential semi-axis (N, >= 0).
+        semi_axis_t: f64,
+        /// Normal semi-axis (N, >= 0).
+        semi_axis_n: f64,
+    },
+}
+
+impl RestForceSet {
+    /// Whether force `f` (N) lies in the set, with absolute slack `tol` (N, >= 0).
+    pub fn contains(&self, f: &Vector2<f64>, tol: f64) -> bool {
+        match *self {
+            Self::Box { tangential, normal } => {
+                f.x >= tangential.0 - tol
+                    && f.x <= tangential.1 + tol
+                    && f.y >= normal.0 - tol
+                    && f.y <= normal.1 + tol
+            }
+            Self::Ellipse {
+                semi_axis_t,
+                semi_axis_n,
+            } => {
+                let (a, b) = (semi_axis_t + tol, semi_axis_n + tol);
+                if a == 0.0 || b == 0.0 {
+                    return f.x.abs() <= a && f.y.abs() <= b;
+                }
+                (f.x / a).powi(2) + (f.y / b).powi(2) <= 1.0
+            }
+        }
+    }
+}
+
+/// A [`ContactLaw`] bound to one link's mass and gravity: the object the dynamics asks
+/// "what force does this link feel at this velocity?".
+///
+/// Velocities are the link's CoM velocity in the link frame, `v = (v_T, v_N)` (m/s); forces
+/// are `(F_T, F_N)` (N), applied at the CoM with no torque. The weight `m g` is precomputed;
+/// evaluation allocates nothing and cannot fail.
+///
+/// # Example
+/// ```
+/// use approx::assert_relative_eq;
+/// use nalgebra::Vector2;
+/// use resistive_friction::{LinkEnvironment, Preset, Regularization};
+/// let link = LinkEnvironment::new(Preset::FineSandSingleBladeTransverse.contact_law(), 0.033).unwrap();
+/// let f = link.force(&Vector2::new(0.01, -0.01), &Regularization::default());
+/// // 10 mm/s is ten break-away velocities: pure Coulomb with mu_T = 0.88, mu_N = 0.73.
+/// assert_relative_eq!(f.x, -0.88 * 0.033 * 9.81, max_relative = 1e-12);
+/// assert_relative_eq!(f.y, 0.73 * 0.033 * 9.81, max_relative = 1e-12);
+/// ```
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LinkEnvironment {
+    law: ContactLaw,
+    mass: f64,
+    gravity: f64,
+    weight: f64,
+    /// Stribeck rates (tangential, normal) of general laws, precomputed.
+    rates: [Rates; 2],
+}
+
+impl LinkEnvironment {
+    /// Binds `law` to a link of mass `mass_kg` (kg, finite, > 0) under
+    /// [`STANDARD_GRAVITY`].
+    ///
+    /// # Errors
+    /// [`FrictionError::InvalidParameter`] (`"mass"`) or any error of [`ContactLaw::validate`].
+    pub fn new(law: ContactLaw, mass_kg: f64) -> Result<Self, FrictionError> {
+        Self::with_gravity(law, mass_kg, STANDARD_GRAVITY)
+    }
+
+    /// As [`new`](Self::new) with gravity `g` (m/s^2, finite, > 0).
+    ///
+    /// # Errors
+    /// [`FrictionError::InvalidParameter`] (`"mass"`, `"gravity"`, or `"weight"` if `m g`
+    /// overflows) or any error of [`ContactLaw::validate`].
+    pub fn with_gravity(law: ContactLaw, mass_kg: f64, g: f64) -> Result<Self, FrictionError> {
+        check(Parameter::named("mass"), mass_kg, Requirement::Positive)?;
+        check(Parameter::named("gravity"), g, Requirement::Positive)?;
+        let weight = mass_kg * g;
+        check(Parameter::named("weight"), weight, Requirement::Positive)?;
+        law.validate()?;
+        let rates = match &law {
+            ContactLaw::Separable { tangential, normal } => [tangential.rates(), normal.rates()],
+            _ => [Rates::default(); 2],
+        };
+        Ok(Self {
+            law,
+            mass: mass_kg,
+            gravity: g,
+            weight,
+            rates,
+        })
+    }
+
+    /// The link's law.
+    #[inline]
+    pub fn law(&self) -> &ContactLaw {
+        &self.law
+    }
+
+    /// The link's mass (kg).
+    #[inline]
+    pub fn mass(&self) -> f64 {
+        self.mass
+    }
+
+    /// Gravity (m/s^2).
+    #[inline]
+    pub fn gravity(&self) -> f64 {
+        self.gravity
+    }
+
+    /// The weight `m g` (N).
+    #[inline]
+    pub fn weight(&self) -> f64 {
+        self.weight
+    }
+
+    /// Regularised force `(F_T, F_N)` (N) at link-frame velocity `v = (v_T, v_N)` (m/s).
+    ///
+    /// Separable laws: each component by [`DirectionalLaw::force`]. Friction circle:
+    /// `-m g mu sat(|v|/eps) v/|v|`, i.e. `-(m g mu/eps) v` for `|v| < eps`. Projected law:
+    /// `-m g sat(|v|/eps) (mu_T u_T, mu_N u_N)`, `u = v/|v|`.
+    #[inline]
+    pub fn force(&self, v: &Vector2<f64>, reg: &Regularization) -> Vector2<f64> {
+        let w = self.weight;
+        match &self.law {
+            ContactLaw::Separable { tangential, normal } => Vector2::new(
+                tangential.force_with(v.x, w, reg, &self.rates[0]),
+                normal.force_with(v.y, w, reg, &self.rates[1]),
+            ),
+            ContactLaw::FrictionCircle { mu } => {
+                -(w * radial_gain(v, reg)) * Vector2::new(*mu * v.x, *mu * v.y)
+            }
+            ContactLaw::Projected { mu_t, mu_n } => {
+                -(w * radial_gain(v, reg)) * Vector2::new(*mu_t * v.x, *mu_n * v.y)
+            }
+        }
+    }
+
+    /// Regularised force (N) and its Jacobian `dF/dv` (N s/m, 2x2; diagonal for separable
+    /// laws). For the circle and projected laws outside the band the Jacobian is
+    /// `-m g diag(mu) (I - u u^T)/|v|`; inside it is `-(m g/eps) diag(mu)`.
+    #[inline]
+    pub fn force_and_jacobian(
+        &self,
+        v: &Vector2<f64>,
+        reg: &Regularization,
+    ) -> (Vector2<f64>, Matrix2<f64>) {
+        let w = self.weight;
+        let (mu_t, mu_n) = match &self.law {
+            ContactLaw::Separable { tangential, normal } => {
+                let (ft, dt) = tangential.force_and_derivative_with(v.x, w, reg, &self.rates[0]);
+                let (fn_, dn) = normal.force_and_derivative_with(v.y, w, reg, &self.rates[1]);
+                return (Vector2::new(ft, fn_), Matrix2::new(dt, 0.0, 0.0, dn));
+            }
+            ContactLaw::FrictionCircle { mu } => (*mu, *mu),
+            ContactLaw::Projected { mu_t, mu_n } => (*mu_t, *mu_n),
+        };
+        let r = v.x.hypot(v.y);
+        let eps = reg.velocity_scale();
+        // F = -w D g(r) v with D = diag(mu), g = 1/eps (r < eps) or 1/r (r >= eps).
+        let (gain, dgain_over_r) = if r < eps {
+            (reg.inv_velocity_scale(), 0.0)
+        } else {
+            let g = 1.0 / r;
+            (g, -g * g * g) // d(1/r)/dv = -v/r^3
+        };
+        let f = Vector2::new(-w * gain * mu_t * v.x, -w * gain * mu_n * v.y);
+        // J = -w D (g I + (dg/dr / r) v v^T).
+        let m = Matrix2::new(
+            gain + dgain_over_r * v.x * v.x,
+            dgain_over_r * v.x * v.y,
+            dgain_over_r * v.y * v.x,
+            gain + dgain_over_r * v.y * v.y,
+        );
+        let j = Matrix2::new(
+            -w * mu_t * m[(0, 0)],
+            -w * mu_t * m[(0, 1)],
+            -w * mu_n * m[(1, 0)],
+            -w * mu_n * m[(1, 1)],
+        );
+        (f, j)
+    }
+
+    /// The exact (unregularised) force (N); `None` where the law is set-valued: a
+    /// Coulomb-type component with non-zero coefficient at exactly zero velocity (separable
+    /// laws), or `v = 0` for the circle and projected laws.
+    #[inline]
+    pub fn exact_force(&self, v: &Vector2<f64>) -> Option<Vector2<f64>> {
+        let w = self.weight;
+        match &self.law {
+            ContactLaw::Separable { tangential, normal } => Some(Vector2::new(
+                tangential.exact_force(v.x, w)?,
+                normal.exact_force(v.y, w)?,
+            )),
+            ContactLaw::FrictionCircle { mu } => projected_exact(v, *mu, *mu, w),
+            ContactLaw::Projected { mu_t, mu_n } => projected_exact(v, *mu_t, *mu_n, w),
+        }
+    }
+
+    /// The set of forces the law can supply at `v = 0` (N).
+    pub fn rest_bounds(&self) -> RestForceSet {
+        let w = self.weight;
+        match &self.law {
+            ContactLaw::Separable { tangential, normal } => RestForceSet::Box {
+                tangential: tangential.rest_bounds(w),
+                normal: normal.rest_bounds(w),
+            },
+            ContactLaw::FrictionCircle { mu } => RestForceSet::Ellipse {
+                semi_axis_t: mu * w,
+                semi_axis_n: mu * w,
+            },
+            ContactLaw::Projected { mu_t, mu_n } => RestForceSet::Ellipse {
+                semi_axis_t: mu_t * w,
+                semi_axis_n: mu_n * w,
+            },
+        }
+    }
+}
+
+/// `sat(|v|/eps)/|v|`: `1/eps` inside the band, `1/|v|` outside.
+#[inline(always)]
+fn radial_gain(v: &Vector2<f64>, reg: &Regularization) -> f64 {
+    let r = v.x.hypot(v.y);
+    if r < reg.velocity_scale() {
+        reg.inv_velocity_scale()
+    } else {
+        1.0 / r
+    }
+}
+
+#[inline(always)]
+fn projected_exact(v: &Vector2<f64>, mu_t: f64, mu_n: f64, w: f64) -> Option<Vector2<f64>> {
+    let r = v.x.hypot(v.y);
+    if r == 0.0 {
+        return if mu_t == 0.0 && mu_n == 0.0 {
+            Some(Vector2::zeros())
+        } else {
+            None
+        };
+    }
+    Some(Vector2::new(-w * mu_t * v.x / r, -w * mu_n * v.y / r))
+}
+
+/// Forces on a whole chain: `out[i] = links[i].force(&velocities[i], reg)`.
+///
+/// `links`, `velocities` (link-frame CoM velocities, m/s) and `out` (N) must have equal lengths.
+///
+/// # Errors
+/// [`FrictionError::LengthMismatch`] when the lengths differ (nothing is written then).
+pub fn chain_forces(
+    links: &[LinkEnvironment],
+    velocities: &[Vector2<f64>],
+    reg: &Regularization,
+    out: &mut [Vector2<f64>],
+) -> Result<(), FrictionError> {
+    if links.len() != velocities.len() || links.len() != out.len() {
+        return Err(FrictionError::LengthMismatch {
+            links: links.len(),
+            velocities: velocities.len(),
+            out: out.len(),
+        });
+    }
+    for ((link, v), f) in links.iter().zip(velocities).zip(out.iter_mut()) {
+        *f = link.force(v, reg);
+    }
+    Ok(())
+}
