@@ -66,34 +66,74 @@ pub(crate) fn wrench_and_jacobian(
     wrench_and_jacobian_lagged(env, reg, data, xi, None, forces)
 }
 
-/// One direction of the general law (5) with the Stribeck magnitude frozen at `v_lag`:
-/// `F = -sat(v/eps) m g (mu + (sigma - mu) E(v_lag)) - c v`, side parameters by the sign of `v`.
-/// This is monotone in `v`, unlike (5) itself.
-#[inline]
-fn lagged_directional(law: &DirectionalLaw, v: f64, v_lag: f64, weight: f64, reg: &Regularization) -> (f64, f64) {
-    match law {
-        DirectionalLaw::General(g) => {
-            let side = if v >= 0.0 { &g.positive } else { &g.negative };
-            let x = (1.5 * v_lag / side.v_b).abs();
-            let x3 = x * x * x;
-            let e = if x3 > STRIBECK_EXP_CUTOFF { 0.0 } else { (-x3).exp() };
-            let magnitude = weight * (side.mu + (side.sigma - side.mu) * e);
-            let eps = reg.velocity_scale();
-            let (s, ds) = if v.abs() < eps { (v / eps, 1.0 / eps) } else { (v.signum(), 0.0) };
-            (-s * magnitude - side.c * v, -ds * magnitude - side.c)
+/// A separable law with its Coulomb-type magnitude fixed for one time step: per direction
+/// (tangential, normal) and side (v >= 0, v < 0), `F = -sat(v / eps) magnitude - c v`.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct Frozen {
+    /// Whether the link's law is separable (otherwise it is evaluated as it is).
+    separable: bool,
+    /// `[direction][side]` magnitudes (N).
+    magnitude: [[f64; 2]; 2],
+    /// `[direction][side]` viscous coefficients (kg/s).
+    viscous: [[f64; 2]; 2],
+}
+
+/// Freeze every separable law at the links' previous local velocities `lag` (`(v_T, v_N)`):
+/// the general law's Stribeck factor `mu + (sigma - mu) exp(-|3 v/(2 v_b)|^3)` is evaluated there
+/// once per step (semi-implicit stiction); viscous and Coulomb laws are frozen exactly.
+pub(crate) fn freeze(env: &Environment, lag: &[Vector2<f64>], out: &mut [Frozen]) {
+    for ((link, v), frozen) in env.links.iter().zip(lag).zip(out.iter_mut()) {
+        let ContactLaw::Separable { tangential, normal } = link.law() else {
+            frozen.separable = false;
+            continue;
+        };
+        frozen.separable = true;
+        let weight = link.weight();
+        for (d, (law, v_lag)) in [(tangential, v.x), (normal, v.y)].into_iter().enumerate() {
+            let (magnitude, viscous) = match law {
+                DirectionalLaw::Viscous { c } => ([0.0; 2], [*c; 2]),
+                DirectionalLaw::Coulomb { mu } => ([mu * weight; 2], [0.0; 2]),
+                DirectionalLaw::General(g) => {
+                    let factor = |side: &resistive_friction::StribeckParams| {
+                        let x = (1.5 * v_lag / side.v_b).abs();
+                        let x3 = x * x * x;
+                        let e = if x3 > STRIBECK_EXP_CUTOFF { 0.0 } else { (-x3).exp() };
+                        weight * (side.mu + (side.sigma - side.mu) * e)
+                    };
+                    ([factor(&g.positive), factor(&g.negative)], [g.positive.c, g.negative.c])
+                }
+                // A directional law added to `resistive-friction` later: evaluate the link as is.
+                #[allow(unreachable_patterns)]
+                _ => {
+                    frozen.separable = false;
+                    ([0.0; 2], [0.0; 2])
+                }
+            };
+            frozen.magnitude[d] = magnitude;
+            frozen.viscous[d] = viscous;
         }
-        other => other.force_and_derivative(v, weight, reg),
     }
 }
 
-/// [`wrench_and_jacobian`] with, if `lag` gives every link's previous local velocity
-/// `(v_T, v_N)`, the Stribeck magnitude of general laws frozen there (semi-implicit stiction).
+#[inline]
+fn frozen_directional(magnitude: &[f64; 2], viscous: &[f64; 2], v: f64, eps: f64) -> (f64, f64) {
+    let side = usize::from(v < 0.0);
+    let (m, c) = (magnitude[side], viscous[side]);
+    if v.abs() < eps {
+        (-(v / eps) * m - c * v, -m / eps - c)
+    } else {
+        (-v.signum() * m - c * v, -c)
+    }
+}
+
+/// [`wrench_and_jacobian`] with, if `frozen` is given, every separable law evaluated in its
+/// frozen form (see [`freeze`]).
 pub(crate) fn wrench_and_jacobian_lagged(
     env: &Environment,
     reg: &Regularization,
     data: &ChainData,
     xi: &Vector3<f64>,
-    lag: Option<&[Vector2<f64>]>,
+    frozen: Option<&[Frozen]>,
     forces: &mut [Vector2<f64>],
 ) -> (Vector3<f64>, Matrix3<f64>) {
     let mut f = Vector3::zeros();
@@ -104,10 +144,11 @@ pub(crate) fn wrench_and_jacobian_lagged(
         let p = data.pos[i];
         let u = data.link_velocity_body(i, xi);
         let local = Vector2::new(u.dot(&t), u.dot(&n));
-        let (fl, dl) = match (lag, link.law()) {
-            (Some(lag), ContactLaw::Separable { tangential, normal }) => {
-                let (ft, dt) = lagged_directional(tangential, local.x, lag[i].x, link.weight(), reg);
-                let (fnn, dn) = lagged_directional(normal, local.y, lag[i].y, link.weight(), reg);
+        let (fl, dl) = match frozen.map(|f| &f[i]) {
+            Some(fz) if fz.separable => {
+                let eps = reg.velocity_scale();
+                let (ft, dt) = frozen_directional(&fz.magnitude[0], &fz.viscous[0], local.x, eps);
+                let (fnn, dn) = frozen_directional(&fz.magnitude[1], &fz.viscous[1], local.y, eps);
                 (Vector2::new(ft, fnn), Matrix2::new(dt, 0.0, 0.0, dn))
             }
             _ => link.force_and_jacobian(&local, reg),

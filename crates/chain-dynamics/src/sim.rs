@@ -6,7 +6,7 @@ use nalgebra::{Matrix3, Vector2, Vector3};
 use resistive_friction::{ContactLaw, DirectionalLaw, Regularization};
 
 use crate::dynamics::{forward_dynamics_vec, inverse_dynamics_vec, solve_spd, twist_vec, vec_twist, vec_wrench};
-use crate::environment::{local_velocities, wrench_and_jacobian, wrench_and_jacobian_lagged};
+use crate::environment::{Frozen, freeze, local_velocities, wrench_and_jacobian, wrench_and_jacobian_lagged};
 use crate::kinematics::ChainData;
 use crate::{Chain, ChainError, Environment};
 
@@ -135,6 +135,7 @@ pub struct Simulation<G> {
     forces: Vec<Vector2<f64>>,
     scratch_forces: Vec<Vector2<f64>>,
     lag: Vec<Vector2<f64>>,
+    frozen: Vec<Frozen>,
     time: f64,
     pose: Pose,
     heading: f64,
@@ -210,6 +211,7 @@ impl<G: ShapeTrajectory> Simulation<G> {
             forces,
             scratch_forces: vec![Vector2::zeros(); n],
             lag,
+            frozen: vec![Frozen::default(); n],
             time: 0.0,
             pose: initial_pose,
             heading: initial_pose.theta(),
@@ -311,9 +313,10 @@ impl<G: ShapeTrajectory> Simulation<G> {
         let linear0 = self.momentum_world.xy();
         let half_step_per_mass = 0.5 * h / self.chain.total_mass();
         let com_body = self.data.com;
+        freeze(&self.env, &self.lag, &mut self.frozen);
         let env = &self.env;
         let data = &self.data;
-        let lag = Some(&self.lag[..]);
+        let lag = Some(&self.frozen[..]);
         // The pose at the end of the step for end velocity x: heading by the trapezoidal rule on
         // omega, centre of mass by the trapezoidal rule on the world linear momentum, and the
         // central link placed so that the chain's centre of mass is there.
