@@ -19,3 +19,4 @@ pub use lie_se2 as se2;
 pub use protocol_pololu as pololu;
 pub use resistive_friction as friction;
 pub use chain_dynamics as dynamics;
+pub use metrics;

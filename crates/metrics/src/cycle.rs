@@ -1,0 +1,416 @@
+//! Metrics of one gait cycle and the steady-state search.
+
+use chain_dynamics::Locomotor;
+use gaits::WaveDirection;
+use nalgebra::Vector2;
+use resistive_friction::STANDARD_GRAVITY;
+use serde::{Deserialize, Serialize};
+
+use crate::MetricsError;
+
+/// The metrics of one gait cycle `[t0, t0 + T]` (MODEL.md §5; definitions in the crate docs).
+///
+/// Every quantity is per cycle or a cycle average; all are invariant under a rigid motion of the
+/// whole trajectory, so a periodic steady state gives the same values every cycle.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CycleMetrics {
+    /// 0-based cycle number (cycle `k` spans `[k T, (k + 1) T]` when the run starts at `t = 0`).
+    pub cycle: usize,
+    /// Start time `t0` of the cycle (s).
+    pub start_time_s: f64,
+    /// Period `T = 1 / f` (s).
+    pub period_s: f64,
+    /// Net displacement `d` of the centre of mass over the cycle, world frame (m).
+    pub displacement_m: [f64; 2],
+    /// Mean body axis `e`: the unit vector of the cycle mean of (centre of link `N - 1` minus
+    /// centre of link 0), world frame; it points towards link `N`.
+    pub body_axis: [f64; 2],
+    /// Wave direction `w = +e` (wave towards link `N`) or `-e` (towards link 1), world frame.
+    pub wave_axis: [f64; 2],
+    /// Stride length `S_L = d . w` (m): `> 0` along the wave (polychaete-like), `< 0` against
+    /// it (eel-like).
+    pub stride_m: f64,
+    /// `S_L` in body lengths.
+    pub stride_body_lengths: f64,
+    /// Average mechanical power `P = (1/T) int sum_i |tau_i phi_i'| dt` (W).
+    pub power_w: f64,
+    /// Efficiency `eta = k S_L / P`, `k = m N g / T` (dimensionless, signed like `S_L`; 0 when
+    /// `P = 0`).
+    pub efficiency: f64,
+    /// Head-link force `F_h` (N): cycle average of the environment force on the foremost link,
+    /// projected on the direction of motion; `> 0` pushes the way the body goes.
+    pub head_force_n: f64,
+    /// Which link is foremost (0-based): `N - 1` if `d . e > 0`, else 0.
+    pub foremost_link: usize,
+    /// Heading change of the central link over the cycle (rad, `> 0` counter-clockwise).
+    pub heading_change_rad: f64,
+    /// Lateral displacement `d . (J e)` (m, `> 0` to the left of the body axis).
+    pub lateral_m: f64,
+}
+
+impl CycleMetrics {
+    /// Mean velocity along the wave, `f S_L` (m/s).
+    pub fn velocity_m_per_s(&self) -> f64 {
+        self.stride_m / self.period_s
+    }
+    /// Mean velocity along the wave, `f S_L` (m/h, the paper's unit).
+    pub fn velocity_m_per_h(&self) -> f64 {
+        3600.0 * self.velocity_m_per_s()
+    }
+    /// Heading change per cycle (deg, `> 0` counter-clockwise).
+    pub fn heading_change_deg(&self) -> f64 {
+        self.heading_change_rad.to_degrees()
+    }
+    /// `|d|`, the distance the centre of mass moved over the cycle (m).
+    pub fn distance_m(&self) -> f64 {
+        Vector2::from(self.displacement_m).norm()
+    }
+}
+
+/// When successive cycles count as the same (the steady state), and how long to look.
+///
+/// Two cycles agree when each of `S_L`, `P`, `F_h`, heading change and lateral displacement
+/// differs by at most `atol + rtol |value|` (value of the later cycle), with the absolute
+/// tolerance of that metric. The state is steady when the last `consecutive` comparisons all
+/// agree and at least `min_cycles` cycles have run; the last cycle is then the steady one.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SteadyOptions {
+    /// Cycle cap (default 40; the viscous transient from rest decays in a few cycles).
+    pub max_cycles: usize,
+    /// Fewest cycles before steady may be declared (default 3: cycle 0 starts from rest).
+    pub min_cycles: usize,
+    /// Relative tolerance (default 1e-3).
+    pub rtol: f64,
+    /// Absolute tolerance on `S_L` and the lateral displacement (body lengths; default 1e-6).
+    pub atol_stride: f64,
+    /// Absolute tolerance on `P` (W; default 1e-9).
+    pub atol_power: f64,
+    /// Absolute tolerance on `F_h` (N; default 1e-9).
+    pub atol_force: f64,
+    /// Absolute tolerance on the heading change (rad; default 1e-6).
+    pub atol_heading: f64,
+    /// Successive agreeing comparisons needed (default 2).
+    pub consecutive: usize,
+}
+
+impl Default for SteadyOptions {
+    fn default() -> Self {
+        Self {
+            max_cycles: 40,
+            min_cycles: 3,
+            rtol: 1e-3,
+            atol_stride: 1e-6,
+            atol_power: 1e-9,
+            atol_force: 1e-9,
+            atol_heading: 1e-6,
+            consecutive: 2,
+        }
+    }
+}
+
+impl SteadyOptions {
+    /// Checks every field.
+    ///
+    /// # Errors
+    /// [`MetricsError::InvalidOption`] for a zero cap or count, `min_cycles > max_cycles`, or a
+    /// negative or non-finite tolerance.
+    pub fn validate(&self) -> Result<(), MetricsError> {
+        if self.max_cycles == 0 {
+            return Err(MetricsError::InvalidOption {
+                name: "max_cycles",
+                value: 0.0,
+            });
+        }
+        if self.consecutive == 0 {
+            return Err(MetricsError::InvalidOption {
+                name: "consecutive",
+                value: 0.0,
+            });
+        }
+        if self.min_cycles > self.max_cycles {
+            return Err(MetricsError::InvalidOption {
+                name: "min_cycles",
+                value: self.min_cycles as f64,
+            });
+        }
+        for (name, value) in [
+            ("rtol", self.rtol),
+            ("atol_stride", self.atol_stride),
+            ("atol_power", self.atol_power),
+            ("atol_force", self.atol_force),
+            ("atol_heading", self.atol_heading),
+        ] {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(MetricsError::InvalidOption { name, value });
+            }
+        }
+        Ok(())
+    }
+
+    /// The largest change between cycles `a` and `b` over the compared metrics, in units of its
+    /// tolerance (`<= 1` means they agree). `body_length` in m.
+    pub fn change(&self, a: &CycleMetrics, b: &CycleMetrics, body_length: f64) -> f64 {
+        let atol_len = self.atol_stride * body_length;
+        [
+            (a.stride_m, b.stride_m, atol_len),
+            (a.lateral_m, b.lateral_m, atol_len),
+            (a.power_w, b.power_w, self.atol_power),
+            (a.head_force_n, b.head_force_n, self.atol_force),
+            (
+                a.heading_change_rad,
+                b.heading_change_rad,
+                self.atol_heading,
+            ),
+        ]
+        .into_iter()
+        .map(|(x, y, atol)| {
+            let diff = (y - x).abs();
+            let tol = atol + self.rtol * y.abs();
+            if diff == 0.0 {
+                0.0
+            } else if tol > 0.0 {
+                diff / tol
+            } else {
+                f64::INFINITY
+            }
+        })
+        .fold(
+            0.0,
+            |m: f64, c| if c.is_nan() { f64::INFINITY } else { m.max(c) },
+        )
+    }
+}
+
+/// The cycles of a run towards the steady state.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SteadyState {
+    /// Every cycle simulated, in order: the transient and the steady cycles.
+    pub series: Vec<CycleMetrics>,
+    /// Whether the steady criterion was met (if `false` the cap was hit).
+    pub steady: bool,
+    /// Cycles simulated (`series.len()`).
+    pub cycles: usize,
+    /// The largest change between the last two cycles in units of the tolerance (infinite if
+    /// only one cycle ran).
+    pub last_change: f64,
+}
+
+impl SteadyState {
+    /// The steady cycle (the last one).
+    ///
+    /// # Errors
+    /// [`MetricsError::NotSteady`] when the cap was hit: a transient's numbers are never
+    /// returned as steady. (Use [`SteadyState::last`] to look at them anyway.)
+    pub fn steady_metrics(&self) -> Result<&CycleMetrics, MetricsError> {
+        match self.series.last() {
+            Some(m) if self.steady => Ok(m),
+            _ => Err(MetricsError::NotSteady {
+                cycles: self.cycles,
+                last_change: self.last_change,
+            }),
+        }
+    }
+
+    /// The last cycle simulated, steady or not.
+    pub fn last(&self) -> Option<&CycleMetrics> {
+        self.series.last()
+    }
+}
+
+/// One sample of the integrands at the current time.
+#[derive(Clone, Copy, Debug)]
+struct Sample {
+    power: f64,
+    tail_force: Vector2<f64>,
+    head_force: Vector2<f64>,
+    axis: Vector2<f64>,
+}
+
+/// Measures whole cycles of a [`Locomotor`], reusing its buffers (no allocation per step).
+#[derive(Clone, Debug)]
+pub struct CycleMeter {
+    wave: Option<WaveDirection>,
+    torques: Vec<f64>,
+    period: f64,
+    steps: usize,
+    weight_per_period: f64,
+    body_length: f64,
+    last: Option<(f64, Sample)>,
+}
+
+impl CycleMeter {
+    /// A meter for `model`, whose gait's wave travels in `wave` (`None`, for standing waves and
+    /// the two-wave gaits (7)-(8), measures `S_L` along `+e`, towards link `N`).
+    ///
+    /// # Errors
+    /// [`MetricsError::NoPeriod`] if the model's trajectory has no (finite, positive) period.
+    pub fn new<L: Locomotor + ?Sized>(
+        model: &L,
+        wave: Option<WaveDirection>,
+    ) -> Result<Self, MetricsError> {
+        let period = model
+            .period()
+            .filter(|t| t.is_finite() && *t > 0.0)
+            .ok_or(MetricsError::NoPeriod)?;
+        let steps = ((period / model.nominal_step()).round() as usize).max(1);
+        let chain = model.chain();
+        Ok(Self {
+            wave,
+            torques: vec![0.0; chain.joint_count()],
+            period,
+            steps,
+            weight_per_period: chain.total_mass() * STANDARD_GRAVITY / period,
+            body_length: chain.body_length(),
+            last: None,
+        })
+    }
+
+    /// Steps per cycle the meter takes (the period over the nominal step).
+    pub fn steps_per_cycle(&self) -> usize {
+        self.steps
+    }
+
+    fn sample<L: Locomotor + ?Sized>(&mut self, model: &L) -> Result<Sample, MetricsError> {
+        model.joint_torques(&mut self.torques)?;
+        let power = self
+            .torques
+            .iter()
+            .zip(model.data().joint_rates())
+            .map(|(tau, rate)| (tau * rate).abs())
+            .sum();
+        let n = model.chain().link_count();
+        let missing = || MetricsError::InvalidOption {
+            name: "link index",
+            value: n as f64,
+        };
+        let tail = model.link_pose(0).ok_or_else(missing)?.translation();
+        let head = model.link_pose(n - 1).ok_or_else(missing)?.translation();
+        Ok(Sample {
+            power,
+            tail_force: model.link_force(0).ok_or_else(missing)?,
+            head_force: model.link_force(n - 1).ok_or_else(missing)?,
+            axis: head - tail,
+        })
+    }
+
+    /// Simulates one whole cycle from the model's current time and returns its metrics,
+    /// `cycle` being the number to label it with. Integrals use the trapezoidal rule over every
+    /// step.
+    ///
+    /// # Errors
+    /// Any error of the simulation.
+    pub fn cycle<L: Locomotor + ?Sized>(
+        &mut self,
+        model: &mut L,
+        cycle: usize,
+    ) -> Result<CycleMetrics, MetricsError> {
+        let t0 = model.time();
+        let start = match self.last {
+            Some((t, s)) if t == t0 => s,
+            _ => self.sample(model)?,
+        };
+        let com0 = model.centre_of_mass();
+        let heading0 = model.heading();
+        let mut prev = start;
+        let (mut power, mut tail, mut head, mut axis) =
+            (0.0, Vector2::zeros(), Vector2::zeros(), Vector2::zeros());
+        let h = self.period / self.steps as f64;
+        for j in 1..=self.steps {
+            model.advance_to(t0 + j as f64 * h)?;
+            let s = self.sample(model)?;
+            power += 0.5 * h * (prev.power + s.power);
+            tail += (0.5 * h) * (prev.tail_force + s.tail_force);
+            head += (0.5 * h) * (prev.head_force + s.head_force);
+            axis += (0.5 * h) * (prev.axis + s.axis);
+            prev = s;
+        }
+        self.last = Some((model.time(), prev));
+        let t = self.period;
+        let (power, tail, head) = (power / t, tail / t, head / t);
+        let e = axis
+            .try_normalize(0.0)
+            .unwrap_or_else(|| Vector2::new(1.0, 0.0));
+        let w = match self.wave {
+            Some(WaveDirection::TowardsLink1) => -e,
+            _ => e,
+        };
+        let d = model.centre_of_mass() - com0;
+        let stride = d.dot(&w);
+        let still = d.norm() <= self.body_length * STILL_FRACTION;
+        let u = if still { w } else { d.normalize() };
+        let forward = if still {
+            w.dot(&e) > 0.0
+        } else {
+            d.dot(&e) > 0.0
+        };
+        let n = model.chain().link_count();
+        let (foremost_link, f) = if forward { (n - 1, head) } else { (0, tail) };
+        let efficiency = if power > 0.0 {
+            self.weight_per_period * stride / power
+        } else {
+            0.0
+        };
+        Ok(CycleMetrics {
+            cycle,
+            start_time_s: t0,
+            period_s: t,
+            displacement_m: [d.x, d.y],
+            body_axis: [e.x, e.y],
+            wave_axis: [w.x, w.y],
+            stride_m: stride,
+            stride_body_lengths: stride / self.body_length,
+            power_w: power,
+            efficiency,
+            head_force_n: f.dot(&u),
+            foremost_link,
+            heading_change_rad: model.heading() - heading0,
+            lateral_m: d.dot(&Vector2::new(-e.y, e.x)),
+        })
+    }
+}
+
+/// Displacements per cycle below this fraction of the body length count as no motion when
+/// choosing the direction of motion for `F_h` (then the wave direction is used).
+pub const STILL_FRACTION: f64 = 1e-9;
+
+/// Simulates whole cycles of `model` from its current time until the steady state of `options`
+/// is reached or `options.max_cycles` cycles have run.
+///
+/// Check [`SteadyState::steady`] or call [`SteadyState::steady_metrics`], which refuses a run
+/// that hit the cap.
+///
+/// # Errors
+/// [`MetricsError::InvalidOption`] for bad options, [`MetricsError::NoPeriod`] for an aperiodic
+/// gait, and any error of the simulation.
+pub fn run_to_steady<L: Locomotor + ?Sized>(
+    model: &mut L,
+    wave: Option<WaveDirection>,
+    options: &SteadyOptions,
+) -> Result<SteadyState, MetricsError> {
+    options.validate()?;
+    let mut meter = CycleMeter::new(model, wave)?;
+    let body_length = model.chain().body_length();
+    let mut series: Vec<CycleMetrics> = Vec::with_capacity(options.max_cycles.min(64));
+    let mut agreeing = 0;
+    let mut last_change = f64::INFINITY;
+    let mut steady = false;
+    for k in 0..options.max_cycles {
+        let m = meter.cycle(model, k)?;
+        if let Some(prev) = series.last() {
+            last_change = options.change(prev, &m, body_length);
+            agreeing = if last_change <= 1.0 { agreeing + 1 } else { 0 };
+        }
+        series.push(m);
+        if agreeing >= options.consecutive && series.len() >= options.min_cycles {
+            steady = true;
+            break;
+        }
+    }
+    Ok(SteadyState {
+        cycles: series.len(),
+        series,
+        steady,
+        last_change,
+    })
+}

@@ -1,0 +1,128 @@
+//! # nereis-metrics
+//!
+//! The numbers the paper reports (M. Sfakiotakis and D. P. Tsakiris, "Polychaete-like
+//! undulatory robotic locomotion in unstructured substrates", Section III-B; the workspace's
+//! `MODEL.md` §5), measured at the steady state of a [`chain_dynamics::Locomotor`] (the full
+//! dynamic model or the quasi-static one), and parallel, resumable, shardable parameter sweeps
+//! over them (the studies behind the paper's figures, `MODEL.md` §6).
+//!
+//! ## Definitions (per cycle `[t0, t0 + T]`, `T = 1 / f`; SI units, world frame)
+//! Links are 0-based, tail first; link `N - 1` is the end the tangents point to.
+//!
+//! * `d = CoM(t0 + T) - CoM(t0)` (m): the displacement of the centre of mass.
+//! * `e`: the unit vector of the cycle mean of (centre of link `N - 1` minus centre of link 0),
+//!   the mean body axis, pointing towards link `N`.
+//! * `w = +e` if the gait's wave travels towards link `N` (`phi_lag > 0` in (6)), `-e` if
+//!   towards link 1; for the two-wave gaits (7)-(8) and standing waves, `w = +e`.
+//! * **Stride length** `S_L = d . w` (m): `> 0` polychaete-like (the body goes the way the wave
+//!   travels), `< 0` eel-like. Also in body lengths.
+//! * **Mean velocity** `f S_L` (m/s, and m/h as the paper quotes it).
+//! * **Average power** `P = (1/T) int sum_i |tau_i phi_i'| dt` (W), trapezoidal over every step.
+//! * **Efficiency** `eta = k S_L / P`, `k = m N g / T`, `g = 9.81 m/s^2`
+//!   ([`resistive_friction::STANDARD_GRAVITY`]); signed like `S_L`, 0 when `P = 0`.
+//! * **Head-link force** `F_h` (N): with `u = d / |d|` the direction of motion and the foremost
+//!   link `N - 1` if `d . e > 0`, else 0, the cycle average (trapezoidal) of the environment
+//!   force on the foremost link, dotted with `u`; `> 0` pushes the way the body goes. When the
+//!   body does not move (`|d|` below [`STILL_FRACTION`] body lengths) `u = w`.
+//! * **Heading change** `heading(t0 + T) - heading(t0)` of the central link (rad, unwrapped;
+//!   `> 0` counter-clockwise).
+//! * **Lateral displacement** `d . (J e)` (m), `J` the +90 deg rotation: `> 0` to the left of
+//!   the body axis.
+//!
+//! **Steady state** ([`run_to_steady`], [`SteadyOptions`]): whole cycles are simulated from the
+//! model's current time until successive cycles agree in `S_L`, `P`, `F_h`, heading change and
+//! lateral displacement within `atol + rtol |value|` (defaults `rtol = 1e-3`, `atol` 1e-6 body
+//! lengths, 1e-9 W, 1e-9 N, 1e-6 rad) for 2 successive comparisons, after at least 3 cycles and
+//! at most 40. A run that hits the cap says so ([`SteadyState::steady`] is `false` and
+//! [`SteadyState::steady_metrics`] returns [`MetricsError::NotSteady`]); every cycle's metrics
+//! are kept ([`SteadyState::series`]) so the transient can be inspected.
+//!
+//! Accuracy: the metrics inherit the time discretisation of the model (`chain-dynamics`'
+//! `Accuracy`, about 0.5 % on strides at the default steps per cycle). For gaits that turn, `S_L`
+//! and the lateral displacement also depend slightly on where the cycle window starts (the
+//! body's yaw oscillates within the cycle); heading change and `P` do not.
+//!
+//! ## Example
+//! ```
+//! use approx::assert_relative_eq;
+//! use metrics::{GaitSpec, Law, Scenario};
+//!
+//! // The 11-link robot, viscous c_T = 2 c_N, forward gait A = 30 deg, f = 1 Hz, 2 pi / 11.
+//! let scenario = Scenario::new(Law::Viscous { c_t: 0.44, c_n: 0.22 }, GaitSpec::default());
+//! let outcome = scenario.run()?;
+//! let steady = outcome.steady_metrics()?;
+//! assert!(steady.stride_m > 0.0); // polychaete-like: along the wave
+//! assert_relative_eq!(steady.stride_m, 0.0463, max_relative = 3e-3);
+//! assert_relative_eq!(steady.velocity_m_per_h(), 3600.0 * steady.stride_m, max_relative = 1e-12);
+//! # Ok::<(), metrics::MetricsError>(())
+//! ```
+//!
+//! ## Sweeps
+//! A [`Sweep`] is a base [`Scenario`] and a [`Grid`] of named [`Axis`]es (see [`PARAMETERS`] for
+//! the names and what `law.ratio` holds fixed). Points are numbered row-major (the last axis
+//! fastest); [`Sweep::run`] computes them on rayon's pool (or a local pool of
+//! [`RunOptions::threads`]) and returns the rows in grid order whatever the thread count.
+//! Progress goes to [`RunOptions::progress`] (the library prints nothing). A point whose
+//! scenario or simulation fails gives a [`Row`] with `error` set instead of aborting the sweep;
+//! a point that hit the cycle cap has `steady = false`.
+//!
+//! ```
+//! use metrics::{Axis, GaitSpec, Grid, Law, RunOptions, Scenario, Sweep};
+//! let mut base = Scenario::new(Law::Viscous { c_t: 0.22, c_n: 0.22 }, GaitSpec::default());
+//! base.robot.links = 5;
+//! let sweep = Sweep::new(base, Grid::new(vec![
+//!     Axis::new("law.ratio", [0.5, 2.0]),
+//!     Axis::new("gait.amplitude_deg", [20.0, 40.0]),
+//! ]))?;
+//! let rows = sweep.run(&RunOptions::default())?;
+//! assert!(rows[0].metrics.unwrap().stride_m < 0.0 && rows[3].metrics.unwrap().stride_m > 0.0);
+//! let mut csv = Vec::new();
+//! metrics::write_csv(&sweep.grid, &rows, &mut csv)?;
+//! assert!(String::from_utf8(csv).unwrap().starts_with("index,law.ratio,gait.amplitude_deg,"));
+//! # Ok::<(), metrics::MetricsError>(())
+//! ```
+//!
+//! Results serialise to CSV ([`write_csv`], one row per point: index, axis values, the
+//! scenario's key parameters, `steady`, `cycles`, `stride_m`, `stride_body_lengths`,
+//! `velocity_m_per_s`, `velocity_m_per_h`, `power_w`, `efficiency`, `head_force_n`,
+//! `heading_change_deg`, `lateral_m`, `error`) and JSON ([`to_json`], serde).
+//!
+//! **Resume.** [`Sweep::run_to_file`] appends each finished row to a CSV file as it completes
+//! (flushed per row; rows land in completion order and carry their index), skips the indices
+//! already in the file when rerun, drops a truncated last line left by a kill, and rewrites the
+//! file sorted at the end. [`read_results`] reads a file back in grid order.
+//!
+//! **Shards.** [`Shard`] `{ k, n }` (0-based `k < n`) runs the `k`-th contiguous block of
+//! indices, so the shards' files, concatenated in `k` order with all headers but the first
+//! dropped, are the full result. A Slurm job array (a program `sweep` that takes `k n out`):
+//!
+//! ```text
+//! #SBATCH --array=0-31
+//! sweep "$SLURM_ARRAY_TASK_ID" 32 "out/shard-$SLURM_ARRAY_TASK_ID.csv"   # rerun = resume
+//! # when all are done:
+//! head -n 1 out/shard-0.csv > all.csv
+//! for k in $(seq 0 31); do tail -n +2 "out/shard-$k.csv" >> all.csv; done
+//! ```
+//!
+//! The same on one host with GNU parallel: `seq 0 7 | parallel -j 8 sweep {} 8 out/shard-{}.csv`
+//! (give each shard `threads: Some(1)`), then merge as above.
+//!
+//! ## Out of scope
+//! Plotting, command-line parsing (a scenario maps from TOML onto [`Scenario`]), aperiodic gaits.
+
+#![deny(missing_docs)]
+
+mod cycle;
+mod error;
+mod scenario;
+mod sweep;
+
+pub use cycle::{
+    CycleMeter, CycleMetrics, STILL_FRACTION, SteadyOptions, SteadyState, run_to_steady,
+};
+pub use error::MetricsError;
+pub use scenario::{GaitSpec, Law, ModelKind, Outcome, Robot, Scenario};
+pub use sweep::{
+    Axis, AxisEntry, AxisValue, Grid, PARAMETERS, Progress, Row, RowMetrics, RunOptions, Shard,
+    Sweep, apply, csv_header, gait_kind_name, read_results, to_json, write_csv,
+};

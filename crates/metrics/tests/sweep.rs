@@ -1,0 +1,310 @@
+//! Sweeps: grid order, setters, error rows, CSV/JSON, resume after a kill, shards.
+
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use metrics::{
+    Axis, AxisValue, GaitSpec, Grid, Law, MetricsError, Progress, RunOptions, Scenario, Shard,
+    SteadyOptions, Sweep, read_results,
+};
+use proptest::prelude::*;
+
+fn cheap_base() -> Scenario {
+    let mut s = Scenario::new(
+        Law::Viscous {
+            c_t: 0.22,
+            c_n: 0.22,
+        },
+        GaitSpec::default(),
+    );
+    s.robot.links = 5;
+    s.steady = SteadyOptions {
+        max_cycles: 6,
+        ..SteadyOptions::default()
+    };
+    s
+}
+
+fn sweep() -> Sweep {
+    let grid = Grid::new(vec![
+        Axis::new("law.ratio", [0.5, 1.0, 2.0]),
+        Axis::new("gait.amplitude_deg", [-5.0, 20.0, 40.0]), // -5 deg is invalid: an error row
+    ]);
+    Sweep::new(cheap_base(), grid).unwrap()
+}
+
+fn temp(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("nereis-metrics-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join(name);
+    let _ = std::fs::remove_file(&p);
+    p
+}
+
+#[test]
+fn rows_come_in_grid_order_whatever_the_threads() {
+    let s = sweep();
+    let one = s
+        .run(&RunOptions {
+            threads: Some(1),
+            ..RunOptions::default()
+        })
+        .unwrap();
+    let two = s
+        .run(&RunOptions {
+            threads: Some(2),
+            ..RunOptions::default()
+        })
+        .unwrap();
+    assert_eq!(one, two);
+    assert_eq!(one.len(), 9);
+    for (i, row) in one.iter().enumerate() {
+        assert_eq!(row.index, i);
+        // Row-major: the last axis varies fastest.
+        assert_eq!(row.axes[0].value, AxisValue::Number([0.5, 1.0, 2.0][i / 3]));
+        assert_eq!(
+            row.axes[1].value,
+            AxisValue::Number([-5.0, 20.0, 40.0][i % 3])
+        );
+        assert_eq!(row.error.is_some(), i % 3 == 0, "{row:?}");
+        if let Some(m) = row.metrics {
+            let ratio = row.ratio.unwrap();
+            assert!(row.steady);
+            assert_eq!(m.stride_m > 1e-9, ratio > 1.0);
+            assert_eq!(m.stride_m < -1e-9, ratio < 1.0);
+        }
+    }
+}
+
+#[test]
+fn setters_and_unknown_parameters() {
+    let s = sweep();
+    let sc = s.scenario(8).unwrap();
+    assert_eq!(
+        sc.law,
+        Law::Viscous {
+            c_t: 0.44,
+            c_n: 0.22
+        }
+    );
+    assert_eq!(
+        s.scenario(0).unwrap().law,
+        Law::Viscous {
+            c_t: 0.22,
+            c_n: 0.44
+        }
+    );
+    let err = Sweep::new(
+        cheap_base(),
+        Grid::new(vec![Axis::new("gait.amplitude", [1.0])]),
+    )
+    .unwrap_err();
+    match &err {
+        MetricsError::UnknownParameter { name, valid } => {
+            assert_eq!(name, "gait.amplitude");
+            assert!(valid.contains(&"gait.amplitude_deg"));
+        }
+        e => panic!("{e}"),
+    }
+    assert!(err.to_string().contains("law.ratio"));
+    assert!(
+        Sweep::new(
+            cheap_base(),
+            Grid::new(vec![Axis::names("robot.links", ["five"])])
+        )
+        .is_err()
+    );
+    // A coefficient the law does not have gives an error row, not an abort.
+    let mixed = Sweep::new(
+        cheap_base(),
+        Grid::new(vec![
+            Axis::laws([
+                Law::CoulombBox {
+                    mu_t: 0.4,
+                    mu_n: 0.2,
+                },
+                Law::Viscous { c_t: 0.2, c_n: 0.2 },
+            ]),
+            Axis::new("law.c_t", [0.3]),
+        ]),
+    )
+    .unwrap();
+    let rows = mixed.run(&RunOptions::default()).unwrap();
+    assert!(rows[0].error.as_deref().unwrap().contains("law.c_t"));
+    assert!(rows[1].error.is_none());
+    assert_eq!(
+        mixed.scenario(1).unwrap().law,
+        Law::Viscous { c_t: 0.3, c_n: 0.2 }
+    );
+    let n = Sweep::new(
+        cheap_base(),
+        Grid::new(vec![
+            Axis::new("robot.links", [7.0]),
+            Axis::names("gait.kind", ["turning"]),
+        ]),
+    )
+    .unwrap()
+    .scenario(0)
+    .unwrap();
+    assert_eq!(n.robot.links, 7);
+    assert_eq!(n.gait.kind, gaits::GaitKind::Turning);
+    assert_eq!(n.gait.phase_lag_for(7), std::f64::consts::TAU / 7.0);
+}
+
+#[test]
+fn csv_and_json_round_trip_and_progress() {
+    let s = sweep();
+    let path = temp("full.csv");
+    let calls = AtomicUsize::new(0);
+    let last = AtomicUsize::new(0);
+    let cb = |p: Progress| {
+        calls.fetch_add(1, Ordering::Relaxed);
+        last.fetch_max(p.done, Ordering::Relaxed);
+        assert_eq!(p.total, 9);
+    };
+    let rows = s
+        .run_to_file(
+            &path,
+            &RunOptions {
+                progress: Some(&cb),
+                ..RunOptions::default()
+            },
+        )
+        .unwrap();
+    assert_eq!(
+        (calls.load(Ordering::Relaxed), last.load(Ordering::Relaxed)),
+        (9, 9)
+    );
+    assert_eq!(read_results(&path).unwrap(), rows);
+    assert_eq!(rows, s.run(&RunOptions::default()).unwrap());
+    let text = std::fs::read_to_string(&path).unwrap();
+    let header = text.lines().next().unwrap();
+    for col in [
+        "index",
+        "law.ratio",
+        "stride_m",
+        "power_w",
+        "efficiency",
+        "head_force_n",
+        "heading_change_deg",
+        "lateral_m",
+        "velocity_m_per_h",
+        "steady",
+        "cycles",
+        "error",
+    ] {
+        assert!(header.split(',').any(|c| c == col), "{col} in {header}");
+    }
+    let json = metrics::to_json(&rows).unwrap();
+    assert_eq!(
+        serde_json::from_str::<Vec<metrics::Row>>(&json).unwrap(),
+        rows
+    );
+    // A file of another sweep is refused.
+    let other = Sweep::new(
+        cheap_base(),
+        Grid::new(vec![Axis::new("gait.frequency_hz", [1.0])]),
+    )
+    .unwrap();
+    assert!(matches!(
+        other.run_to_file(&path, &RunOptions::default()),
+        Err(MetricsError::HeaderMismatch { .. })
+    ));
+}
+
+#[test]
+fn resume_after_a_kill_computes_only_the_missing_points() {
+    let s = sweep();
+    let full = s.run(&RunOptions::default()).unwrap();
+    let path = temp("killed.csv");
+    s.run_to_file(&path, &RunOptions::default()).unwrap();
+    // Keep the header, rows 0-3 (out of order) and half of row 5: a kill mid-write.
+    let text = std::fs::read_to_string(&path).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    let mut killed = format!(
+        "{}\n{}\n{}\n{}\n{}\n",
+        lines[0], lines[3], lines[1], lines[4], lines[2]
+    );
+    killed.push_str(&lines[6][..lines[6].len() / 2]);
+    std::fs::write(&path, killed).unwrap();
+    assert_eq!(
+        read_results(&path).unwrap().len(),
+        4,
+        "the partial line is dropped"
+    );
+    let computed = AtomicUsize::new(0);
+    let first_done = AtomicUsize::new(usize::MAX);
+    let cb = |p: Progress| {
+        computed.fetch_add(1, Ordering::Relaxed);
+        first_done.fetch_min(p.done, Ordering::Relaxed);
+        assert!(p.index >= 4);
+    };
+    let rows = s
+        .run_to_file(
+            &path,
+            &RunOptions {
+                progress: Some(&cb),
+                ..RunOptions::default()
+            },
+        )
+        .unwrap();
+    assert_eq!(computed.load(Ordering::Relaxed), 5);
+    assert_eq!(first_done.load(Ordering::Relaxed), 5);
+    assert_eq!(rows, full);
+    assert_eq!(read_results(&path).unwrap(), full);
+    // A rerun of a complete file computes nothing.
+    let again = s.run_to_file(
+        &path,
+        &RunOptions {
+            progress: Some(&|_| panic!("recomputed")),
+            ..RunOptions::default()
+        },
+    );
+    assert_eq!(again.unwrap(), full);
+}
+
+#[test]
+fn shards_concatenate_to_the_full_result() {
+    let s = sweep();
+    let full = s.run(&RunOptions::default()).unwrap();
+    let mut all = String::new();
+    for k in 0..4 {
+        let path = temp(&format!("shard-{k}.csv"));
+        let opts = RunOptions {
+            shard: Some(Shard::new(k, 4).unwrap()),
+            threads: Some(1),
+            ..RunOptions::default()
+        };
+        let rows = s.run_to_file(&path, &opts).unwrap();
+        assert_eq!(rows, full[Shard::new(k, 4).unwrap().range(9)].to_vec());
+        let text = std::fs::read_to_string(&path).unwrap();
+        // As `tail -n +2` would: keep the first header only.
+        all.push_str(if k == 0 {
+            &text
+        } else {
+            text.split_once('\n').unwrap().1
+        });
+    }
+    let path = temp("merged.csv");
+    std::fs::write(&path, &all).unwrap();
+    assert_eq!(read_results(&path).unwrap(), full);
+    assert!(matches!(
+        Shard::new(4, 4),
+        Err(MetricsError::InvalidShard { k: 4, n: 4 })
+    ));
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+    /// Shards are contiguous, disjoint and cover the grid in order.
+    #[test]
+    fn shards_partition_the_grid(len in 0usize..500, n in 1usize..40) {
+        let mut next = 0;
+        for k in 0..n {
+            let r = Shard::new(k, n).unwrap().range(len);
+            prop_assert_eq!(r.start, next);
+            prop_assert!(r.len() <= len / n + 1);
+            next = r.end;
+        }
+        prop_assert_eq!(next, len);
+    }
+}
