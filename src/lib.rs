@@ -14,6 +14,9 @@
 
 #![deny(missing_docs)]
 
+/// SVG figures (heat maps with contours, line plots, trajectories, body animations) from plain numbers.
+pub mod plot;
+
 pub use gaits;
 pub use lie_se2 as se2;
 pub use protocol_pololu as pololu;
