@@ -7,7 +7,9 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use nereis::dynamics::{Accuracy, Chain, Environment, InitialVelocity, Locomotor, QuasiStatic, Simulation};
+use nereis::dynamics::{
+    Accuracy, Chain, Environment, InitialVelocity, Locomotor, QuasiStatic, Simulation,
+};
 use nereis::friction::{ContactLaw, Preset};
 use nereis::gaits::{PaperGait, one_wavelength_phase_lag};
 use nereis::se2::Pose;
@@ -30,16 +32,39 @@ fn bench_cycle<L: Locomotor>(c: &mut Criterion, name: &str, mut model: L) {
 fn dynamics(c: &mut Criterion) {
     let chain = Chain::prototype_11_link();
     let acc = Accuracy::default();
-    let sand = Environment::uniform(&chain, Preset::FineSandSingleBladeTransverse.contact_law()).expect("env");
-    let viscous = Environment::uniform(&chain, ContactLaw::viscous(0.44, 0.22).expect("law")).expect("env");
-    let coulomb = Environment::uniform(&chain, ContactLaw::coulomb_box(0.44, 0.22).expect("law")).expect("env");
+    let sand = Environment::uniform(&chain, Preset::FineSandSingleBladeTransverse.contact_law())
+        .expect("env");
+    let viscous =
+        Environment::uniform(&chain, ContactLaw::viscous(0.44, 0.22).expect("law")).expect("env");
+    let coulomb = Environment::uniform(&chain, ContactLaw::coulomb_box(0.44, 0.22).expect("law"))
+        .expect("env");
     let start = Pose::identity();
     let rest = InitialVelocity::Rest;
-    bench_cycle(c, "cycle/dynamic/fine_sand", Simulation::new(chain.clone(), sand, gait(), acc, start, rest).expect("sim"));
-    bench_cycle(c, "cycle/dynamic/viscous", Simulation::new(chain.clone(), viscous.clone(), gait(), acc, start, rest).expect("sim"));
-    bench_cycle(c, "cycle/dynamic/coulomb", Simulation::new(chain.clone(), coulomb.clone(), gait(), acc, start, rest).expect("sim"));
-    bench_cycle(c, "cycle/quasi_static/viscous", QuasiStatic::new(chain.clone(), viscous, gait(), acc, start).expect("qs"));
-    bench_cycle(c, "cycle/quasi_static/coulomb", QuasiStatic::new(chain, coulomb, gait(), acc, start).expect("qs"));
+    bench_cycle(
+        c,
+        "cycle/dynamic/fine_sand",
+        Simulation::new(chain.clone(), sand, gait(), acc, start, rest).expect("sim"),
+    );
+    bench_cycle(
+        c,
+        "cycle/dynamic/viscous",
+        Simulation::new(chain.clone(), viscous.clone(), gait(), acc, start, rest).expect("sim"),
+    );
+    bench_cycle(
+        c,
+        "cycle/dynamic/coulomb",
+        Simulation::new(chain.clone(), coulomb.clone(), gait(), acc, start, rest).expect("sim"),
+    );
+    bench_cycle(
+        c,
+        "cycle/quasi_static/viscous",
+        QuasiStatic::new(chain.clone(), viscous, gait(), acc, start).expect("qs"),
+    );
+    bench_cycle(
+        c,
+        "cycle/quasi_static/coulomb",
+        QuasiStatic::new(chain, coulomb, gait(), acc, start).expect("qs"),
+    );
 }
 
 criterion_group! {

@@ -8,22 +8,41 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use nereis::metrics::{Axis, GaitSpec, Grid, Law, RunOptions, Scenario, Sweep};
 
 fn viscous_study() -> Sweep {
-    let base = Scenario::new(Law::Viscous { c_t: 0.22, c_n: 0.22 }, GaitSpec::default());
+    let base = Scenario::new(
+        Law::Viscous {
+            c_t: 0.22,
+            c_n: 0.22,
+        },
+        GaitSpec::default(),
+    );
     // 4^(j/10), j = -10..=10: 11 ratios in [1/4, 1] and 11 in [1, 4], sharing 1.
     let ratios = (-10..=10).map(|j| 4f64.powf(j as f64 / 10.0));
     let amplitudes = (0..21).map(|j| 10.0 + 2.0 * j as f64);
-    Sweep::new(base, Grid::new(vec![Axis::new("law.ratio", ratios), Axis::new("gait.amplitude_deg", amplitudes)]))
-        .expect("valid axes")
+    Sweep::new(
+        base,
+        Grid::new(vec![
+            Axis::new("law.ratio", ratios),
+            Axis::new("gait.amplitude_deg", amplitudes),
+        ]),
+    )
+    .expect("valid axes")
 }
 
 fn sweep(c: &mut Criterion) {
     let study = viscous_study();
     let mut group = c.benchmark_group("viscous_study_21x21");
-    group.sample_size(10).measurement_time(Duration::from_secs(10));
+    group
+        .sample_size(10)
+        .measurement_time(Duration::from_secs(10));
     for threads in [1, 2] {
         group.bench_function(format!("threads_{threads}"), |b| {
             b.iter(|| {
-                let rows = study.run(&RunOptions { threads: Some(threads), ..RunOptions::default() }).unwrap();
+                let rows = study
+                    .run(&RunOptions {
+                        threads: Some(threads),
+                        ..RunOptions::default()
+                    })
+                    .unwrap();
                 assert!(rows.iter().all(|r| r.steady));
                 rows
             })

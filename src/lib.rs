@@ -17,9 +17,12 @@
 /// SVG figures (heat maps with contours, line plots, trajectories, body animations) from plain numbers.
 pub mod plot;
 
+/// The paper's parametric studies and figures (MODEL.md §6), and the check of every claim.
+pub mod paper;
+
+pub use chain_dynamics as dynamics;
 pub use gaits;
 pub use lie_se2 as se2;
+pub use metrics;
 pub use protocol_pololu as pololu;
 pub use resistive_friction as friction;
-pub use chain_dynamics as dynamics;
-pub use metrics;

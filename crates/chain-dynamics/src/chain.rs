@@ -29,7 +29,12 @@ impl Link {
         check_non_negative("width", width_m)?;
         check_positive("mass", mass_kg)?;
         let inertia = mass_kg * (length_m * length_m + width_m * width_m) / 12.0;
-        Ok(Self { length: length_m, width: width_m, mass: mass_kg, inertia })
+        Ok(Self {
+            length: length_m,
+            width: width_m,
+            mass: mass_kg,
+            inertia,
+        })
     }
 
     /// A link with an explicit planar inertia about its centre of mass (kg m^2, positive).
@@ -67,7 +72,11 @@ fn check_positive(field: &'static str, value: f64) -> Result<(), ChainError> {
     if value.is_finite() && value > 0.0 {
         Ok(())
     } else {
-        Err(ChainError::InvalidLink { index: None, field, value })
+        Err(ChainError::InvalidLink {
+            index: None,
+            field,
+            value,
+        })
     }
 }
 
@@ -75,7 +84,11 @@ fn check_non_negative(field: &'static str, value: f64) -> Result<(), ChainError>
     if value.is_finite() && value >= 0.0 {
         Ok(())
     } else {
-        Err(ChainError::InvalidLink { index: None, field, value })
+        Err(ChainError::InvalidLink {
+            index: None,
+            field,
+            value,
+        })
     }
 }
 
@@ -110,14 +123,23 @@ impl Chain {
                 ("inertia", link.inertia),
             ] {
                 if !(value.is_finite() && value > 0.0) {
-                    return Err(ChainError::InvalidLink { index: Some(index), field, value });
+                    return Err(ChainError::InvalidLink {
+                        index: Some(index),
+                        field,
+                        value,
+                    });
                 }
             }
         }
         let central = (links.len() - 1) / 2;
         let total_mass = links.iter().map(|l| l.mass).sum();
         let body_length = links.iter().map(|l| l.length).sum();
-        Ok(Self { links: links.into(), central, total_mass, body_length })
+        Ok(Self {
+            links: links.into(),
+            central,
+            total_mass,
+            body_length,
+        })
     }
 
     /// `n` identical links.
@@ -127,14 +149,30 @@ impl Chain {
 
     /// The paper's 11-link prototype (Section IV): plates of 35 mm x 22 mm, 33 g each.
     pub fn prototype_11_link() -> Self {
-        Self::uniform(11, Link { length: 0.035, width: 0.022, mass: 0.033, inertia: 0.033 * (0.035 * 0.035 + 0.022 * 0.022) / 12.0 })
-            .expect("the prototype's constants are valid")
+        Self::uniform(
+            11,
+            Link {
+                length: 0.035,
+                width: 0.022,
+                mass: 0.033,
+                inertia: 0.033 * (0.035 * 0.035 + 0.022 * 0.022) / 12.0,
+            },
+        )
+        .expect("the prototype's constants are valid")
     }
 
     /// The paper's 8-link prototype (Section IV): plates of 47 mm x 52 mm, 42 g each.
     pub fn prototype_8_link() -> Self {
-        Self::uniform(8, Link { length: 0.047, width: 0.052, mass: 0.042, inertia: 0.042 * (0.047 * 0.047 + 0.052 * 0.052) / 12.0 })
-            .expect("the prototype's constants are valid")
+        Self::uniform(
+            8,
+            Link {
+                length: 0.047,
+                width: 0.052,
+                mass: 0.042,
+                inertia: 0.042 * (0.047 * 0.047 + 0.052 * 0.052) / 12.0,
+            },
+        )
+        .expect("the prototype's constants are valid")
     }
 
     /// The links, tail (link 0) first.

@@ -5,8 +5,8 @@
 //! vectors in that frame (N), applied at the link's centre of mass.
 
 use lie_se2::{Twist, Wrench};
-use resistive_friction::Regularization;
 use nalgebra::{Matrix3, Vector2, Vector3};
+use resistive_friction::Regularization;
 
 use crate::kinematics::{ChainData, cross};
 use crate::{Chain, ChainError, Environment, environment};
@@ -25,7 +25,10 @@ pub(crate) fn vec_wrench(v: &Vector3<f64>) -> Wrench {
 
 fn check_forces(chain: &Chain, forces: &[Vector2<f64>]) -> Result<(), ChainError> {
     if forces.len() != chain.link_count() {
-        return Err(ChainError::LawCountMismatch { links: chain.link_count(), laws: forces.len() });
+        return Err(ChainError::LawCountMismatch {
+            links: chain.link_count(),
+            laws: forces.len(),
+        });
     }
     Ok(())
 }
@@ -45,9 +48,18 @@ pub fn external_wrench(
     forces: &mut [Vector2<f64>],
 ) -> Result<Wrench, ChainError> {
     if forces.len() != env.link_count() || data.pos.len() != env.link_count() {
-        return Err(ChainError::LawCountMismatch { links: data.pos.len(), laws: forces.len() });
+        return Err(ChainError::LawCountMismatch {
+            links: data.pos.len(),
+            laws: forces.len(),
+        });
     }
-    Ok(vec_wrench(&environment::wrench(env, regularization, data, &twist_vec(xi), forces)))
+    Ok(vec_wrench(&environment::wrench(
+        env,
+        regularization,
+        data,
+        &twist_vec(xi),
+        forces,
+    )))
 }
 
 pub(crate) fn forward_dynamics_vec(
@@ -73,7 +85,10 @@ pub(crate) fn forward_dynamics_vec(
 pub(crate) fn solve_spd(m: &Matrix3<f64>, rhs: &Vector3<f64>) -> Vector3<f64> {
     match m.cholesky() {
         Some(ch) => ch.solve(rhs),
-        None => m.lu().solve(rhs).unwrap_or_else(|| Vector3::repeat(f64::NAN)),
+        None => m
+            .lu()
+            .solve(rhs)
+            .unwrap_or_else(|| Vector3::repeat(f64::NAN)),
     }
 }
 
@@ -90,14 +105,21 @@ pub fn forward_dynamics(
 ) -> Result<Twist, ChainError> {
     check_forces(chain, forces)?;
     let f = sum_wrench(data, forces);
-    Ok(vec_twist(&forward_dynamics_vec(chain, data, &twist_vec(xi), &f)))
+    Ok(vec_twist(&forward_dynamics_vec(
+        chain,
+        data,
+        &twist_vec(xi),
+        &f,
+    )))
 }
 
 fn sum_wrench(data: &ChainData, forces: &[Vector2<f64>]) -> Vector3<f64> {
     forces
         .iter()
         .zip(&data.pos)
-        .fold(Vector3::zeros(), |acc, (fb, p)| acc + Vector3::new(fb.x, fb.y, cross(*p, *fb)))
+        .fold(Vector3::zeros(), |acc, (fb, p)| {
+            acc + Vector3::new(fb.x, fb.y, cross(*p, *fb))
+        })
 }
 
 /// Forward dynamics by the paper's reduced momentum equation (2): with `p = I(r) xi + B(r) r'`,
@@ -124,7 +146,11 @@ pub fn forward_dynamics_reduced(
         i_dot[(0, 2)] -= m * pd.y;
         i_dot[(1, 2)] += m * pd.x;
         i_dot[(2, 2)] += 2.0 * m * p.dot(&pd);
-        b_dot += Vector3::new(m * pdd.x, m * pdd.y, m * cross(p, pdd) + link.inertia() * data.alpha_dd[i]);
+        b_dot += Vector3::new(
+            m * pdd.x,
+            m * pdd.y,
+            m * cross(p, pdd) + link.inertia() * data.alpha_dd[i],
+        );
     }
     i_dot[(2, 0)] = i_dot[(0, 2)];
     i_dot[(2, 1)] = i_dot[(1, 2)];
@@ -153,9 +179,19 @@ pub fn inverse_dynamics(
 ) -> Result<(), ChainError> {
     check_forces(chain, forces)?;
     if torques.len() != chain.joint_count() {
-        return Err(ChainError::JointCountMismatch { chain: chain.joint_count(), other: torques.len() });
+        return Err(ChainError::JointCountMismatch {
+            chain: chain.joint_count(),
+            other: torques.len(),
+        });
     }
-    inverse_dynamics_vec(chain, data, &twist_vec(xi), &twist_vec(xi_dot), forces, torques);
+    inverse_dynamics_vec(
+        chain,
+        data,
+        &twist_vec(xi),
+        &twist_vec(xi_dot),
+        forces,
+        torques,
+    );
     Ok(())
 }
 
@@ -202,7 +238,11 @@ pub fn kinetic_energy(chain: &Chain, data: &ChainData, xi: &Twist) -> f64 {
 /// dissipative law).
 pub fn environment_power(data: &ChainData, xi: &Twist, forces: &[Vector2<f64>]) -> f64 {
     let x = twist_vec(xi);
-    forces.iter().enumerate().map(|(i, f)| f.dot(&data.link_velocity_body(i, &x))).sum()
+    forces
+        .iter()
+        .enumerate()
+        .map(|(i, f)| f.dot(&data.link_velocity_body(i, &x)))
+        .sum()
 }
 
 /// The absolute velocity of link `i`'s centre for body velocity `xi`, in the body frame (m/s).
@@ -212,6 +252,11 @@ pub fn link_velocity(data: &ChainData, i: usize, xi: &Twist) -> Option<Vector2<f
 
 /// The absolute acceleration of link `i`'s centre for body velocity `xi` and acceleration `xi'`,
 /// in the body frame (m/s^2).
-pub fn link_acceleration(data: &ChainData, i: usize, xi: &Twist, xi_dot: &Twist) -> Option<Vector2<f64>> {
+pub fn link_acceleration(
+    data: &ChainData,
+    i: usize,
+    xi: &Twist,
+    xi_dot: &Twist,
+) -> Option<Vector2<f64>> {
     (i < data.pos.len()).then(|| data.link_acceleration_body(i, &twist_vec(xi), &twist_vec(xi_dot)))
 }

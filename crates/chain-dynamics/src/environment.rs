@@ -3,7 +3,9 @@
 use std::sync::Arc;
 
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
-use resistive_friction::{ContactLaw, DirectionalLaw, LinkEnvironment, Regularization, STRIBECK_EXP_CUTOFF};
+use resistive_friction::{
+    ContactLaw, DirectionalLaw, LinkEnvironment, Regularization, STRIBECK_EXP_CUTOFF,
+};
 
 use crate::kinematics::{ChainData, cross, perp};
 use crate::{Chain, ChainError};
@@ -32,14 +34,19 @@ impl Environment {
     /// law rejects its link's mass.
     pub fn per_link(chain: &Chain, laws: Vec<ContactLaw>) -> Result<Self, ChainError> {
         if laws.len() != chain.link_count() {
-            return Err(ChainError::LawCountMismatch { links: chain.link_count(), laws: laws.len() });
+            return Err(ChainError::LawCountMismatch {
+                links: chain.link_count(),
+                laws: laws.len(),
+            });
         }
         let links = laws
             .into_iter()
             .zip(chain.links())
             .map(|(law, link)| LinkEnvironment::new(law, link.mass()))
             .collect::<Result<Vec<_>, _>>()?;
-        Ok(Self { links: links.into() })
+        Ok(Self {
+            links: links.into(),
+        })
     }
 
     /// The per-link environments, tail first.
@@ -97,10 +104,17 @@ pub(crate) fn freeze(env: &Environment, lag: &[Vector2<f64>], out: &mut [Frozen]
                     let factor = |side: &resistive_friction::StribeckParams| {
                         let x = (1.5 * v_lag / side.v_b).abs();
                         let x3 = x * x * x;
-                        let e = if x3 > STRIBECK_EXP_CUTOFF { 0.0 } else { (-x3).exp() };
+                        let e = if x3 > STRIBECK_EXP_CUTOFF {
+                            0.0
+                        } else {
+                            (-x3).exp()
+                        };
                         weight * (side.mu + (side.sigma - side.mu) * e)
                     };
-                    ([factor(&g.positive), factor(&g.negative)], [g.positive.c, g.negative.c])
+                    (
+                        [factor(&g.positive), factor(&g.negative)],
+                        [g.positive.c, g.negative.c],
+                    )
                 }
                 // A directional law added to `resistive-friction` later: evaluate the link as is.
                 #[allow(unreachable_patterns)]

@@ -67,7 +67,9 @@ pub enum ChainError {
         time: f64,
     },
     /// The implicit step's Newton iteration did not converge.
-    #[error("the implicit step did not converge at t = {time} s (residual {residual:e}); try more steps per cycle")]
+    #[error(
+        "the implicit step did not converge at t = {time} s (residual {residual:e}); try more steps per cycle"
+    )]
     NewtonDidNotConverge {
         /// Time (s) at the end of the failed step.
         time: f64,

@@ -114,11 +114,17 @@ impl ChainData {
         let m = chain.joint_count();
         for s in [r, rd, rdd] {
             if s.len() != m {
-                return Err(ChainError::JointCountMismatch { chain: m, other: s.len() });
+                return Err(ChainError::JointCountMismatch {
+                    chain: m,
+                    other: s.len(),
+                });
             }
         }
         if let Some(v) = r.iter().chain(rd).chain(rdd).find(|v| !v.is_finite()) {
-            return Err(ChainError::NonFinite { quantity: "shape", value: *v });
+            return Err(ChainError::NonFinite {
+                quantity: "shape",
+                value: *v,
+            });
         }
         self.r.copy_from_slice(r);
         self.rd.copy_from_slice(rd);
@@ -159,7 +165,8 @@ impl ChainData {
             let (ak, aj) = (self.alpha_dd[k], self.alpha_dd[j]);
             self.pos[j] = self.pos[k] + tk * hk + tj * hj;
             self.vel[j] = self.vel[k] + nk * (hk * wk) + nj * (hj * wj);
-            self.acc[j] = self.acc[k] + (nk * ak - tk * (wk * wk)) * hk + (nj * aj - tj * (wj * wj)) * hj;
+            self.acc[j] =
+                self.acc[k] + (nk * ak - tk * (wk * wk)) * hk + (nj * aj - tj * (wj * wj)) * hj;
         }
         // Towards the tail: link k -> k - 1 through joint k - 1.
         for k in (1..=c).rev() {
@@ -176,7 +183,8 @@ impl ChainData {
             let (ak, aj) = (self.alpha_dd[k], self.alpha_dd[j]);
             self.pos[j] = self.pos[k] - tk * hk - tj * hj;
             self.vel[j] = self.vel[k] - nk * (hk * wk) - nj * (hj * wj);
-            self.acc[j] = self.acc[k] - (nk * ak - tk * (wk * wk)) * hk - (nj * aj - tj * (wj * wj)) * hj;
+            self.acc[j] =
+                self.acc[k] - (nk * ak - tk * (wk * wk)) * hk - (nj * aj - tj * (wj * wj)) * hj;
         }
         // Reduced objects.
         let mut inertia = Matrix3::zeros();
@@ -309,7 +317,13 @@ impl ChainData {
 
 impl ChainData {
     pub(crate) fn check_finite(&self, time: f64) -> Result<(), ChainError> {
-        if let Some(v) = self.r.iter().chain(&self.rd).chain(&self.rdd).find(|v| !v.is_finite()) {
+        if let Some(v) = self
+            .r
+            .iter()
+            .chain(&self.rd)
+            .chain(&self.rdd)
+            .find(|v| !v.is_finite())
+        {
             return Err(ChainError::NonFiniteShape { time, value: *v });
         }
         Ok(())

@@ -87,15 +87,29 @@ impl<G: ShapeTrajectory> QuasiStatic<G> {
         initial_pose: Pose,
     ) -> Result<Self, ChainError> {
         if gait.joint_count() != chain.joint_count() {
-            return Err(ChainError::JointCountMismatch { chain: chain.joint_count(), other: gait.joint_count() });
+            return Err(ChainError::JointCountMismatch {
+                chain: chain.joint_count(),
+                other: gait.joint_count(),
+            });
         }
         if env.link_count() != chain.link_count() {
-            return Err(ChainError::LawCountMismatch { links: chain.link_count(), laws: env.link_count() });
+            return Err(ChainError::LawCountMismatch {
+                links: chain.link_count(),
+                laws: env.link_count(),
+            });
         }
         accuracy.validate()?;
-        let law = if env.links().iter().all(|l| l.law().viscous_coefficients().is_some()) {
+        let law = if env
+            .links()
+            .iter()
+            .all(|l| l.law().viscous_coefficients().is_some())
+        {
             Law::Viscous
-        } else if env.links().iter().all(|l| l.law().coulomb_box_coefficients().is_some()) {
+        } else if env
+            .links()
+            .iter()
+            .all(|l| l.law().coulomb_box_coefficients().is_some())
+        {
             let mut w = Vec::with_capacity(2 * chain.link_count());
             for l in env.links() {
                 let (mu_t, mu_n) = l.law().coulomb_box_coefficients().unwrap_or((0.0, 0.0));
@@ -154,10 +168,14 @@ impl<G: ShapeTrajectory> QuasiStatic<G> {
             Law::Viscous => {
                 let reg = resistive_friction::Regularization::default();
                 let zero = Vector3::zeros();
-                let (f0, df) = wrench_and_jacobian(&self.env, &reg, &self.data, &zero, &mut self.forces);
-                let xi = df.lu().solve(&(-f0)).ok_or(ChainError::QuasiStaticUnsupported {
-                    reason: "singular viscous resistance matrix (some c = 0?)",
-                })?;
+                let (f0, df) =
+                    wrench_and_jacobian(&self.env, &reg, &self.data, &zero, &mut self.forces);
+                let xi = df
+                    .lu()
+                    .solve(&(-f0))
+                    .ok_or(ChainError::QuasiStaticUnsupported {
+                        reason: "singular viscous resistance matrix (some c = 0?)",
+                    })?;
                 crate::environment::wrench(&self.env, &reg, &self.data, &xi, &mut self.forces);
                 xi
             }
@@ -170,10 +188,20 @@ impl<G: ShapeTrajectory> QuasiStatic<G> {
                     // A distinct perturbation of each term's offset, far below any velocity that
                     // matters, makes every vertex non-degenerate (symmetric shapes otherwise put
                     // four velocity components at zero at once and the vertex walk could cycle).
-                    let (dt, dn) = (DEGENERACY_SHIFT * (2 * i + 1) as f64, DEGENERACY_SHIFT * (2 * i + 2) as f64);
-                    self.terms[2 * i] = Term { a: Vector3::new(t_i.x, t_i.y, cross(p, t_i)), b: t_i.dot(&pd) + dt, w: w[2 * i] };
-                    self.terms[2 * i + 1] =
-                        Term { a: Vector3::new(n_i.x, n_i.y, cross(p, n_i)), b: n_i.dot(&pd) + dn, w: w[2 * i + 1] };
+                    let (dt, dn) = (
+                        DEGENERACY_SHIFT * (2 * i + 1) as f64,
+                        DEGENERACY_SHIFT * (2 * i + 2) as f64,
+                    );
+                    self.terms[2 * i] = Term {
+                        a: Vector3::new(t_i.x, t_i.y, cross(p, t_i)),
+                        b: t_i.dot(&pd) + dt,
+                        w: w[2 * i],
+                    };
+                    self.terms[2 * i + 1] = Term {
+                        a: Vector3::new(n_i.x, n_i.y, cross(p, n_i)),
+                        b: n_i.dot(&pd) + dn,
+                        w: w[2 * i + 1],
+                    };
                 }
                 let (xi, lambda) = l1_vertex_walk(&self.terms, &mut self.active)?;
                 for i in 0..self.chain.link_count() {
@@ -214,7 +242,10 @@ impl<G: ShapeTrajectory> QuasiStatic<G> {
     /// Advance by `h` seconds (positive, finite).
     pub fn step_by(&mut self, h: f64) -> Result<(), ChainError> {
         if !(h.is_finite() && h > 0.0) {
-            return Err(ChainError::InvalidOption { name: "step", value: h });
+            return Err(ChainError::InvalidOption {
+                name: "step",
+                value: h,
+            });
         }
         let t1 = self.time + h;
         let v0 = self.com_velocity();
@@ -235,7 +266,10 @@ impl<G: ShapeTrajectory> QuasiStatic<G> {
     /// Advance to `t_end` (s), landing on it exactly (see [`Simulation::advance_to`](crate::Simulation::advance_to)).
     pub fn advance_to(&mut self, t_end: f64) -> Result<(), ChainError> {
         if !t_end.is_finite() {
-            return Err(ChainError::NonFinite { quantity: "end time", value: t_end });
+            return Err(ChainError::NonFinite {
+                quantity: "end time",
+                value: t_end,
+            });
         }
         let h = self.nominal_step;
         while t_end - self.time > 1e-12 * h.max(t_end.abs()) {
@@ -323,7 +357,10 @@ impl<G: ShapeTrajectory> QuasiStatic<G> {
     }
     /// World velocity of link `i`'s centre (m/s).
     pub fn link_velocity(&self, i: usize) -> Option<Vector2<f64>> {
-        (i < self.data.pos.len()).then(|| self.pose.act_vector(self.data.link_velocity_body(i, &self.xi)))
+        (i < self.data.pos.len()).then(|| {
+            self.pose
+                .act_vector(self.data.link_velocity_body(i, &self.xi))
+        })
     }
     /// World position of the chain's centre of mass (m).
     pub fn centre_of_mass(&self) -> Vector2<f64> {
@@ -333,7 +370,10 @@ impl<G: ShapeTrajectory> QuasiStatic<G> {
     /// each joint about it, `tau_k = sum_{i <= k} (p_i - o_k) x F_i`.
     pub fn joint_torques(&self, torques: &mut [f64]) -> Result<(), ChainError> {
         if torques.len() != self.chain.joint_count() {
-            return Err(ChainError::JointCountMismatch { chain: self.chain.joint_count(), other: torques.len() });
+            return Err(ChainError::JointCountMismatch {
+                chain: self.chain.joint_count(),
+                other: torques.len(),
+            });
         }
         let links = self.chain.links();
         let mut s_force = Vector2::zeros();
@@ -352,7 +392,10 @@ impl<G: ShapeTrajectory> QuasiStatic<G> {
 /// piecewise-linear objective. `active` holds the three terms that vanish at the current vertex
 /// (a warm start; any invalid entry triggers a cold start). Returns the minimiser and the
 /// multipliers `lambda` (in [-1, 1]) of the active terms: the subgradient of `|.|` chosen there.
-fn l1_vertex_walk(terms: &[Term], active: &mut [usize; 3]) -> Result<(Vector3<f64>, [f64; 3]), ChainError> {
+fn l1_vertex_walk(
+    terms: &[Term],
+    active: &mut [usize; 3],
+) -> Result<(Vector3<f64>, [f64; 3]), ChainError> {
     const MAX_ITERATIONS: usize = 200;
     let m = terms.len();
     let valid = |z: &[usize; 3]| {
@@ -360,9 +403,13 @@ fn l1_vertex_walk(terms: &[Term], active: &mut [usize; 3]) -> Result<(Vector3<f6
             && z[0] != z[1]
             && z[1] != z[2]
             && z[0] != z[2]
-            && Matrix3::from_rows(&[terms[z[0]].a.transpose(), terms[z[1]].a.transpose(), terms[z[2]].a.transpose()])
-                .determinant()
-                .abs()
+            && Matrix3::from_rows(&[
+                terms[z[0]].a.transpose(),
+                terms[z[1]].a.transpose(),
+                terms[z[2]].a.transpose(),
+            ])
+            .determinant()
+            .abs()
                 > 1e-12
     };
     if !valid(active) {
@@ -376,7 +423,9 @@ fn l1_vertex_walk(terms: &[Term], active: &mut [usize; 3]) -> Result<(Vector3<f6
         ]);
         let lu = rows.lu();
         let rhs = -Vector3::new(terms[active[0]].b, terms[active[1]].b, terms[active[2]].b);
-        let x = lu.solve(&rhs).ok_or(ChainError::QuasiStaticUnsupported { reason: "degenerate vertex" })?;
+        let x = lu.solve(&rhs).ok_or(ChainError::QuasiStaticUnsupported {
+            reason: "degenerate vertex",
+        })?;
         // Subgradient of the inactive terms.
         let mut g = Vector3::zeros();
         for (j, t) in terms.iter().enumerate() {
@@ -389,8 +438,14 @@ fn l1_vertex_walk(terms: &[Term], active: &mut [usize; 3]) -> Result<(Vector3<f6
             .transpose()
             .lu()
             .solve(&(-g))
-            .ok_or(ChainError::QuasiStaticUnsupported { reason: "degenerate vertex" })?;
-        let lambda = [mu[0] / terms[active[0]].w, mu[1] / terms[active[1]].w, mu[2] / terms[active[2]].w];
+            .ok_or(ChainError::QuasiStaticUnsupported {
+                reason: "degenerate vertex",
+            })?;
+        let lambda = [
+            mu[0] / terms[active[0]].w,
+            mu[1] / terms[active[1]].w,
+            mu[2] / terms[active[2]].w,
+        ];
         // Bland's rule against cycling on degenerate vertices: the violating active term with the
         // smallest index leaves.
         let leaving = (0..3)
@@ -405,7 +460,9 @@ fn l1_vertex_walk(terms: &[Term], active: &mut [usize; 3]) -> Result<(Vector3<f6
         let sigma = lambda[k_out].signum();
         let mut e = Vector3::zeros();
         e[k_out] = sigma;
-        let d = lu.solve(&e).ok_or(ChainError::QuasiStaticUnsupported { reason: "degenerate vertex" })?;
+        let d = lu.solve(&e).ok_or(ChainError::QuasiStaticUnsupported {
+            reason: "degenerate vertex",
+        })?;
         let mut slope = terms[active[k_out]].w * (1.0 - worst);
         // Breakpoints along x + s d of the inactive terms, in increasing s.
         let mut best: Option<(f64, usize)> = None;
@@ -435,11 +492,15 @@ fn l1_vertex_walk(terms: &[Term], active: &mut [usize; 3]) -> Result<(Vector3<f6
             }
         }
         let Some((_, j_in)) = best else {
-            return Err(ChainError::QuasiStaticUnsupported { reason: "the dissipation is unbounded below" });
+            return Err(ChainError::QuasiStaticUnsupported {
+                reason: "the dissipation is unbounded below",
+            });
         };
         active[k_out] = j_in;
     }
-    Err(ChainError::QuasiStaticUnsupported { reason: "the vertex walk did not terminate (degenerate shape)" })
+    Err(ChainError::QuasiStaticUnsupported {
+        reason: "the vertex walk did not terminate (degenerate shape)",
+    })
 }
 
 fn cold_start(terms: &[Term]) -> Result<[usize; 3], ChainError> {
@@ -448,9 +509,13 @@ fn cold_start(terms: &[Term]) -> Result<[usize; 3], ChainError> {
     let mut best = (0.0, [0, 0, 0]);
     for j in 1..m {
         for k in j + 1..m {
-            let det = Matrix3::from_rows(&[terms[0].a.transpose(), terms[j].a.transpose(), terms[k].a.transpose()])
-                .determinant()
-                .abs();
+            let det = Matrix3::from_rows(&[
+                terms[0].a.transpose(),
+                terms[j].a.transpose(),
+                terms[k].a.transpose(),
+            ])
+            .determinant()
+            .abs();
             if det > best.0 {
                 best = (det, [0, j, k]);
             }
@@ -459,6 +524,8 @@ fn cold_start(terms: &[Term]) -> Result<[usize; 3], ChainError> {
     if best.0 > 1e-12 {
         Ok(best.1)
     } else {
-        Err(ChainError::QuasiStaticUnsupported { reason: "the link velocities do not determine the body velocity" })
+        Err(ChainError::QuasiStaticUnsupported {
+            reason: "the link velocities do not determine the body velocity",
+        })
     }
 }

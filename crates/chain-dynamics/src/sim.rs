@@ -5,8 +5,12 @@ use lie_se2::{Pose, Twist, Wrench};
 use nalgebra::{Matrix3, Vector2, Vector3};
 use resistive_friction::{ContactLaw, DirectionalLaw, Regularization};
 
-use crate::dynamics::{forward_dynamics_vec, inverse_dynamics_vec, solve_spd, twist_vec, vec_twist, vec_wrench};
-use crate::environment::{Frozen, freeze, local_velocities, wrench_and_jacobian, wrench_and_jacobian_lagged};
+use crate::dynamics::{
+    forward_dynamics_vec, inverse_dynamics_vec, solve_spd, twist_vec, vec_twist, vec_wrench,
+};
+use crate::environment::{
+    Frozen, freeze, local_velocities, wrench_and_jacobian, wrench_and_jacobian_lagged,
+};
 use crate::kinematics::ChainData;
 use crate::{Chain, ChainError, Environment};
 
@@ -49,7 +53,11 @@ impl Accuracy {
     /// The steps per cycle used for `env`: the explicit setting, or the automatic choice.
     pub fn steps_per_cycle_for(&self, env: &Environment) -> usize {
         self.steps_per_cycle.unwrap_or_else(|| {
-            if env.links().iter().all(|l| l.law().viscous_coefficients().is_some()) {
+            if env
+                .links()
+                .iter()
+                .all(|l| l.law().viscous_coefficients().is_some())
+            {
                 40
             } else if env.links().iter().any(|l| has_stiction(l.law())) {
                 1600
@@ -61,16 +69,28 @@ impl Accuracy {
 
     pub(crate) fn validate(&self) -> Result<(), ChainError> {
         if let Some(n) = self.steps_per_cycle.filter(|&n| n < 4) {
-            return Err(ChainError::InvalidOption { name: "steps_per_cycle", value: n as f64 });
+            return Err(ChainError::InvalidOption {
+                name: "steps_per_cycle",
+                value: n as f64,
+            });
         }
         if !(self.time_step.is_finite() && self.time_step > 0.0) {
-            return Err(ChainError::InvalidOption { name: "time_step", value: self.time_step });
+            return Err(ChainError::InvalidOption {
+                name: "time_step",
+                value: self.time_step,
+            });
         }
         if !(self.newton_tolerance.is_finite() && self.newton_tolerance > 0.0) {
-            return Err(ChainError::InvalidOption { name: "newton_tolerance", value: self.newton_tolerance });
+            return Err(ChainError::InvalidOption {
+                name: "newton_tolerance",
+                value: self.newton_tolerance,
+            });
         }
         if self.max_newton_iterations == 0 {
-            return Err(ChainError::InvalidOption { name: "max_newton_iterations", value: 0.0 });
+            return Err(ChainError::InvalidOption {
+                name: "max_newton_iterations",
+                value: 0.0,
+            });
         }
         Ok(())
     }
@@ -169,10 +189,16 @@ impl<G: ShapeTrajectory> Simulation<G> {
     ) -> Result<Self, ChainError> {
         accuracy.validate()?;
         if gait.joint_count() != chain.joint_count() {
-            return Err(ChainError::JointCountMismatch { chain: chain.joint_count(), other: gait.joint_count() });
+            return Err(ChainError::JointCountMismatch {
+                chain: chain.joint_count(),
+                other: gait.joint_count(),
+            });
         }
         if env.link_count() != chain.link_count() {
-            return Err(ChainError::LawCountMismatch { links: chain.link_count(), laws: env.link_count() });
+            return Err(ChainError::LawCountMismatch {
+                links: chain.link_count(),
+                laws: env.link_count(),
+            });
         }
         let nominal_step = match gait.period() {
             Some(t) if t.is_finite() && t > 0.0 => t / accuracy.steps_per_cycle_for(&env) as f64,
@@ -191,11 +217,15 @@ impl<G: ShapeTrajectory> Simulation<G> {
             InitialVelocity::ZeroMomentum => -solve_spd(&data.inertia, &data.shape_momentum),
         };
         if !xi.iter().all(|v| v.is_finite()) {
-            return Err(ChainError::NonFinite { quantity: "initial body velocity", value: f64::NAN });
+            return Err(ChainError::NonFinite {
+                quantity: "initial body velocity",
+                value: f64::NAN,
+            });
         }
         let n = chain.link_count();
         let mut forces = vec![Vector2::zeros(); n];
-        let (wrench, _) = wrench_and_jacobian(&env, &accuracy.regularization, &data, &xi, &mut forces);
+        let (wrench, _) =
+            wrench_and_jacobian(&env, &accuracy.regularization, &data, &xi, &mut forces);
         let p = data.inertia * xi + data.shape_momentum;
         let mu = wrench_vec(&initial_pose.transform_wrench(&vec_wrench(&p)));
         let com = initial_pose.act_point(data.com);
@@ -236,7 +266,10 @@ impl<G: ShapeTrajectory> Simulation<G> {
     /// simulation lands exactly on `t_end`. Does nothing if `t_end <= time()`.
     pub fn advance_to(&mut self, t_end: f64) -> Result<(), ChainError> {
         if !t_end.is_finite() {
-            return Err(ChainError::NonFinite { quantity: "end time", value: t_end });
+            return Err(ChainError::NonFinite {
+                quantity: "end time",
+                value: t_end,
+            });
         }
         let h = self.nominal_step;
         loop {
@@ -267,7 +300,10 @@ impl<G: ShapeTrajectory> Simulation<G> {
     /// [`ChainError::NewtonDidNotConverge`] is returned.
     pub fn step_by(&mut self, h: f64) -> Result<(), ChainError> {
         if !(h.is_finite() && h > 0.0) {
-            return Err(ChainError::InvalidOption { name: "step", value: h });
+            return Err(ChainError::InvalidOption {
+                name: "step",
+                value: h,
+            });
         }
         self.step_with_retries(h, 0)
     }
@@ -298,7 +334,12 @@ impl<G: ShapeTrajectory> Simulation<G> {
         } else {
             let w = h / self.step_prev;
             let d = 1.0 + 2.0 * w;
-            ((1.0 + w) * (1.0 + w) / d, -w * w / d, (1.0 + w) / d, self.xi + (self.xi - self.xi_prev) * w)
+            (
+                (1.0 + w) * (1.0 + w) / d,
+                -w * w / d,
+                (1.0 + w) / d,
+                self.xi + (self.xi - self.xi_prev) * w,
+            )
         };
         let mu_hat = self.momentum_world * a1 + self.momentum_world_prev * a0;
         let bh = beta * h;
@@ -325,7 +366,10 @@ impl<G: ShapeTrajectory> Simulation<G> {
             let (s, c) = heading.sin_cos();
             let linear1 = Vector2::new(c * p_body.x - s * p_body.y, s * p_body.x + c * p_body.y);
             let com1 = com0 + (linear0 + linear1) * half_step_per_mass;
-            let offset = Vector2::new(c * com_body.x - s * com_body.y, s * com_body.x + c * com_body.y);
+            let offset = Vector2::new(
+                c * com_body.x - s * com_body.y,
+                s * com_body.x + c * com_body.y,
+            );
             let t = com1 - offset;
             (Pose::new(t.x, t.y, heading), heading, com1)
         };
@@ -385,7 +429,10 @@ impl<G: ShapeTrajectory> Simulation<G> {
             return Err(ChainError::Diverged { time: t1 });
         }
         if !converged {
-            return Err(ChainError::NewtonDidNotConverge { time: t1, residual: norm(&res) });
+            return Err(ChainError::NewtonDidNotConverge {
+                time: t1,
+                residual: norm(&res),
+            });
         }
         let p1 = inertia * x + b;
         let (g1, heading1, com1) = end_pose(&x, &p1);
@@ -475,7 +522,10 @@ impl<G: ShapeTrajectory> Simulation<G> {
     }
     /// World velocity of link `i`'s centre (m/s).
     pub fn link_velocity(&self, i: usize) -> Option<Vector2<f64>> {
-        (i < self.data.pos.len()).then(|| self.pose.act_vector(self.data.link_velocity_body(i, &self.xi)))
+        (i < self.data.pos.len()).then(|| {
+            self.pose
+                .act_vector(self.data.link_velocity_body(i, &self.xi))
+        })
     }
     /// World position of joint `k` (the front end of link `k`, m).
     pub fn joint_position(&self, k: usize) -> Option<Vector2<f64>> {
@@ -502,10 +552,20 @@ impl<G: ShapeTrajectory> Simulation<G> {
     /// `torques` (length `N - 1`); see [`inverse_dynamics`](crate::inverse_dynamics).
     pub fn joint_torques(&self, torques: &mut [f64]) -> Result<(), ChainError> {
         if torques.len() != self.chain.joint_count() {
-            return Err(ChainError::JointCountMismatch { chain: self.chain.joint_count(), other: torques.len() });
+            return Err(ChainError::JointCountMismatch {
+                chain: self.chain.joint_count(),
+                other: torques.len(),
+            });
         }
         let xd = forward_dynamics_vec(&self.chain, &self.data, &self.xi, &self.wrench);
-        inverse_dynamics_vec(&self.chain, &self.data, &self.xi, &xd, &self.forces, torques);
+        inverse_dynamics_vec(
+            &self.chain,
+            &self.data,
+            &self.xi,
+            &xd,
+            &self.forces,
+            torques,
+        );
         Ok(())
     }
     /// Kinetic energy of the chain (J).
@@ -543,7 +603,9 @@ impl<G: ShapeTrajectory> Simulation<G> {
 /// Whether a law has a static coefficient above its dynamic one (velocity weakening).
 fn has_stiction(law: &ContactLaw) -> bool {
     let dir = |d: &DirectionalLaw| match d {
-        DirectionalLaw::General(g) => g.positive.sigma > g.positive.mu || g.negative.sigma > g.negative.mu,
+        DirectionalLaw::General(g) => {
+            g.positive.sigma > g.positive.mu || g.negative.sigma > g.negative.mu
+        }
         _ => false,
     };
     match law {

@@ -10,8 +10,17 @@ use resistive_friction::{ContactLaw, Preset, Regularization};
 fn stride(law: &ContactLaw, amplitude_deg: f64, accuracy: Accuracy) -> f64 {
     let chain = Chain::prototype_11_link();
     let env = Environment::uniform(&chain, *law).unwrap();
-    let gait = PaperGait::forward_deg(11, amplitude_deg, 1.0, one_wavelength_phase_lag(11)).unwrap();
-    let mut sim = Simulation::new(chain, env, gait, accuracy, Pose::identity(), InitialVelocity::Rest).unwrap();
+    let gait =
+        PaperGait::forward_deg(11, amplitude_deg, 1.0, one_wavelength_phase_lag(11)).unwrap();
+    let mut sim = Simulation::new(
+        chain,
+        env,
+        gait,
+        accuracy,
+        Pose::identity(),
+        InitialVelocity::Rest,
+    )
+    .unwrap();
     sim.advance_to(4.0).unwrap();
     let a = sim.centre_of_mass();
     sim.advance_to(5.0).unwrap();
@@ -25,13 +34,18 @@ fn check(law: ContactLaw, amplitude_deg: f64) {
     let steps = default.steps_per_cycle_for(&env);
     let fine = Accuracy {
         steps_per_cycle: Some(8 * steps),
-        regularization: Regularization::new(default.regularization.velocity_scale() / 10.0).unwrap(),
+        regularization: Regularization::new(default.regularization.velocity_scale() / 10.0)
+            .unwrap(),
         ..default
     };
     let s = stride(&law, amplitude_deg, default);
     let s_ref = stride(&law, amplitude_deg, fine);
     let err = (s - s_ref).abs() / s_ref;
-    assert!(err < 5e-3, "{law:?} A = {amplitude_deg}: default {s} vs converged {s_ref} ({:.3} %)", err * 100.0);
+    assert!(
+        err < 5e-3,
+        "{law:?} A = {amplitude_deg}: default {s} vs converged {s_ref} ({:.3} %)",
+        err * 100.0
+    );
 }
 
 #[test]

@@ -11,11 +11,17 @@ use proptest::prelude::*;
 use resistive_friction::{ContactLaw, Preset};
 
 fn random_twist(rng: &mut TestRng) -> Twist {
-    Twist::new(rng.range(-0.1, 0.1), rng.range(-0.1, 0.1), rng.range(-2.0, 2.0))
+    Twist::new(
+        rng.range(-0.1, 0.1),
+        rng.range(-0.1, 0.1),
+        rng.range(-2.0, 2.0),
+    )
 }
 
 fn random_forces(rng: &mut TestRng, n: usize) -> Vec<Vector2<f64>> {
-    (0..n).map(|_| Vector2::new(rng.range(-0.5, 0.5), rng.range(-0.5, 0.5))).collect()
+    (0..n)
+        .map(|_| Vector2::new(rng.range(-0.5, 0.5), rng.range(-0.5, 0.5)))
+        .collect()
 }
 
 proptest! {
@@ -156,7 +162,9 @@ fn link_acceleration_matches_finite_differences() {
     let world_vel = |tt: f64, g: &Pose| {
         let data = data_at(&chain, &gait, tt);
         let xi = xi0 + xi1 * (tt - t);
-        (0..chain.link_count()).map(|i| g.act_vector(link_velocity(&data, i, &xi).unwrap())).collect::<Vec<_>>()
+        (0..chain.link_count())
+            .map(|i| g.act_vector(link_velocity(&data, i, &xi).unwrap()))
+            .collect::<Vec<_>>()
     };
     let g0 = Pose::identity();
     // Poses at t +- h from the exact exponential of the mean velocity (error O(h^3)).
@@ -182,13 +190,27 @@ fn reconstruction_with_zero_momentum() {
     let mut rng = TestRng(11);
     let chain = random_chain(&mut rng, 9);
     let gait = random_wiggle(&mut rng, 8);
-    let acc = Accuracy { time_step: 1e-3, ..Accuracy::default() };
-    let mut sim = Simulation::new(chain.clone(), frictionless(&chain), gait.clone(), acc, Pose::identity(), InitialVelocity::ZeroMomentum).unwrap();
+    let acc = Accuracy {
+        time_step: 1e-3,
+        ..Accuracy::default()
+    };
+    let mut sim = Simulation::new(
+        chain.clone(),
+        frictionless(&chain),
+        gait.clone(),
+        acc,
+        Pose::identity(),
+        InitialVelocity::ZeroMomentum,
+    )
+    .unwrap();
     let t_end = 1.0;
     for _ in 0..1000 {
         sim.step().unwrap();
         let p = sim.body_momentum();
-        assert!(p.fx.abs() < 1e-13 && p.fy.abs() < 1e-13 && p.tau.abs() < 1e-14, "{p:?}");
+        assert!(
+            p.fx.abs() < 1e-13 && p.fy.abs() < 1e-13 && p.tau.abs() < 1e-14,
+            "{p:?}"
+        );
     }
     assert_relative_eq!(sim.time(), t_end, epsilon = 1e-9);
     // Independent: RK4 in (x, y, theta) on xi = -A(r) r' with 4000 steps.
@@ -212,9 +234,14 @@ fn reconstruction_with_zero_momentum() {
     }
     let g = sim.pose();
     let moved = q.xy().norm() + q.z.abs();
-    assert!(moved > 1e-3, "the test gait must actually reorient the body: {q:?}");
-    assert!((g.x() - q.x).abs() < 2e-6 && (g.y() - q.y).abs() < 2e-6 && (g.theta() - q.z).abs() < 2e-5,
-        "sim {g:?} vs rk4 {q:?}");
+    assert!(
+        moved > 1e-3,
+        "the test gait must actually reorient the body: {q:?}"
+    );
+    assert!(
+        (g.x() - q.x).abs() < 2e-6 && (g.y() - q.y).abs() < 2e-6 && (g.theta() - q.z).abs() < 2e-5,
+        "sim {g:?} vs rk4 {q:?}"
+    );
 }
 
 /// No environment forces: the world-frame linear and angular momentum, summed from the links'
@@ -225,8 +252,15 @@ fn momentum_is_conserved_without_forces() {
     let chain = random_chain(&mut rng, 7);
     let gait = random_wiggle(&mut rng, 6);
     let start = Pose::new(0.3, -0.2, 0.7);
-    let mut sim = Simulation::new(chain.clone(), frictionless(&chain), gait, Accuracy::default(), start,
-        InitialVelocity::Body(Twist::new(0.05, -0.02, 0.8))).unwrap();
+    let mut sim = Simulation::new(
+        chain.clone(),
+        frictionless(&chain),
+        gait,
+        Accuracy::default(),
+        start,
+        InitialVelocity::Body(Twist::new(0.05, -0.02, 0.8)),
+    )
+    .unwrap();
     let total = |sim: &Simulation<Wiggle>| {
         let (mut p, mut l) = (Vector2::zeros(), 0.0);
         for (i, link) in sim.chain().links().iter().enumerate() {
@@ -253,19 +287,41 @@ fn momentum_is_conserved_without_forces() {
 #[test]
 fn simulation_is_se2_equivariant() {
     let chain = Chain::prototype_11_link();
-    let env = Environment::uniform(&chain, Preset::FineSandSingleBladeTransverse.contact_law()).unwrap();
-    let gait = gaits::PaperGait::turning_deg(11, 30.0, 1.0, gaits::one_wavelength_phase_lag(11), 5.0).unwrap();
+    let env =
+        Environment::uniform(&chain, Preset::FineSandSingleBladeTransverse.contact_law()).unwrap();
+    let gait =
+        gaits::PaperGait::turning_deg(11, 30.0, 1.0, gaits::one_wavelength_phase_lag(11), 5.0)
+            .unwrap();
     let g0 = Pose::new(0.01, 0.02, 0.1);
     let h = Pose::new(-1.5, 2.0, 2.4);
-    let mut a = Simulation::new(chain.clone(), env.clone(), gait.clone(), Accuracy::default(), g0, InitialVelocity::Rest).unwrap();
-    let mut b = Simulation::new(chain, env, gait, Accuracy::default(), h.compose(&g0), InitialVelocity::Rest).unwrap();
+    let mut a = Simulation::new(
+        chain.clone(),
+        env.clone(),
+        gait.clone(),
+        Accuracy::default(),
+        g0,
+        InitialVelocity::Rest,
+    )
+    .unwrap();
+    let mut b = Simulation::new(
+        chain,
+        env,
+        gait,
+        Accuracy::default(),
+        h.compose(&g0),
+        InitialVelocity::Rest,
+    )
+    .unwrap();
     a.advance_to(1.5).unwrap();
     b.advance_to(1.5).unwrap();
     let expect = h.compose(&a.pose());
     let got = b.pose();
     assert!((expect.x() - got.x()).abs() < 1e-9 && (expect.y() - got.y()).abs() < 1e-9);
     assert!((expect.cos() - got.cos()).abs() < 1e-9 && (expect.sin() - got.sin()).abs() < 1e-9);
-    assert!(a.pose().translation().norm() > 0.01, "the body must have moved");
+    assert!(
+        a.pose().translation().norm() > 0.01,
+        "the body must have moved"
+    );
 }
 
 /// Isotropic viscous drag with the same c/m on every link: the world linear momentum decays as
@@ -276,11 +332,21 @@ fn isotropic_viscous_drag_brings_the_centre_of_mass_to_rest() {
     let chain = Chain::prototype_11_link();
     let c = 0.22;
     let env = Environment::uniform(&chain, ContactLaw::viscous(c, c).unwrap()).unwrap();
-    let gait = gaits::PaperGait::forward_deg(11, 30.0, 1.0, gaits::one_wavelength_phase_lag(11)).unwrap();
-    let mut sim = Simulation::new(chain.clone(), env, gait, Accuracy::default(), Pose::identity(),
-        InitialVelocity::Body(Twist::new(0.02, 0.01, 0.0))).unwrap();
+    let gait =
+        gaits::PaperGait::forward_deg(11, 30.0, 1.0, gaits::one_wavelength_phase_lag(11)).unwrap();
+    let mut sim = Simulation::new(
+        chain.clone(),
+        env,
+        gait,
+        Accuracy::default(),
+        Pose::identity(),
+        InitialVelocity::Body(Twist::new(0.02, 0.01, 0.0)),
+    )
+    .unwrap();
     let momentum = |sim: &Simulation<gaits::PaperGait>| {
-        (0..11).map(|i| sim.link_velocity(i).unwrap() * chain.links()[i].mass()).sum::<Vector2<f64>>()
+        (0..11)
+            .map(|i| sim.link_velocity(i).unwrap() * chain.links()[i].mass())
+            .sum::<Vector2<f64>>()
     };
     let p0 = momentum(&sim);
     let rate = c / chain.links()[0].mass();
@@ -288,7 +354,10 @@ fn isotropic_viscous_drag_brings_the_centre_of_mass_to_rest() {
         sim.advance_to(cycle as f64).unwrap();
         let expect = p0 * (-rate * cycle as f64).exp();
         let got = momentum(&sim);
-        assert!((got - expect).norm() < 1e-4 * p0.norm(), "cycle {cycle}: {got:?} vs {expect:?}");
+        assert!(
+            (got - expect).norm() < 1e-4 * p0.norm(),
+            "cycle {cycle}: {got:?} vs {expect:?}"
+        );
     }
     // Net stride over a late cycle: below 1e-6 body lengths.
     sim.advance_to(8.0).unwrap();
@@ -302,32 +371,88 @@ fn isotropic_viscous_drag_brings_the_centre_of_mass_to_rest() {
 #[test]
 fn environment_dissipates() {
     let chain = Chain::prototype_11_link();
-    let env = Environment::uniform(&chain, Preset::FineSandSingleBladeTransverse.contact_law()).unwrap();
-    let gait = gaits::PaperGait::forward_deg(11, 40.0, 1.0, gaits::one_wavelength_phase_lag(11)).unwrap();
-    let mut sim = Simulation::new(chain, env, gait, Accuracy::default(), Pose::identity(), InitialVelocity::Rest).unwrap();
+    let env =
+        Environment::uniform(&chain, Preset::FineSandSingleBladeTransverse.contact_law()).unwrap();
+    let gait =
+        gaits::PaperGait::forward_deg(11, 40.0, 1.0, gaits::one_wavelength_phase_lag(11)).unwrap();
+    let mut sim = Simulation::new(
+        chain,
+        env,
+        gait,
+        Accuracy::default(),
+        Pose::identity(),
+        InitialVelocity::Rest,
+    )
+    .unwrap();
     for _ in 0..1600 {
         sim.step().unwrap();
         let p = environment_power(sim.data(), &sim.body_velocity(), sim.link_forces_body());
-        assert!(p <= 1e-15, "environment power {p} > 0 at t = {}", sim.time());
+        assert!(
+            p <= 1e-15,
+            "environment power {p} > 0 at t = {}",
+            sim.time()
+        );
     }
 }
 
 /// Bad input gets typed errors.
 #[test]
 fn bad_input_is_rejected() {
-    assert!(matches!(Chain::new(vec![Link::plate(0.03, 0.02, 0.03).unwrap()]), Err(ChainError::TooFewLinks { links: 1 })));
-    assert!(matches!(Link::plate(0.03, 0.02, -1.0), Err(ChainError::InvalidLink { field: "mass", .. })));
-    assert!(matches!(Link::plate(f64::NAN, 0.02, 1.0), Err(ChainError::InvalidLink { field: "length", .. })));
+    assert!(matches!(
+        Chain::new(vec![Link::plate(0.03, 0.02, 0.03).unwrap()]),
+        Err(ChainError::TooFewLinks { links: 1 })
+    ));
+    assert!(matches!(
+        Link::plate(0.03, 0.02, -1.0),
+        Err(ChainError::InvalidLink { field: "mass", .. })
+    ));
+    assert!(matches!(
+        Link::plate(f64::NAN, 0.02, 1.0),
+        Err(ChainError::InvalidLink {
+            field: "length",
+            ..
+        })
+    ));
     let chain = Chain::prototype_11_link();
     let env = Environment::uniform(&chain, ContactLaw::viscous(0.2, 0.2).unwrap()).unwrap();
     let gait = gaits::PaperGait::forward_deg(9, 30.0, 1.0, 0.5).unwrap();
-    let err = Simulation::new(chain.clone(), env.clone(), gait, Accuracy::default(), Pose::identity(), InitialVelocity::Rest).unwrap_err();
-    assert_eq!(err, ChainError::JointCountMismatch { chain: 10, other: 8 });
+    let err = Simulation::new(
+        chain.clone(),
+        env.clone(),
+        gait,
+        Accuracy::default(),
+        Pose::identity(),
+        InitialVelocity::Rest,
+    )
+    .unwrap_err();
+    assert_eq!(
+        err,
+        ChainError::JointCountMismatch {
+            chain: 10,
+            other: 8
+        }
+    );
     assert!(err.to_string().contains("10 joints"));
     let short = Chain::prototype_8_link();
-    assert!(matches!(Environment::per_link(&short, vec![ContactLaw::viscous(0.1, 0.1).unwrap(); 3]), Err(ChainError::LawCountMismatch { links: 8, laws: 3 })));
+    assert!(matches!(
+        Environment::per_link(&short, vec![ContactLaw::viscous(0.1, 0.1).unwrap(); 3]),
+        Err(ChainError::LawCountMismatch { links: 8, laws: 3 })
+    ));
     let gait = gaits::PaperGait::forward_deg(11, 30.0, 1.0, 0.5).unwrap();
-    let bad = Accuracy { steps_per_cycle: Some(1), ..Accuracy::default() };
-    assert!(matches!(Simulation::new(chain, env, gait, bad, Pose::identity(), InitialVelocity::Rest), Err(ChainError::InvalidOption { .. })));
+    let bad = Accuracy {
+        steps_per_cycle: Some(1),
+        ..Accuracy::default()
+    };
+    assert!(matches!(
+        Simulation::new(
+            chain,
+            env,
+            gait,
+            bad,
+            Pose::identity(),
+            InitialVelocity::Rest
+        ),
+        Err(ChainError::InvalidOption { .. })
+    ));
     let _ = Matrix3::<f64>::identity();
 }

@@ -32,10 +32,20 @@ static GLOBAL: Counting = Counting;
 fn stepping_does_not_allocate() {
     let chain = Chain::prototype_11_link();
     let gait = PaperGait::forward_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11)).unwrap();
-    let sand = Environment::uniform(&chain, Preset::FineSandSingleBladeTransverse.contact_law()).unwrap();
-    let mut sim = Simulation::new(chain.clone(), sand, gait.clone(), Accuracy::default(), Pose::identity(), InitialVelocity::Rest).unwrap();
+    let sand =
+        Environment::uniform(&chain, Preset::FineSandSingleBladeTransverse.contact_law()).unwrap();
+    let mut sim = Simulation::new(
+        chain.clone(),
+        sand,
+        gait.clone(),
+        Accuracy::default(),
+        Pose::identity(),
+        InitialVelocity::Rest,
+    )
+    .unwrap();
     let coulomb = Environment::uniform(&chain, ContactLaw::coulomb_box(0.5, 0.2).unwrap()).unwrap();
-    let mut qs = QuasiStatic::new(chain, coulomb, gait, Accuracy::default(), Pose::identity()).unwrap();
+    let mut qs =
+        QuasiStatic::new(chain, coulomb, gait, Accuracy::default(), Pose::identity()).unwrap();
     let mut torques = [0.0; 10];
     sim.step().unwrap();
     qs.step().unwrap();
@@ -48,5 +58,10 @@ fn stepping_does_not_allocate() {
     }
     sim.advance_to(1.2345).unwrap();
     let after = ALLOCATIONS.load(Ordering::SeqCst);
-    assert_eq!(after - before, 0, "the hot path allocated {} times", after - before);
+    assert_eq!(
+        after - before,
+        0,
+        "the hot path allocated {} times",
+        after - before
+    );
 }

@@ -21,7 +21,13 @@ impl ShapeTrajectory for Wiggle {
     fn period(&self) -> Option<f64> {
         None
     }
-    fn evaluate(&self, t: f64, a: &mut [f64], v: &mut [f64], acc: &mut [f64]) -> Result<(), GaitError> {
+    fn evaluate(
+        &self,
+        t: f64,
+        a: &mut [f64],
+        v: &mut [f64],
+        acc: &mut [f64],
+    ) -> Result<(), GaitError> {
         for j in 0..self.amp.len() {
             let (s, c) = (self.freq[j] * t + self.phase[j]).sin_cos();
             a[j] = self.amp[j] * s + self.offset[j];
@@ -56,7 +62,14 @@ impl TestRng {
 
 pub fn random_chain(rng: &mut TestRng, n: usize) -> Chain {
     let links = (0..n)
-        .map(|_| Link::plate(rng.range(0.02, 0.06), rng.range(0.0, 0.03), rng.range(0.01, 0.08)).unwrap())
+        .map(|_| {
+            Link::plate(
+                rng.range(0.02, 0.06),
+                rng.range(0.0, 0.03),
+                rng.range(0.01, 0.08),
+            )
+            .unwrap()
+        })
         .collect();
     Chain::new(links).unwrap()
 }

@@ -1,0 +1,37 @@
+//! The Coulomb study (the paper's Fig. 7, MODEL.md §6 items 3, 7): stride length with the S_L = 0 line, power and efficiency over mu_T/mu_N x A.
+//!
+//! ```text
+//! cargo run --release --example coulomb_fig7            # full grid
+//! cargo run --release --example coulomb_fig7 -- --fast  # coarse grid
+//! ```
+//!
+//! Files go to `out/coulomb_fig7/`: `results.csv` (one row per grid point, units in the header) and
+//! SVG figures. Built from [`nereis::paper`], which `reproduce_paper` also uses.
+
+use std::process::ExitCode;
+
+use nereis::paper::{self, Resolution};
+
+fn main() -> ExitCode {
+    let res = if std::env::args().any(|a| a == "--fast") {
+        Resolution::fast()
+    } else {
+        Resolution::full()
+    };
+    let out = std::path::Path::new("out/coulomb_fig7");
+    let run = || -> Result<(), paper::PaperError> {
+        let study = paper::RatioStudy::run(paper::RatioLaw::Coulomb, &res, None)?;
+        study.write(out)?;
+        Ok(())
+    };
+    match run() {
+        Ok(()) => {
+            println!("wrote {}", out.display());
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("coulomb_fig7: {e}");
+            ExitCode::from(2)
+        }
+    }
+}

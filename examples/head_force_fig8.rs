@@ -1,0 +1,41 @@
+//! The head-link force (the paper's Fig. 8, MODEL.md §6 item 6) over the viscous and Coulomb ratio studies: `viscous/head_force.svg` and `coulomb/head_force.svg` (with the other figures of each study beside them).
+//!
+//! ```text
+//! cargo run --release --example head_force_fig8            # full grid
+//! cargo run --release --example head_force_fig8 -- --fast  # coarse grid
+//! ```
+//!
+//! Files go to `out/head_force_fig8/`: `results.csv` (one row per grid point, units in the header) and
+//! SVG figures. Built from [`nereis::paper`], which `reproduce_paper` also uses.
+
+use std::process::ExitCode;
+
+use nereis::paper::{self, Resolution};
+
+fn main() -> ExitCode {
+    let res = if std::env::args().any(|a| a == "--fast") {
+        Resolution::fast()
+    } else {
+        Resolution::full()
+    };
+    let out = std::path::Path::new("out/head_force_fig8");
+    let run = || -> Result<(), paper::PaperError> {
+        for (law, dir) in [
+            (paper::RatioLaw::Viscous, "viscous"),
+            (paper::RatioLaw::Coulomb, "coulomb"),
+        ] {
+            paper::RatioStudy::run(law, &res, None)?.write(out.join(dir))?;
+        }
+        Ok(())
+    };
+    match run() {
+        Ok(()) => {
+            println!("wrote {}", out.display());
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("head_force_fig8: {e}");
+            ExitCode::from(2)
+        }
+    }
+}
