@@ -17,7 +17,6 @@
 /// SVG figures (heat maps with contours, line plots, trajectories, body animations) from plain numbers.
 pub mod plot;
 
-/// The paper's parametric studies and figures (MODEL.md §6), and the check of every claim.
 pub mod paper;
 
 pub use chain_dynamics as dynamics;

@@ -1,0 +1,165 @@
+//! `nereis`: run undulatory-robot scenarios from TOML files, without writing Rust.
+//!
+//! A scenario file names the robot (`[robot]`), the substrate (`[substrate]`: a preset or one
+//! law per direction), the gait (`[gait]`) and the simulation (`[simulation]`); see the README
+//! for the format. Built on the public API of the `nereis` facade only (`nereis::metrics` for
+//! scenarios, steady-state metrics and sweep rows, `nereis::friction` for laws and presets,
+//! `nereis::pololu` for servo streaming).
+//!
+//! # Subcommands
+//! * `nereis simulate SCENARIO.toml [--json] [--trajectory FILE.csv]`: runs whole gait cycles
+//!   from rest to the steady state and prints the steady cycle's metrics (stride, velocity,
+//!   power, efficiency, head-link force, heading change and lateral displacement per cycle);
+//!   `--json` prints exactly one JSON object; `--trajectory` writes every time step of the whole
+//!   run (time, central-link pose, every link's centre).
+//! * `nereis sweep SCENARIO.toml --vary KEY=START:STOP:COUNT [--vary ...] --out FILE.csv
+//!   [--shard K/N] [--resume] [--threads N]`: a grid over any numeric key of the file, run in
+//!   parallel, each finished point appended to the CSV at once (so `--resume` continues a killed
+//!   sweep), shards being contiguous blocks of points that concatenate to the whole.
+//! * `nereis stream SCENARIO.toml (--capture FILE | --port PATH) [--protocol P]
+//!   [--calibration FILE.toml] [--seconds S] [--rate HZ]`: sends the scenario's gait to a Pololu
+//!   servo controller, or records the exact bytes into a capture file (a dry run, unpaced).
+//! * `nereis presets [--json]`: lists the substrate presets and their parameters.
+//!
+//! # Exit status
+//! 0 on success; 2 for a user mistake (bad arguments, a missing, malformed or out-of-range
+//! scenario file, an unknown key), with a one-line message naming the file and the key; 1 when
+//! a simulation fails at run time.
+
+#![deny(missing_docs)]
+
+#[path = "nereis/presets.rs"]
+mod presets;
+#[path = "nereis/scenario.rs"]
+mod scenario;
+#[path = "nereis/simulate.rs"]
+mod simulate;
+#[path = "nereis/stream.rs"]
+mod stream;
+#[path = "nereis/sweep.rs"]
+mod sweep;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// What went wrong, and whose fault it is (the exit status).
+#[derive(Debug)]
+pub enum CliError {
+    /// A user mistake: exit status 2.
+    User(String),
+    /// A failure at run time: exit status 1.
+    Run(String),
+}
+
+impl CliError {
+    /// A user mistake (exit 2).
+    pub fn user(message: impl Into<String>) -> Self {
+        CliError::User(message.into())
+    }
+    /// A run-time failure (exit 1).
+    pub fn run(message: impl Into<String>) -> Self {
+        CliError::Run(message.into())
+    }
+}
+
+/// Scenario files in, metrics and trajectories out.
+#[derive(Debug, Parser)]
+#[command(name = "nereis", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Run a scenario to the steady state and print its metrics.
+    Simulate {
+        /// The scenario file (TOML).
+        scenario: PathBuf,
+        /// Print exactly one JSON object on stdout.
+        #[arg(long)]
+        json: bool,
+        /// Write every time step of the run (time, pose, link centres) to this CSV file.
+        #[arg(long, value_name = "FILE.csv")]
+        trajectory: Option<PathBuf>,
+    },
+    /// Run a grid of scenarios over numeric keys, in parallel, into a CSV file.
+    Sweep {
+        /// The base scenario file (TOML).
+        scenario: PathBuf,
+        /// KEY=START:STOP:COUNT (evenly spaced, inclusive) or KEY=V1,V2,... (outermost first).
+        #[arg(long = "vary", value_name = "KEY=START:STOP:COUNT", required = true)]
+        vary: Vec<String>,
+        /// The results file (CSV, one row per grid point).
+        #[arg(long, value_name = "FILE.csv")]
+        out: PathBuf,
+        /// Run only shard K of N (0-based K: 0 <= K < N), a contiguous block of points.
+        #[arg(long, value_name = "K/N")]
+        shard: Option<String>,
+        /// Keep the points already in the output file and run only the missing ones.
+        #[arg(long)]
+        resume: bool,
+        /// Worker threads (default: one per core).
+        #[arg(long, value_name = "N")]
+        threads: Option<usize>,
+    },
+    /// Stream the scenario's gait to a servo controller (or a capture file).
+    Stream(stream::StreamArgs),
+    /// List the substrate presets and their parameters.
+    Presets {
+        /// Print a JSON array instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn run(cli: Cli) -> Result<(), CliError> {
+    match cli.command {
+        Command::Simulate {
+            scenario,
+            json,
+            trajectory,
+        } => simulate::run(&scenario, json, trajectory.as_deref()),
+        Command::Sweep {
+            scenario,
+            vary,
+            out,
+            shard,
+            resume,
+            threads,
+        } => sweep::run(&sweep::SweepArgs {
+            scenario,
+            vary,
+            out,
+            shard,
+            resume,
+            threads,
+        }),
+        Command::Stream(args) => stream::run(&args),
+        Command::Presets { json } => presets::run(json),
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            // Help and version go to stdout with status 0; usage errors exit 2.
+            let _ = e.print();
+            return ExitCode::from(if e.use_stderr() { 2 } else { 0 });
+        }
+    };
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(CliError::User(m)) => {
+            eprintln!("nereis: error: {m}");
+            ExitCode::from(2)
+        }
+        Err(CliError::Run(m)) => {
+            eprintln!("nereis: error: {m}");
+            ExitCode::from(1)
+        }
+    }
+}

@@ -1,0 +1,611 @@
+//! End-to-end tests of the `nereis` program: the built binary run on scenario files, its JSON
+//! and CSV checked against expectations that do not come from the program itself (the physics
+//! of MODEL.md §6, the Maestro's wire format, files compared byte for byte).
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use nereis::gaits::{PaperGait, ShapeTrajectory, one_wavelength_phase_lag};
+
+const BIN: &str = env!("CARGO_BIN_EXE_nereis");
+
+fn scenarios() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/scenarios")
+}
+
+/// A fresh scratch directory for one test.
+fn scratch(name: &str) -> PathBuf {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join("cli")
+        .join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn nereis(args: &[&str]) -> Output {
+    Command::new(BIN).args(args).output().expect("run nereis")
+}
+
+fn stdout(o: &Output) -> String {
+    String::from_utf8(o.stdout.clone()).unwrap()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8(o.stderr.clone()).unwrap()
+}
+
+fn ok(o: Output) -> Output {
+    assert!(
+        o.status.success(),
+        "status {:?}\nstdout: {}\nstderr: {}",
+        o.status,
+        stdout(&o),
+        stderr(&o)
+    );
+    o
+}
+
+/// The scenario with `tangential`'s viscous coefficient replaced (c_N stays 0.22).
+fn viscous_scenario(dir: &Path, name: &str, c_t: f64, model: &str) -> PathBuf {
+    let text = std::fs::read_to_string(scenarios().join("viscous-ratio2.toml")).unwrap();
+    let text = text
+        .replace(
+            "tangential = { law = \"viscous\", c = 0.44 }",
+            &format!("tangential = {{ law = \"viscous\", c = {c_t} }}"),
+        )
+        .replace("model = \"quasi-static\"", &format!("model = \"{model}\""));
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// `simulate --json`: exactly one JSON object on stdout.
+fn simulate_json(path: &Path) -> serde_json::Value {
+    let o = ok(nereis(&["simulate", path.to_str().unwrap(), "--json"]));
+    let out = stdout(&o);
+    assert_eq!(out.trim().lines().count(), 1, "one line of JSON: {out}");
+    let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    assert!(v.is_object());
+    v
+}
+
+fn num(v: &serde_json::Value, key: &str) -> f64 {
+    v[key]
+        .as_f64()
+        .unwrap_or_else(|| panic!("{key} missing in {v}"))
+}
+
+#[test]
+fn json_has_every_documented_key() {
+    let v = simulate_json(&scenarios().join("viscous-ratio2.toml"));
+    for key in [
+        "stride_m",
+        "velocity_m_per_h",
+        "power_w",
+        "efficiency",
+        "head_force_n",
+        "heading_change_deg_per_cycle",
+        "lateral_m_per_cycle",
+    ] {
+        assert!(num(&v, key).is_finite(), "{key}");
+    }
+    assert_eq!(v["steady"], serde_json::Value::Bool(true));
+    assert!(v["cycles"].as_u64().unwrap() >= 3);
+    // f = 1 Hz: the velocity in m/h is 3600 strides.
+    let stride = num(&v, "stride_m");
+    assert!((num(&v, "velocity_m_per_h") - 3600.0 * stride).abs() <= 1e-9 * stride.abs());
+    // eta = k S_L / P with k = m N g / T.
+    let k = 0.033 * 5.0 * 9.81;
+    assert!((num(&v, "efficiency") - k * stride / num(&v, "power_w")).abs() < 1e-9);
+}
+
+#[test]
+fn isotropic_viscous_friction_gives_zero_stride() {
+    // MODEL.md §6.1: with c_T = c_N the body undulates in place, whatever the amplitude.
+    let v = simulate_json(&scenarios().join("viscous-isotropic.toml"));
+    let body = 5.0 * 0.035;
+    assert!(num(&v, "stride_m").abs() < 1e-9 * body, "{v}");
+    assert!(num(&v, "power_w") > 0.0, "the body does work undulating");
+}
+
+#[test]
+fn stride_sign_follows_the_friction_ratio() {
+    // MODEL.md §6.1: S_L > 0 (polychaete-like) for c_T/c_N > 1, S_L < 0 (eel-like) below 1;
+    // for both models.
+    let dir = scratch("sign");
+    for model in ["quasi-static", "dynamic"] {
+        let above = simulate_json(&viscous_scenario(dir.as_path(), "above.toml", 0.44, model));
+        let below = simulate_json(&viscous_scenario(dir.as_path(), "below.toml", 0.11, model));
+        assert!(num(&above, "stride_m") > 1e-4, "{model}: {above}");
+        assert!(num(&below, "stride_m") < -1e-4, "{model}: {below}");
+        assert_eq!(above["model"], model);
+    }
+}
+
+#[test]
+fn text_output_names_the_metrics() {
+    let o = ok(nereis(&[
+        "simulate",
+        scenarios().join("viscous-ratio2.toml").to_str().unwrap(),
+    ]));
+    let out = stdout(&o);
+    for word in ["stride", "velocity", "power", "efficiency", "steady after"] {
+        assert!(out.contains(word), "{word} in {out}");
+    }
+}
+
+#[test]
+fn trajectory_has_every_step_and_agrees_with_the_stride() {
+    let dir = scratch("trajectory");
+    let csv = dir.join("traj.csv");
+    let o = ok(nereis(&[
+        "simulate",
+        scenarios().join("viscous-ratio2.toml").to_str().unwrap(),
+        "--json",
+        "--trajectory",
+        csv.to_str().unwrap(),
+    ]));
+    let v: serde_json::Value = serde_json::from_str(stdout(&o).trim()).unwrap();
+    let cycles = v["cycles"].as_u64().unwrap() as usize;
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let mut want = vec!["time_s", "x_m", "y_m", "theta_rad"];
+    let links: Vec<String> = (0..5)
+        .flat_map(|i| [format!("link{i}_x_m"), format!("link{i}_y_m")])
+        .collect();
+    want.extend(links.iter().map(String::as_str));
+    assert_eq!(header, want);
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|c| c.parse().unwrap()).collect())
+        .collect();
+    assert!(rows.iter().all(|r| r.len() == 14));
+    assert_eq!(rows[0][0], 0.0);
+    let last = rows.last().unwrap();
+    assert!(
+        (last[0] - cycles as f64).abs() < 1e-9,
+        "ends after {cycles} cycles of 1 s"
+    );
+    let steps = (rows.len() - 1) / cycles;
+    assert_eq!(
+        rows.len(),
+        cycles * steps + 1,
+        "whole cycles of equal steps"
+    );
+    // Equal link masses: the centre of mass is the mean of the link centres. Over the last
+    // (steady) cycle of a forward gait it moves |S_L| (the lateral drift is nil).
+    let com = |r: &[f64]| {
+        let (mut x, mut y) = (0.0, 0.0);
+        for i in 0..5 {
+            x += r[4 + 2 * i] / 5.0;
+            y += r[5 + 2 * i] / 5.0;
+        }
+        (x, y)
+    };
+    let (x0, y0) = com(&rows[rows.len() - 1 - steps]);
+    let (x1, y1) = com(last);
+    let moved = ((x1 - x0).powi(2) + (y1 - y0).powi(2)).sqrt();
+    let stride = num(&v, "stride_m").abs();
+    assert!(
+        (moved - stride).abs() < 1e-6 * stride.max(1e-3),
+        "{moved} vs {stride}"
+    );
+}
+
+fn sweep(args: &[&str]) -> Output {
+    let mut all = vec!["sweep"];
+    all.extend_from_slice(args);
+    nereis(&all)
+}
+
+/// The 8-point grid of the sweep tests: c_T across 1 (c_N = 0.22) times two amplitudes.
+fn grid_args<'a>(scenario: &'a str, out: &'a str) -> Vec<&'a str> {
+    vec![
+        scenario,
+        "--vary",
+        "substrate.tangential.c=0.11:0.44:4",
+        "--vary",
+        "gait.amplitude_deg=20,30",
+        "--out",
+        out,
+    ]
+}
+
+#[test]
+fn sweep_over_a_substrate_key_gives_the_stride_sign_and_every_row() {
+    let dir = scratch("sweep");
+    let scenario = scenarios().join("viscous-ratio2.toml");
+    let out = dir.join("all.csv");
+    ok(sweep(&grid_args(
+        scenario.to_str().unwrap(),
+        out.to_str().unwrap(),
+    )));
+    let mut reader = csv::Reader::from_path(&out).unwrap();
+    let header = reader.headers().unwrap().clone();
+    assert_eq!(&header[0], "index");
+    assert_eq!(&header[1], "substrate.tangential.c");
+    assert_eq!(&header[2], "gait.amplitude_deg");
+    let col = |name: &str| header.iter().position(|h| h == name).unwrap();
+    let rows: Vec<csv::StringRecord> = reader.records().map(Result::unwrap).collect();
+    assert_eq!(rows.len(), 8);
+    for (i, r) in rows.iter().enumerate() {
+        assert_eq!(r[0].parse::<usize>().unwrap(), i, "sorted by index");
+        let c_t: f64 = r[1].parse().unwrap();
+        let stride: f64 = r[col("stride_m")].parse().unwrap();
+        assert_eq!(&r[col("steady")], "true");
+        match c_t {
+            0.11 => assert!(stride < -1e-4),
+            0.22 => assert!(stride.abs() < 1e-12),
+            _ => assert!(stride > 1e-4, "c_t {c_t}: {stride}"),
+        }
+        assert_eq!(
+            r[2].parse::<f64>().unwrap(),
+            [20.0, 30.0][i % 2],
+            "last axis fastest"
+        );
+    }
+    // The same point through `simulate` gives the same numbers.
+    let single = viscous_scenario(dir.as_path(), "point.toml", 0.44, "quasi-static");
+    let v = simulate_json(&single);
+    let stride: f64 = rows[7][col("stride_m")].parse().unwrap();
+    assert_eq!(stride, num(&v, "stride_m"));
+}
+
+#[test]
+fn resumed_sweep_equals_an_uninterrupted_one() {
+    let dir = scratch("resume");
+    let scenario = scenarios().join("viscous-ratio2.toml");
+    let scenario = scenario.to_str().unwrap();
+    let whole = dir.join("whole.csv");
+    ok(sweep(&grid_args(scenario, whole.to_str().unwrap())));
+    let reference = std::fs::read_to_string(&whole).unwrap();
+
+    // A run killed after three points, half-way through writing the fourth.
+    let lines: Vec<&str> = reference.lines().collect();
+    let partial = format!(
+        "{}\n{}\n{}\n{}\n{}",
+        lines[0],
+        lines[3],
+        lines[1],
+        lines[2],
+        &lines[4][..lines[4].len() / 2]
+    );
+    let resumed = dir.join("resumed.csv");
+    std::fs::write(&resumed, partial).unwrap();
+    let mut args = grid_args(scenario, resumed.to_str().unwrap());
+    args.push("--resume");
+    let o = ok(sweep(&args));
+    assert!(
+        stdout(&o).contains("5 run now, 3 from the file"),
+        "{}",
+        stdout(&o)
+    );
+    assert_eq!(std::fs::read_to_string(&resumed).unwrap(), reference);
+
+    // Resuming a finished file runs nothing and changes nothing.
+    let o = ok(sweep(&args));
+    assert!(stdout(&o).contains("0 run now, 8 from the file"));
+    assert_eq!(std::fs::read_to_string(&resumed).unwrap(), reference);
+
+    // A file from another grid is refused, not mixed in.
+    let mut other = args.clone();
+    other[2] = "substrate.tangential.c=0.1:0.4:4";
+    let o = sweep(&other);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("cannot resume"));
+}
+
+#[test]
+fn shards_concatenate_to_the_whole_sweep() {
+    let dir = scratch("shards");
+    let scenario = scenarios().join("viscous-ratio2.toml");
+    let scenario = scenario.to_str().unwrap();
+    let whole = dir.join("whole.csv");
+    ok(sweep(&grid_args(scenario, whole.to_str().unwrap())));
+    let reference = std::fs::read_to_string(&whole).unwrap();
+    let mut joined = String::new();
+    for k in 0..3 {
+        let out = dir.join(format!("shard-{k}.csv"));
+        let spec = format!("{k}/3");
+        let mut args = grid_args(scenario, out.to_str().unwrap());
+        args.extend(["--shard", spec.as_str(), "--threads", "1"]);
+        ok(sweep(&args));
+        let text = std::fs::read_to_string(&out).unwrap();
+        let mut lines = text.lines();
+        let header = lines.next().unwrap();
+        if k == 0 {
+            joined.push_str(header);
+            joined.push('\n');
+        }
+        for l in lines {
+            joined.push_str(l);
+            joined.push('\n');
+        }
+    }
+    assert_eq!(joined, reference);
+}
+
+/// Runs `args` and checks the user-error contract: status 2, one line on stderr naming
+/// every `needle`, no panic.
+fn user_error(args: &[&str], needles: &[&str]) {
+    let o = nereis(args);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+    assert_eq!(err.trim().lines().count(), 1, "{args:?}: one line: {err}");
+    assert!(
+        !err.contains("panicked") && !err.contains("backtrace"),
+        "{err}"
+    );
+    for n in needles {
+        assert!(err.contains(n), "{args:?}: `{n}` in {err}");
+    }
+    assert!(stdout(&o).is_empty());
+}
+
+#[test]
+fn bad_scenario_files_exit_2_with_a_one_line_message() {
+    let dir = scratch("bad");
+    let good = std::fs::read_to_string(scenarios().join("viscous-ratio2.toml")).unwrap();
+    let cases: [(&str, String, &[&str]); 8] = [
+        (
+            "unknown-key.toml",
+            good.replace("width_m", "widht_m"),
+            &["unknown-key.toml", "widht_m", "robot.widht_m", ":5:"],
+        ),
+        (
+            "unknown-law-key.toml",
+            good.replace("c = 0.22 }", "c = 0.22, mu = 1 }"),
+            &["unknown-law-key.toml", "`mu`", "substrate.normal"],
+        ),
+        (
+            "malformed.toml",
+            good.replace("[gait]", "[gait"),
+            &["malformed.toml", ":12:"],
+        ),
+        (
+            "links.toml",
+            good.replace("links = 5", "links = 1"),
+            &["links.toml", "robot.links = 1", "expected"],
+        ),
+        (
+            "negative.toml",
+            good.replace("c = 0.44", "c = -0.44"),
+            &[
+                "substrate.tangential.c = -0.44",
+                "expected a finite number >= 0",
+            ],
+        ),
+        (
+            "kind.toml",
+            good.replace("\"forward\"", "\"sideways\""),
+            &["kind.toml", "sideways", "forward"],
+        ),
+        (
+            "per-link.toml",
+            format!("{good}\n[[robot.link]]\nlength_m = 0.03\n"),
+            &["per-link robots are not supported yet"],
+        ),
+        (
+            "missing-gait.toml",
+            good[..good.find("[gait]").unwrap()].to_owned(),
+            &["missing-gait.toml", "missing field `gait`"],
+        ),
+    ];
+    for (name, text, needles) in cases {
+        let path = dir.join(name);
+        std::fs::write(&path, text).unwrap();
+        let p = path.to_str().unwrap();
+        user_error(&["simulate", p], needles);
+        user_error(&["simulate", p, "--json"], needles);
+    }
+    user_error(
+        &["simulate", dir.join("absent.toml").to_str().unwrap()],
+        &["absent.toml", "cannot read"],
+    );
+    // The quasi-static model only takes viscous or Coulomb laws.
+    let sand = dir.join("sand.toml");
+    std::fs::write(
+        &sand,
+        "[substrate]\npreset = \"fine-sand-single-blade-transverse\"\n[gait]\n\
+         amplitude_deg = 30\n[simulation]\nmodel = \"quasi-static\"\n",
+    )
+    .unwrap();
+    user_error(
+        &["simulate", sand.to_str().unwrap()],
+        &["sand.toml", "simulation.model"],
+    );
+}
+
+#[test]
+fn bad_sweep_arguments_exit_2() {
+    let dir = scratch("bad-sweep");
+    let scenario = scenarios().join("viscous-ratio2.toml");
+    let s = scenario.to_str().unwrap();
+    let out = dir.join("out.csv");
+    let o = out.to_str().unwrap();
+    user_error(
+        &[
+            "sweep",
+            s,
+            "--vary",
+            "robot.lenght_m=0.01:0.02:2",
+            "--out",
+            o,
+        ],
+        &["lenght_m", "viscous-ratio2.toml"],
+    );
+    user_error(
+        &["sweep", s, "--vary", "gait.amplitude_deg=10:20", "--out", o],
+        &["--vary gait.amplitude_deg=10:20", "START:STOP:COUNT"],
+    );
+    user_error(
+        &["sweep", s, "--vary", "robot.links=2.5,3", "--out", o],
+        &["robot.links", "whole"],
+    );
+    user_error(
+        &[
+            "sweep",
+            s,
+            "--vary",
+            "gait.amplitude_deg=10,20",
+            "--out",
+            o,
+            "--shard",
+            "2/2",
+        ],
+        &["--shard 2/2", "0 <= K < N"],
+    );
+    user_error(
+        &["sweep", s, "--vary", "gait.frequency_hz=-1,1", "--out", o],
+        &["gait.frequency_hz = -1", "> 0"],
+    );
+    // A preset substrate has no per-direction coefficient to vary.
+    let sand = dir.join("sand.toml");
+    std::fs::write(
+        &sand,
+        "[substrate]\npreset = \"fine-sand-single-blade-transverse\"\n[gait]\namplitude_deg = 30\n",
+    )
+    .unwrap();
+    user_error(
+        &[
+            "sweep",
+            sand.to_str().unwrap(),
+            "--vary",
+            "substrate.tangential.c=0.1,0.2",
+            "--out",
+            o,
+        ],
+        &["sand.toml", "substrate"],
+    );
+    assert!(!out.exists(), "nothing written on a user error");
+}
+
+#[test]
+fn presets_lists_table_i() {
+    let o = ok(nereis(&["presets"]));
+    let out = stdout(&o);
+    for name in [
+        "fine-sand-single-blade-transverse",
+        "fine-sand-single-blade-longitudinal",
+        "fine-sand-multi-blade-transverse",
+        "fine-sand-multi-blade-longitudinal",
+    ] {
+        assert!(out.contains(name), "{name}");
+    }
+    // The paper's simulation parameters (Section III-A): tangential mu 0.88, sigma 1.18.
+    assert!(out.contains("mu = 0.88, sigma = 1.18"));
+    let o = ok(nereis(&["presets", "--json"]));
+    let v: serde_json::Value = serde_json::from_str(stdout(&o).trim()).unwrap();
+    assert_eq!(v.as_array().unwrap().len(), 4);
+    assert_eq!(v[0]["tangential"]["positive"]["mu"], 0.88);
+    assert_eq!(v[0]["normal"]["positive"]["sigma"], 1.08);
+}
+
+#[test]
+fn example_scenario_is_valid_and_polychaete_like() {
+    // MODEL.md §6.4: fine sand, blades transverse, A = 30 deg, f = 1 Hz: polychaete-like, of
+    // the order of the paper's 90-200 m/h.
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/forward-fine-sand.toml");
+    let v = simulate_json(&path);
+    assert_eq!(v["steady"], true);
+    let speed = num(&v, "velocity_m_per_h");
+    assert!((50.0..400.0).contains(&speed), "{speed} m/h");
+}
+
+#[test]
+fn stream_capture_is_maestro_set_multiple_targets() {
+    let dir = scratch("stream");
+    let capture = dir.join("gait.bin");
+    ok(nereis(&[
+        "stream",
+        scenarios().join("viscous-ratio2.toml").to_str().unwrap(),
+        "--capture",
+        capture.to_str().unwrap(),
+        "--seconds",
+        "1",
+        "--rate",
+        "10",
+    ]));
+    let bytes = std::fs::read(&capture).unwrap();
+    // 10 frames; each one Set Multiple Targets (compact 0x9F), 4 joints from channel 0, two
+    // 7-bit bytes of quarter-microseconds per target: 3 + 2 * 4 bytes.
+    assert_eq!(bytes.len(), 10 * 11);
+    for frame in bytes.chunks(11) {
+        assert_eq!(&frame[..3], &[0x9F, 4, 0]);
+        for t in frame[3..].chunks(2) {
+            let quarter_us = u32::from(t[0]) | (u32::from(t[1]) << 7);
+            let us = f64::from(quarter_us) / 4.0;
+            // +-30 deg around 1500 us at 2000/pi us per rad: 1166.7..1833.3 us.
+            assert!((1166.0..=1834.0).contains(&us), "{us}");
+        }
+    }
+    // Every frame carries the gait (6) at its time k / rate, through the default calibration
+    // (1500 us + 2000/pi us per rad), to a quarter-microsecond.
+    let gait = PaperGait::forward_deg(5, 30.0, 1.0, one_wavelength_phase_lag(5)).unwrap();
+    let mut angles = [0.0; 4];
+    for (k, frame) in bytes.chunks(11).enumerate() {
+        gait.angles(k as f64 / 10.0, &mut angles).unwrap();
+        for (t, angle) in frame[3..].chunks(2).zip(angles) {
+            let quarter_us = f64::from(u32::from(t[0]) | (u32::from(t[1]) << 7));
+            let want = 4.0 * (1500.0 + angle * 2000.0 / std::f64::consts::PI);
+            assert!(
+                (quarter_us - want).abs() <= 0.5 + 1e-9,
+                "frame {k}: {quarter_us} vs {want}"
+            );
+        }
+    }
+}
+
+#[test]
+fn stream_calibration_file_is_checked() {
+    let dir = scratch("calibration");
+    let cal = dir.join("cal.toml");
+    std::fs::write(&cal, "[default]\nneutral_us = 1500\nbogus = 1\n").unwrap();
+    let s = scenarios().join("viscous-ratio2.toml");
+    let c = dir.join("c.bin");
+    user_error(
+        &[
+            "stream",
+            s.to_str().unwrap(),
+            "--capture",
+            c.to_str().unwrap(),
+            "--calibration",
+            cal.to_str().unwrap(),
+        ],
+        &["cal.toml", "bogus"],
+    );
+    std::fs::write(
+        &cal,
+        "first_channel = 6\n[[joint]]\njoint = 1\ndirection = \"reversed\"\n",
+    )
+    .unwrap();
+    ok(nereis(&[
+        "stream",
+        s.to_str().unwrap(),
+        "--capture",
+        c.to_str().unwrap(),
+        "--calibration",
+        cal.to_str().unwrap(),
+        "--seconds",
+        "0.5",
+        "--rate",
+        "4",
+    ]));
+    let bytes = std::fs::read(&c).unwrap();
+    assert_eq!(&bytes[..3], &[0x9F, 4, 6], "first channel from the file");
+}
+
+#[cfg(not(feature = "serialport"))]
+#[test]
+fn stream_to_a_port_needs_the_feature() {
+    user_error(
+        &[
+            "stream",
+            scenarios().join("viscous-ratio2.toml").to_str().unwrap(),
+            "--port",
+            "/dev/null",
+        ],
+        &["--features serialport"],
+    );
+}
