@@ -268,6 +268,22 @@ impl ChainData {
         self.vel.get(i).copied()
     }
 
+    /// World pose of link `i` when the central link is at `g`.
+    pub(crate) fn world_link_pose(&self, g: &lie_se2::Pose, i: usize) -> Option<lie_se2::Pose> {
+        let p = self.pos.get(i)?;
+        Some(g.compose(&lie_se2::Pose::new(p.x, p.y, self.alpha[i])))
+    }
+
+    /// World velocity of link `i`'s centre when the central link is at `g` with body velocity `xi`.
+    pub(crate) fn world_link_velocity(
+        &self,
+        g: &lie_se2::Pose,
+        xi: &Vector3<f64>,
+        i: usize,
+    ) -> Option<Vector2<f64>> {
+        (i < self.pos.len()).then(|| g.act_vector(self.link_velocity_body(i, xi)))
+    }
+
     /// Velocity of link `i`'s centre, in the body frame, for body velocity `xi`:
     /// `u_i = v + omega J p_i + p'_i` (m/s).
     #[inline]

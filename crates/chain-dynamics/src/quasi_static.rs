@@ -265,23 +265,11 @@ impl<G: ShapeTrajectory> QuasiStatic<G> {
 
     /// Advance to `t_end` (s), landing on it exactly (see [`Simulation::advance_to`](crate::Simulation::advance_to)).
     pub fn advance_to(&mut self, t_end: f64) -> Result<(), ChainError> {
-        if !t_end.is_finite() {
-            return Err(ChainError::NonFinite {
-                quantity: "end time",
-                value: t_end,
-            });
-        }
-        let h = self.nominal_step;
-        while t_end - self.time > 1e-12 * h.max(t_end.abs()) {
-            let remaining = t_end - self.time;
-            let step = if remaining <= h * (1.0 + 1e-9) {
-                remaining
-            } else if remaining < 2.0 * h {
-                0.5 * remaining
-            } else {
-                h
-            };
+        while let Some((step, last)) = crate::sim::next_step(self.time, t_end, self.nominal_step)? {
             self.step_by(step)?;
+            if last {
+                self.time = t_end;
+            }
         }
         Ok(())
     }
@@ -352,15 +340,11 @@ impl<G: ShapeTrajectory> QuasiStatic<G> {
     }
     /// World pose of link `i`.
     pub fn link_pose(&self, i: usize) -> Option<Pose> {
-        let p = self.data.pos.get(i)?;
-        Some(self.pose.compose(&Pose::new(p.x, p.y, self.data.alpha[i])))
+        self.data.world_link_pose(&self.pose, i)
     }
     /// World velocity of link `i`'s centre (m/s).
     pub fn link_velocity(&self, i: usize) -> Option<Vector2<f64>> {
-        (i < self.data.pos.len()).then(|| {
-            self.pose
-                .act_vector(self.data.link_velocity_body(i, &self.xi))
-        })
+        self.data.world_link_velocity(&self.pose, &self.xi, i)
     }
     /// World position of the chain's centre of mass (m).
     pub fn centre_of_mass(&self) -> Vector2<f64> {

@@ -265,31 +265,13 @@ impl<G: ShapeTrajectory> Simulation<G> {
     /// Advance to time `t_end` (s) with nominal steps, shortening the last one or two so that the
     /// simulation lands exactly on `t_end`. Does nothing if `t_end <= time()`.
     pub fn advance_to(&mut self, t_end: f64) -> Result<(), ChainError> {
-        if !t_end.is_finite() {
-            return Err(ChainError::NonFinite {
-                quantity: "end time",
-                value: t_end,
-            });
-        }
-        let h = self.nominal_step;
-        loop {
-            let remaining = t_end - self.time;
-            if remaining <= 1e-12 * h.max(t_end.abs()) {
-                return Ok(());
-            }
-            let step = if remaining <= h * (1.0 + 1e-9) {
-                remaining
-            } else if remaining < 2.0 * h {
-                0.5 * remaining
-            } else {
-                h
-            };
+        while let Some((step, last)) = next_step(self.time, t_end, self.nominal_step)? {
             self.step_by(step)?;
-            if remaining <= h * (1.0 + 1e-9) {
+            if last {
                 self.time = t_end;
-                return Ok(());
             }
         }
+        Ok(())
     }
 
     /// Advance by a step of `h` seconds (positive and finite).
@@ -517,15 +499,11 @@ impl<G: ShapeTrajectory> Simulation<G> {
     }
     /// World pose of link `i` (its centre and its tangent's angle).
     pub fn link_pose(&self, i: usize) -> Option<Pose> {
-        let p = self.data.pos.get(i)?;
-        Some(self.pose.compose(&Pose::new(p.x, p.y, self.data.alpha[i])))
+        self.data.world_link_pose(&self.pose, i)
     }
     /// World velocity of link `i`'s centre (m/s).
     pub fn link_velocity(&self, i: usize) -> Option<Vector2<f64>> {
-        (i < self.data.pos.len()).then(|| {
-            self.pose
-                .act_vector(self.data.link_velocity_body(i, &self.xi))
-        })
+        self.data.world_link_velocity(&self.pose, &self.xi, i)
     }
     /// World position of joint `k` (the front end of link `k`, m).
     pub fn joint_position(&self, k: usize) -> Option<Vector2<f64>> {
@@ -598,6 +576,29 @@ impl<G: ShapeTrajectory> Simulation<G> {
             joint_torques: torques,
         })
     }
+}
+
+/// The next step towards `t_end` from `time` with nominal step `h`: `None` when there, else the
+/// step and whether it is the last. Nominal steps, with the last one or two shortened so that the
+/// run lands exactly on `t_end` without a sliver of a step.
+pub(crate) fn next_step(time: f64, t_end: f64, h: f64) -> Result<Option<(f64, bool)>, ChainError> {
+    if !t_end.is_finite() {
+        return Err(ChainError::NonFinite {
+            quantity: "end time",
+            value: t_end,
+        });
+    }
+    let remaining = t_end - time;
+    if remaining <= 1e-12 * h.max(t_end.abs()) {
+        return Ok(None);
+    }
+    Ok(Some(if remaining <= h * (1.0 + 1e-9) {
+        (remaining, true)
+    } else if remaining < 2.0 * h {
+        (0.5 * remaining, false)
+    } else {
+        (h, false)
+    }))
 }
 
 /// Whether a law has a static coefficient above its dynamic one (velocity weakening).
