@@ -22,7 +22,7 @@ use crate::{Chain, ChainError, Environment};
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Accuracy {
     /// Time steps per period of a periodic gait; `None` (the default) chooses by the laws:
-    /// 40 when every link is viscous, 256 for Coulomb-type laws without stiction, 1600 when a
+    /// 32 when every link is viscous, 256 for Coulomb-type laws without stiction, 1600 when a
     /// law has stiction (`sigma > mu`, whose break-away dynamics are the fastest time scale).
     pub steps_per_cycle: Option<usize>,
     /// Time step for gaits without a period (s; default 2.5e-3 s).
@@ -58,7 +58,7 @@ impl Accuracy {
                 .iter()
                 .all(|l| l.law().viscous_coefficients().is_some())
             {
-                40
+                32
             } else if env.links().iter().any(|l| has_stiction(l.law())) {
                 1600
             } else {
