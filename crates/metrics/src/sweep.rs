@@ -194,14 +194,22 @@ impl Grid {
         if index >= self.len() {
             return None;
         }
+        // Row-major: the last axis varies fastest. A grid without axes has one point (the base
+        // scenario) with no values.
+        let mut picks = vec![0usize; self.axes.len()];
         let mut rest = index;
-        let mut out = vec![&self.axes[0].values[0]; self.axes.len()];
-        for (slot, axis) in out.iter_mut().zip(&self.axes).rev() {
+        for (slot, axis) in picks.iter_mut().zip(&self.axes).rev() {
             let n = axis.values.len();
-            *slot = &axis.values[rest % n];
+            *slot = rest % n;
             rest /= n;
         }
-        Some(out)
+        Some(
+            self.axes
+                .iter()
+                .zip(picks)
+                .map(|(axis, i)| &axis.values[i])
+                .collect(),
+        )
     }
 }
 

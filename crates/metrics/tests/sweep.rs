@@ -308,3 +308,12 @@ proptest! {
         prop_assert_eq!(next, len);
     }
 }
+
+/// A grid without axes is the base scenario alone: one point, no axis values, no panic.
+#[test]
+fn grid_without_axes_is_the_base_scenario() {
+    let grid = metrics::Grid::new(vec![]);
+    assert_eq!(grid.len(), 1);
+    assert_eq!(grid.point(0), Some(vec![]));
+    assert_eq!(grid.point(1), None);
+}
