@@ -19,6 +19,9 @@
 //! * `nereis stream SCENARIO.toml (--capture FILE | --port PATH) [--protocol P]
 //!   [--calibration FILE.toml] [--seconds S] [--rate HZ]`: sends the scenario's gait to a Pololu
 //!   servo controller, or records the exact bytes into a capture file (a dry run, unpaced).
+//! * `nereis console [SCENARIO.toml] [--port PATH] [--listen 127.0.0.1:PORT]`: serves the gait
+//!   console, a local web page to tune the gaits on a simulated robot and stream them to the
+//!   servos (loopback only unless `--allow-remote`).
 //! * `nereis presets [--json]`: lists the substrate presets and their parameters.
 //!
 //! # Exit status
@@ -28,6 +31,8 @@
 
 #![deny(missing_docs)]
 
+#[path = "nereis/console.rs"]
+mod console;
 #[path = "nereis/presets.rs"]
 mod presets;
 #[path = "nereis/scenario.rs"]
@@ -107,6 +112,8 @@ enum Command {
     },
     /// Stream the scenario's gait to a servo controller (or a capture file).
     Stream(stream::StreamArgs),
+    /// Serve the gait console, a local web page (simulation and servo streaming).
+    Console(console::ConsoleArgs),
     /// List the substrate presets and their parameters.
     Presets {
         /// Print a JSON array instead of text.
@@ -138,6 +145,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
             threads,
         }),
         Command::Stream(args) => stream::run(&args),
+        Command::Console(args) => console::run(&args),
         Command::Presets { json } => presets::run(json),
     }
 }

@@ -1,0 +1,274 @@
+//! `POST /api/simulate`: a scenario to the steady state, then the cycles the page animates.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use axum::Json;
+use axum::body::Bytes;
+use axum::extract::State;
+use axum::http::{HeaderMap, StatusCode};
+use nereis::gaits::ShapeTrajectory;
+use nereis::metrics::{CycleMeter, CycleMetrics, Scenario, gait_kind_name};
+use serde::Deserialize;
+
+use super::AppState;
+use super::http::{ApiError, parse_json};
+use crate::scenario::{self, ScenarioFile};
+
+/// Most links the console simulates (64 joints is also the most a calibration takes).
+pub const MAX_LINKS: usize = 65;
+/// Most cycles to the steady state the console runs (`simulation.max_cycles`).
+pub const MAX_CYCLES: usize = 200;
+/// Most steady cycles sent for the animation.
+pub const MAX_VIEW_CYCLES: usize = 5;
+/// Most time steps per cycle (`simulation.steps_per_cycle`).
+pub const MAX_STEPS_PER_CYCLE: usize = 20_000;
+
+/// The body of `POST /api/simulate`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimRequest {
+    /// The scenario: the scenario file's tables and keys, as JSON.
+    pub scenario: ScenarioFile,
+    /// What to send back for drawing.
+    #[serde(default)]
+    pub view: ViewOptions,
+}
+
+/// What the page draws.
+#[derive(Clone, Copy, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ViewOptions {
+    /// Steady cycles to animate (1 to [`MAX_VIEW_CYCLES`]; default 2).
+    pub cycles: usize,
+    /// Frames per animated cycle (4 to 200; default 40).
+    pub frames_per_cycle: usize,
+    /// Samples of the joint angles over one cycle (4 to 400; default 64).
+    pub joint_samples: usize,
+}
+
+impl Default for ViewOptions {
+    fn default() -> Self {
+        Self {
+            cycles: 2,
+            frames_per_cycle: 40,
+            joint_samples: 64,
+        }
+    }
+}
+
+fn within(key: &str, x: usize, lo: usize, hi: usize) -> Result<(), ApiError> {
+    if (lo..=hi).contains(&x) {
+        Ok(())
+    } else {
+        Err(ApiError::bad(format!(
+            "{key} = {x}: expected a whole number from {lo} to {hi}"
+        )))
+    }
+}
+
+/// Checks a scenario from the page the way `nereis simulate` checks a file, plus the console's
+/// own caps; the message names the dotted key.
+pub fn checked_scenario(file: &ScenarioFile) -> Result<Scenario, ApiError> {
+    let s = file
+        .to_scenario()
+        .map_err(|m| ApiError::bad(format!("scenario: {m}")))?;
+    within("robot.links", s.robot.links, 2, MAX_LINKS)?;
+    within("simulation.max_cycles", s.steady.max_cycles, 1, MAX_CYCLES)?;
+    if let Some(n) = s.steps_per_cycle {
+        within("simulation.steps_per_cycle", n, 4, MAX_STEPS_PER_CYCLE)?;
+    }
+    s.build()
+        .map_err(|e| ApiError::bad(format!("scenario: {}", scenario::build_error(&e))))?;
+    Ok(s)
+}
+
+fn checked_view(v: &ViewOptions) -> Result<(), ApiError> {
+    within("view.cycles", v.cycles, 1, MAX_VIEW_CYCLES)?;
+    within("view.frames_per_cycle", v.frames_per_cycle, 4, 200)?;
+    within("view.joint_samples", v.joint_samples, 4, 400)
+}
+
+/// Sets the flag when dropped: the page dropped the request (a newer slider value), or the
+/// server gave up waiting.
+struct CancelOnDrop(Arc<AtomicBool>);
+
+impl Drop for CancelOnDrop {
+    fn drop(&mut self) {
+        self.0.store(true, Ordering::Relaxed);
+    }
+}
+
+enum Stop {
+    Cancelled,
+    TimedOut { cycles: usize },
+    Failed(String),
+}
+
+fn metrics_json(m: &CycleMetrics) -> serde_json::Value {
+    serde_json::json!({
+        "stride_m": m.stride_m,
+        "stride_body_lengths": m.stride_body_lengths,
+        "velocity_m_per_s": m.velocity_m_per_s(),
+        "velocity_m_per_h": m.velocity_m_per_h(),
+        "power_w": m.power_w,
+        "efficiency": m.efficiency,
+        "head_force_n": m.head_force_n,
+        "foremost_link": m.foremost_link,
+        "heading_change_deg_per_cycle": m.heading_change_deg(),
+        "lateral_m_per_cycle": m.lateral_m,
+        "displacement_m": m.displacement_m,
+        "period_s": m.period_s,
+    })
+}
+
+/// Runs to the steady state (as `nereis::metrics::run_to_steady`, checking the flag and the
+/// deadline between cycles), then samples `view.cycles` more cycles for the animation.
+fn run(
+    s: &Scenario,
+    view: ViewOptions,
+    cancel: &AtomicBool,
+    deadline: Instant,
+) -> Result<serde_json::Value, Stop> {
+    let started = Instant::now();
+    let fail = |e: &dyn std::fmt::Display| Stop::Failed(e.to_string().replace('\n', " "));
+    let (mut model, wave) = s.build().map_err(|e| fail(&e))?;
+    let mut meter = CycleMeter::new(model.as_ref(), wave).map_err(|e| fail(&e))?;
+    let body_length = model.chain().body_length();
+    let options = &s.steady;
+    let mut last: Option<CycleMetrics> = None;
+    let (mut agreeing, mut cycles, mut steady) = (0, 0, false);
+    let mut last_change = f64::INFINITY;
+    let check = |cycles: usize| {
+        if cancel.load(Ordering::Relaxed) {
+            Err(Stop::Cancelled)
+        } else if Instant::now() > deadline {
+            Err(Stop::TimedOut { cycles })
+        } else {
+            Ok(())
+        }
+    };
+    for k in 0..options.max_cycles {
+        check(cycles)?;
+        let m = meter.cycle(model.as_mut(), k).map_err(|e| fail(&e))?;
+        cycles += 1;
+        if let Some(prev) = &last {
+            last_change = options.change(prev, &m, body_length);
+            agreeing = if last_change <= 1.0 { agreeing + 1 } else { 0 };
+        }
+        last = Some(m);
+        if agreeing >= options.consecutive && cycles >= options.min_cycles {
+            steady = true;
+            break;
+        }
+    }
+    let Some(m) = last else {
+        return Err(Stop::Failed("no cycle was simulated".into()));
+    };
+
+    // The animated cycles, continuing from the steady state.
+    let n = model.chain().link_count();
+    let period = m.period_s;
+    let h = period / view.frames_per_cycle as f64;
+    let t0 = model.time();
+    let mut times = Vec::new();
+    let mut poses = Vec::new();
+    let frames = view.cycles * view.frames_per_cycle;
+    for k in 0..=frames {
+        if k > 0 {
+            check(cycles)?;
+            model.advance_to(t0 + k as f64 * h).map_err(|e| fail(&e))?;
+        }
+        let mut frame = Vec::with_capacity(3 * n);
+        for i in 0..n {
+            let p = model
+                .link_pose(i)
+                .ok_or_else(|| Stop::Failed(format!("no link {i}")))?;
+            frame.extend([p.x(), p.y(), p.theta()]);
+        }
+        times.push(model.time() - t0);
+        poses.push(frame);
+    }
+
+    // One cycle of joint angles, from the gait itself.
+    let gait = s.gait.gait(s.robot.links).map_err(|e| fail(&e))?;
+    let joints = gait.joint_count();
+    let mut angles = vec![0.0; joints];
+    let mut joint_times = Vec::new();
+    let mut joint_angles = Vec::new();
+    for j in 0..=view.joint_samples {
+        let t = period * j as f64 / view.joint_samples as f64;
+        gait.angles(t, &mut angles).map_err(|e| fail(&e))?;
+        joint_times.push(t);
+        joint_angles.push(angles.iter().map(|a| a.to_degrees()).collect::<Vec<_>>());
+    }
+
+    Ok(serde_json::json!({
+        "metrics": metrics_json(&m),
+        "steady": steady,
+        "cycles": cycles,
+        "last_change": if last_change.is_finite() { serde_json::json!(last_change) } else { serde_json::Value::Null },
+        "links": n,
+        "link_length_m": s.robot.link_length_m,
+        "link_width_m": s.robot.link_width_m,
+        "body_length_m": body_length,
+        "law": s.law.label(),
+        "gait": gait_kind_name(s.gait.kind),
+        "model": s.model.name(),
+        "frames": { "times_s": times, "poses": poses },
+        "joints": { "times_s": joint_times, "angles_deg": joint_angles },
+        "elapsed_ms": started.elapsed().as_secs_f64() * 1e3,
+    }))
+}
+
+/// `POST /api/simulate`.
+pub async fn simulate(
+    State(state): State<Arc<AppState>>,
+    headers: HeaderMap,
+    body: Bytes,
+) -> Result<Json<serde_json::Value>, ApiError> {
+    let request: SimRequest = parse_json(&headers, &body)?;
+    checked_view(&request.view)?;
+    let scenario = checked_scenario(&request.scenario)?;
+    let view = request.view;
+    let permit = state.sim_slots.clone().acquire_owned().await.map_err(|_| {
+        ApiError::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "the server is shutting down",
+        )
+    })?;
+    let cancel = Arc::new(AtomicBool::new(false));
+    let _guard = CancelOnDrop(cancel.clone());
+    let timeout = state.sim_timeout;
+    let deadline = Instant::now() + timeout;
+    let task = tokio::task::spawn_blocking(move || {
+        let _permit = permit;
+        run(&scenario, view, &cancel, deadline)
+    });
+    // The blocking run stops itself at the deadline; the extra second covers one long cycle.
+    let too_long = |cycles: String| {
+        ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            format!(
+                "the simulation took longer than the console's cap of {:.1} s ({cycles} cycles \
+                 run); lower simulation.max_cycles, simulation.steps_per_cycle or robot.links",
+                timeout.as_secs_f64()
+            ),
+        )
+    };
+    match tokio::time::timeout(timeout + Duration::from_secs(1), task).await {
+        Ok(Ok(Ok(value))) => Ok(Json(value)),
+        Ok(Ok(Err(Stop::TimedOut { cycles }))) => Err(too_long(cycles.to_string())),
+        // Cancelled only when this request was dropped (nobody reads the answer) or timed out.
+        Ok(Ok(Err(Stop::Cancelled))) | Err(_) => Err(too_long("some".into())),
+        Ok(Ok(Err(Stop::Failed(m)))) => Err(ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            format!("the simulation failed: {m}"),
+        )),
+        Ok(Err(e)) => Err(ApiError::new(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            format!("the simulation thread failed: {e}"),
+        )),
+    }
+}

@@ -1,0 +1,639 @@
+//! Endpoint tests of `nereis console`: the built binary serves on 127.0.0.1:0 and a tiny
+//! HTTP/1.1 client over `std::net` talks to it, with good and bad input for every endpoint.
+
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::TcpStream;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use nereis::gaits::{PaperGait, ShapeTrajectory, one_wavelength_phase_lag};
+use nereis::pololu::calibration::{Calibration, ChannelCalibration, LimitPolicy};
+use nereis::pololu::frame::{FrameEncoder, FrameProtocol};
+use nereis::pololu::maestro::Framing;
+use serde_json::{Value, json};
+
+const BIN: &str = env!("CARGO_BIN_EXE_nereis");
+
+/// A console server, killed when dropped.
+struct Server {
+    child: Child,
+    addr: String,
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn start(args: &[&str]) -> Server {
+    let mut child = Command::new(BIN)
+        .arg("console")
+        .args(["--listen", "127.0.0.1:0"])
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("run nereis console");
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let addr = line
+        .trim()
+        .strip_prefix("nereis console: http://")
+        .and_then(|a| a.strip_suffix('/'))
+        .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
+        .to_owned();
+    Server { child, addr }
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join("console")
+        .join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+struct Reply {
+    status: u16,
+    headers: String,
+    body: String,
+}
+
+impl Reply {
+    fn json(&self) -> Value {
+        serde_json::from_str(&self.body)
+            .unwrap_or_else(|e| panic!("not JSON ({e}): {:?}", self.body))
+    }
+    fn error(&self) -> String {
+        self.json()["error"].as_str().unwrap_or_default().to_owned()
+    }
+}
+
+/// One request on a fresh connection (`Connection: close`).
+fn request(s: &Server, method: &str, path: &str, headers: &[(&str, &str)], body: &[u8]) -> Reply {
+    let mut tcp = TcpStream::connect(&s.addr).unwrap();
+    tcp.set_read_timeout(Some(Duration::from_secs(60))).unwrap();
+    let mut head = format!(
+        "{method} {path} HTTP/1.1\r\nConnection: close\r\nContent-Length: {}\r\n",
+        body.len()
+    );
+    if !headers.iter().any(|(k, _)| k.eq_ignore_ascii_case("host")) {
+        head.push_str(&format!("Host: {}\r\n", s.addr));
+    }
+    for (k, v) in headers {
+        head.push_str(&format!("{k}: {v}\r\n"));
+    }
+    head.push_str("\r\n");
+    tcp.write_all(head.as_bytes()).unwrap();
+    tcp.write_all(body).unwrap();
+    let mut raw = Vec::new();
+    tcp.read_to_end(&mut raw).unwrap();
+    let text = String::from_utf8(raw).unwrap();
+    let (headers, body) = text.split_once("\r\n\r\n").expect("a head and a body");
+    assert!(
+        !headers
+            .to_ascii_lowercase()
+            .contains("transfer-encoding: chunked"),
+        "chunked answers are not expected: {headers}"
+    );
+    let status = headers
+        .split_whitespace()
+        .nth(1)
+        .and_then(|c| c.parse().ok())
+        .expect("a status");
+    Reply {
+        status,
+        headers: headers.to_owned(),
+        body: body.to_owned(),
+    }
+}
+
+fn get(s: &Server, path: &str) -> Reply {
+    request(s, "GET", path, &[], b"")
+}
+
+fn post(s: &Server, path: &str, body: &Value) -> Reply {
+    request(
+        s,
+        "POST",
+        path,
+        &[("Content-Type", "application/json")],
+        body.to_string().as_bytes(),
+    )
+}
+
+/// A fast scenario: viscous, quasi-static, forward gait.
+fn viscous(amplitude_deg: f64) -> Value {
+    json!({
+        "robot": { "links": 11 },
+        "substrate": {
+            "tangential": { "law": "viscous", "c": 0.44 },
+            "normal": { "law": "viscous", "c": 0.22 }
+        },
+        "gait": { "kind": "forward", "amplitude_deg": amplitude_deg, "frequency_hz": 1.0 },
+        "simulation": { "model": "quasi-static" }
+    })
+}
+
+fn simulate(s: &Server, scenario: Value) -> Reply {
+    post(s, "/api/simulate", &json!({ "scenario": scenario }))
+}
+
+#[test]
+fn serves_the_embedded_page_without_network_references() {
+    let s = start(&[]);
+    let page = get(&s, "/");
+    assert_eq!(page.status, 200);
+    assert!(page.headers.contains("text/html"));
+    for id in [
+        "amplitude",
+        "stride",
+        "speed",
+        "power",
+        "heading",
+        "stream-start",
+        "stream-stop",
+    ] {
+        assert!(page.body.contains(&format!("id=\"{id}\"")), "no #{id}");
+    }
+    assert!(
+        page.body
+            .contains(r#"<script type="module" src="/app.js">"#)
+    );
+    let js = get(&s, "/app.js");
+    assert_eq!(js.status, 200);
+    assert!(js.headers.contains("text/javascript"));
+    assert!(js.body.contains("/api/simulate"));
+    let css = get(&s, "/style.css");
+    assert_eq!(css.status, 200);
+    assert!(css.headers.contains("text/css"));
+    for asset in [&page.body, &js.body, &css.body] {
+        assert!(
+            !asset.contains("http://") && !asset.contains("https://") && !asset.contains("//cdn"),
+            "an asset refers to the network"
+        );
+    }
+    let missing = get(&s, "/nope");
+    assert_eq!(missing.status, 404);
+    assert!(missing.error().contains("no such"));
+}
+
+#[test]
+fn info_lists_presets_protocols_and_the_initial_scenario() {
+    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/forward-fine-sand.toml");
+    let s = start(&[file.to_str().unwrap(), "--port", "/dev/ttyTEST"]);
+    let r = get(&s, "/api/info");
+    assert_eq!(r.status, 200);
+    let v = r.json();
+    let presets: Vec<&str> = v["presets"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p.as_str().unwrap())
+        .collect();
+    assert!(presets.contains(&"fine-sand-single-blade-transverse"));
+    assert_eq!(v["protocols"][0], "maestro-compact");
+    assert_eq!(v["port"], "/dev/ttyTEST");
+    assert!(v["scenario"]["gait"]["amplitude_deg"].is_number());
+    // The phase lag is resolved to radians for the page ("2pi/N" or the default).
+    let lag = v["scenario"]["gait"]["phase_lag_rad"].as_f64().unwrap();
+    assert!((lag - one_wavelength_phase_lag(11)).abs() < 1e-12, "{lag}");
+    assert!(v["scenario"]["gait"].get("phase_lag").is_none());
+    assert_eq!(v["serialport"], cfg!(feature = "serialport"));
+}
+
+#[test]
+fn bad_scenario_file_and_non_loopback_listen_are_refused() {
+    let out = Command::new(BIN)
+        .args(["console", "--listen", "0.0.0.0:0"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--allow-remote"));
+    let dir = scratch("bad-file");
+    let bad = dir.join("bad.toml");
+    std::fs::write(&bad, "[gait]\namplitude_deg = 30\n").unwrap();
+    let out = Command::new(BIN)
+        .args(["console", bad.to_str().unwrap(), "--listen", "127.0.0.1:0"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("substrate"));
+}
+
+#[test]
+fn allow_remote_listens_with_a_warning() {
+    let mut child = Command::new(BIN)
+        .args(["console", "--listen", "0.0.0.0:0", "--allow-remote"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    BufReader::new(child.stderr.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let _ = child.kill();
+    let _ = child.wait();
+    assert!(
+        line.contains("warning") && line.contains("not on loopback"),
+        "{line}"
+    );
+}
+
+#[test]
+fn foreign_host_headers_are_refused() {
+    let s = start(&[]);
+    let r = request(&s, "GET", "/api/info", &[("Host", "evil.example:80")], b"");
+    assert_eq!(r.status, 403);
+    assert!(r.error().contains("loopback"));
+    let r = request(&s, "GET", "/api/info", &[("Host", "localhost:1234")], b"");
+    assert_eq!(r.status, 200);
+}
+
+#[test]
+fn simulate_returns_metrics_animation_frames_and_joint_angles() {
+    let s = start(&[]);
+    let r = post(
+        &s,
+        "/api/simulate",
+        &json!({ "scenario": viscous(30.0), "view": { "cycles": 2, "frames_per_cycle": 10, "joint_samples": 16 } }),
+    );
+    assert_eq!(r.status, 200, "{}", r.body);
+    let v = r.json();
+    // Viscous, c_T > c_N: the body moves along the wave (MODEL.md §6), stride > 0.
+    let stride = v["metrics"]["stride_m"].as_f64().unwrap();
+    assert!(stride > 0.0, "{stride}");
+    assert!(v["steady"].as_bool().unwrap());
+    assert_eq!(v["links"], 11);
+    let poses = v["frames"]["poses"].as_array().unwrap();
+    assert_eq!(poses.len(), 2 * 10 + 1);
+    assert_eq!(poses[0].as_array().unwrap().len(), 3 * 11);
+    let t = v["frames"]["times_s"].as_array().unwrap();
+    assert!((t.last().unwrap().as_f64().unwrap() - 2.0).abs() < 1e-9);
+    let angles = v["joints"]["angles_deg"].as_array().unwrap();
+    assert_eq!(angles.len(), 17);
+    // The joint angles are the gait's: joint 1 at t = 0 is A sin(0) = 0 for the forward gait.
+    let gait = PaperGait::forward_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11)).unwrap();
+    let mut expect = vec![0.0; 10];
+    let t3 = v["joints"]["times_s"][3].as_f64().unwrap();
+    gait.angles(t3, &mut expect).unwrap();
+    for (j, e) in expect.iter().enumerate() {
+        let got = angles[3][j].as_f64().unwrap();
+        assert!(
+            (got - e.to_degrees()).abs() < 1e-9,
+            "joint {j}: {got} vs {e}"
+        );
+    }
+    // A larger amplitude changes the stride.
+    let r2 = simulate(&s, viscous(45.0));
+    assert_eq!(r2.status, 200, "{}", r2.body);
+    let stride2 = r2.json()["metrics"]["stride_m"].as_f64().unwrap();
+    assert!(
+        (stride2 - stride).abs() > 1e-4 * stride.abs(),
+        "{stride} {stride2}"
+    );
+}
+
+#[test]
+fn simulate_the_paper_preset_with_the_dynamic_model() {
+    let s = start(&[]);
+    let r = simulate(
+        &s,
+        json!({
+            "substrate": { "preset": "fine-sand-single-blade-transverse" },
+            "gait": { "kind": "forward", "amplitude_deg": 30.0 },
+        }),
+    );
+    assert_eq!(r.status, 200, "{}", r.body);
+    let v = r.json();
+    assert_eq!(v["model"], "dynamic");
+    assert!(
+        v["metrics"]["velocity_m_per_h"]
+            .as_f64()
+            .unwrap()
+            .is_finite()
+    );
+}
+
+#[test]
+fn simulate_rejects_bad_input_with_a_message() {
+    let s = start(&[]);
+    let cases: Vec<(Value, &str)> = vec![
+        (json!({ "scenario": viscous(500.0) }), "gait.amplitude_deg"),
+        (
+            json!({ "scenario": { "gait": { "amplitude_deg": 30.0 } } }),
+            "substrate",
+        ),
+        (
+            json!({ "scenario": viscous(30.0), "view": { "cycles": 0 } }),
+            "view.cycles",
+        ),
+        (
+            json!({ "scenario": viscous(30.0), "view": { "frames_per_cycle": 100000 } }),
+            "view.frames_per_cycle",
+        ),
+        (json!({ "scenario": viscous(30.0), "extra": 1 }), "extra"),
+    ];
+    for (body, key) in cases {
+        let r = post(&s, "/api/simulate", &body);
+        assert_eq!(r.status, 400, "{body}: {}", r.body);
+        assert!(r.error().contains(key), "{key}: {}", r.error());
+    }
+    let mut v = viscous(30.0);
+    v["robot"]["lenght_m"] = json!(0.03);
+    let r = simulate(&s, v);
+    assert_eq!(r.status, 400);
+    assert!(r.error().contains("lenght_m"), "{}", r.error());
+    let mut v = viscous(30.0);
+    v["robot"]["links"] = json!(500);
+    let r = simulate(&s, v);
+    assert_eq!(r.status, 400);
+    assert!(r.error().contains("robot.links"), "{}", r.error());
+    let mut v = viscous(30.0);
+    v["substrate"]["normal"] = json!({ "law": "viscous", "c": -1.0 });
+    let r = simulate(&s, v);
+    assert_eq!(r.status, 400);
+    assert!(r.error().contains("substrate.normal.c"), "{}", r.error());
+    let mut v = viscous(30.0);
+    v["gait"]["kind"] = json!("rotation");
+    v["robot"]["links"] = json!(10);
+    let r = simulate(&s, v);
+    assert_eq!(r.status, 400);
+    assert!(r.error().contains("odd"), "{}", r.error());
+    let mut v = viscous(30.0);
+    v["gait"]["frequency_hz"] = json!("fast");
+    assert_eq!(simulate(&s, v).status, 400);
+    // Not JSON, the wrong type, too large.
+    let r = request(
+        &s,
+        "POST",
+        "/api/simulate",
+        &[("Content-Type", "application/json")],
+        b"{not json",
+    );
+    assert_eq!(r.status, 400);
+    assert!(r.error().contains("invalid request"));
+    let r = request(
+        &s,
+        "POST",
+        "/api/simulate",
+        &[("Content-Type", "text/plain")],
+        br#"{"scenario": {}}"#,
+    );
+    assert_eq!(r.status, 415);
+    let big = format!(r#"{{"scenario": {{}}, "pad": "{}"}}"#, "x".repeat(200_000));
+    let r = request(
+        &s,
+        "POST",
+        "/api/simulate",
+        &[("Content-Type", "application/json")],
+        big.as_bytes(),
+    );
+    assert_eq!(r.status, 413);
+    let r = get(&s, "/api/simulate");
+    assert_eq!(r.status, 405);
+    // And the server still works.
+    assert_eq!(simulate(&s, viscous(30.0)).status, 200);
+}
+
+#[test]
+fn simulate_has_a_time_cap_and_the_server_stays_responsive() {
+    let s = start(&["--sim-timeout", "0.2"]);
+    let mut v = json!({
+        "robot": { "links": 65 },
+        "substrate": { "preset": "fine-sand-single-blade-transverse" },
+        "gait": { "amplitude_deg": 30.0 },
+        "simulation": { "max_cycles": 200, "min_cycles": 200, "steps_per_cycle": 20000 },
+    });
+    let started = Instant::now();
+    let r = simulate(&s, v.clone());
+    assert_eq!(r.status, 422, "{}", r.body);
+    assert!(r.error().contains("longer than"), "{}", r.error());
+    assert!(started.elapsed() < Duration::from_secs(30));
+    v["robot"]["links"] = json!(11);
+    assert_eq!(get(&s, "/api/info").status, 200);
+    assert_eq!(simulate(&s, viscous(20.0)).status, 200);
+}
+
+#[test]
+fn parallel_simulations_all_answer() {
+    let s = start(&[]);
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..6)
+            .map(|k| {
+                let s = &s;
+                scope.spawn(move || simulate(s, viscous(10.0 + 5.0 * k as f64)).status)
+            })
+            .collect();
+        for h in handles {
+            assert_eq!(h.join().unwrap(), 200);
+        }
+    });
+}
+
+fn encoder() -> FrameEncoder {
+    let cal = Calibration::uniform(10, 0, ChannelCalibration::hobby_servo()).unwrap();
+    FrameEncoder::new(
+        cal,
+        FrameProtocol::MaestroMultipleTargets(Framing::COMPACT),
+        LimitPolicy::Reject,
+    )
+    .unwrap()
+}
+
+fn wait_for_state(s: &Server, want: &str) -> Value {
+    let until = Instant::now() + Duration::from_secs(20);
+    loop {
+        let v = get(s, "/api/stream").json();
+        if v["state"] == want {
+            return v;
+        }
+        assert!(
+            Instant::now() < until,
+            "state {} never became {want}",
+            v["state"]
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Checks that a capture holds the gait's frames at `rate` Hz from t = 0, then `safe`.
+fn check_capture(path: &Path, amplitude_deg: f64, rate: f64, safe: &[f64]) -> usize {
+    let frames = nereis::pololu::stream::read_capture(path, &encoder()).unwrap();
+    assert!(frames.len() >= 2, "{} frames", frames.len());
+    let gait =
+        PaperGait::forward_deg(11, amplitude_deg, 1.0, one_wavelength_phase_lag(11)).unwrap();
+    let mut expect = vec![0.0; 10];
+    let (last, gait_frames) = frames.split_last().unwrap();
+    for (k, f) in gait_frames.iter().enumerate() {
+        gait.angles(k as f64 / rate, &mut expect).unwrap();
+        for (j, (a, e)) in f.iter().zip(&expect).enumerate() {
+            assert!((a - e).abs() < 2e-3, "frame {k} joint {j}: {a} vs {e}");
+        }
+    }
+    for (a, e) in last.iter().zip(safe) {
+        assert!((a - e).abs() < 2e-3, "safe pose: {a} vs {e}");
+    }
+    gait_frames.len()
+}
+
+#[test]
+fn stream_to_a_capture_file_start_conflict_stop_and_decode() {
+    let s = start(&[]);
+    let dir = scratch("stream");
+    let capture = dir.join("sub/gait.bin");
+    assert_eq!(get(&s, "/api/stream").json()["state"], "idle");
+    let mut scenario = viscous(25.0);
+    scenario["gait"]["phase_lag"] = json!("2pi/N");
+    let body = json!({
+        "scenario": scenario,
+        "target": { "capture": capture.to_str().unwrap() },
+        "rate_hz": 50.0,
+    });
+    let r = post(&s, "/api/stream/start", &body);
+    assert_eq!(r.status, 200, "{}", r.body);
+    assert_eq!(r.json()["state"], "streaming");
+    // A second writer (another tab) is refused while the first runs.
+    let other = dir.join("other.bin");
+    let mut second = body.clone();
+    second["target"] = json!({ "capture": other.to_str().unwrap() });
+    let r = post(&s, "/api/stream/start", &second);
+    assert_eq!(r.status, 409, "{}", r.body);
+    assert!(r.error().contains("already running"));
+    assert!(!other.exists());
+    std::thread::sleep(Duration::from_millis(300));
+    let v = get(&s, "/api/stream").json();
+    assert_eq!(v["state"], "streaming");
+    assert!(v["frames"].as_u64().unwrap() >= 5, "{v}");
+    let r = post(&s, "/api/stream/stop", &json!({}));
+    assert_eq!(r.status, 200);
+    let v = r.json();
+    assert_eq!(v["state"], "stopped", "{v}");
+    assert_eq!(v["safe_pose_sent"], true);
+    let rate = v["achieved_hz"].as_f64().unwrap();
+    assert!((25.0..=75.0).contains(&rate), "achieved {rate} Hz");
+    let n = check_capture(&capture, 25.0, 50.0, &[0.0; 10]);
+    assert_eq!(n as u64, v["frames"].as_u64().unwrap());
+    // Stop again: harmless, the same final state.
+    assert_eq!(
+        post(&s, "/api/stream/stop", &json!({})).json()["state"],
+        "stopped"
+    );
+}
+
+#[test]
+fn stream_with_a_duration_finishes_at_a_chosen_safe_pose() {
+    let s = start(&[]);
+    let dir = scratch("duration");
+    let capture = dir.join("gait.bin");
+    let safe: Vec<f64> = (0..10).map(|j| f64::from(j) - 4.5).collect();
+    let r = post(
+        &s,
+        "/api/stream/start",
+        &json!({
+            "scenario": viscous(20.0),
+            "target": { "capture": capture.to_str().unwrap() },
+            "rate_hz": 100.0,
+            "seconds": 0.2,
+            "safe_pose_deg": safe,
+            "calibration": { "first_channel": 0, "limit": "reject", "default": { "neutral_us": 1500.0 } },
+        }),
+    );
+    assert_eq!(r.status, 200, "{}", r.body);
+    let v = wait_for_state(&s, "finished");
+    assert_eq!(v["frames"], 20);
+    assert_eq!(v["safe_pose_sent"], true);
+    let safe_rad: Vec<f64> = safe.iter().map(|d| d.to_radians()).collect();
+    assert_eq!(check_capture(&capture, 20.0, 100.0, &safe_rad), 20);
+    // A new stream may start once the last one finished.
+    let r = post(
+        &s,
+        "/api/stream/start",
+        &json!({ "scenario": viscous(20.0), "target": { "capture": capture.to_str().unwrap() }, "seconds": 0.05 }),
+    );
+    assert_eq!(r.status, 200, "{}", r.body);
+    wait_for_state(&s, "finished");
+}
+
+#[test]
+fn stream_start_rejects_bad_input() {
+    let s = start(&[]);
+    let dir = scratch("stream-bad");
+    let capture = dir.join("x.bin");
+    let base =
+        json!({ "scenario": viscous(20.0), "target": { "capture": capture.to_str().unwrap() } });
+    let with = |key: &str, value: Value| {
+        let mut b = base.clone();
+        b[key] = value;
+        b
+    };
+    let cases: Vec<(Value, &str)> = vec![
+        (with("protocol", json!("modbus")), "protocol"),
+        (with("rate_hz", json!(0.0)), "rate_hz"),
+        (with("seconds", json!(-1.0)), "seconds"),
+        (with("baud", json!(5)), "baud"),
+        (with("safe_pose_deg", json!([0.0, 1.0])), "safe_pose_deg"),
+        (
+            with("safe_pose_deg", json!(vec![500.0; 10])),
+            "safe_pose_deg",
+        ),
+        (with("target", json!({ "capture": "" })), "target.capture"),
+        (with("target", json!({ "pipe": "x" })), "pipe"),
+        (with("calibration", json!({ "nuetral": 1 })), "nuetral"),
+        (
+            with("calibration", json!({ "joint": [{ "joint": 11 }] })),
+            "calibration.joint",
+        ),
+        (
+            with(
+                "calibration",
+                json!({ "default": { "min_us": 1400.0, "max_us": 1600.0 } }),
+            ),
+            "does not fit the calibration",
+        ),
+        (with("scenario", viscous(400.0)), "gait.amplitude_deg"),
+        (with("extra", json!(true)), "extra"),
+    ];
+    for (body, key) in cases {
+        let r = post(&s, "/api/stream/start", &body);
+        assert_eq!(r.status, 400, "{body}: {}", r.body);
+        assert!(r.error().contains(key), "{key}: {}", r.error());
+    }
+    assert!(
+        !capture.exists(),
+        "a refused start must not create the capture"
+    );
+    if !cfg!(feature = "serialport") {
+        let r = post(
+            &s,
+            "/api/stream/start",
+            &with("target", json!({ "port": "/dev/ttyNONE" })),
+        );
+        assert_eq!(r.status, 400);
+        assert!(r.error().contains("--features serialport"), "{}", r.error());
+    }
+    let r = request(
+        &s,
+        "POST",
+        "/api/stream/stop",
+        &[("Content-Type", "text/plain")],
+        b"",
+    );
+    assert_eq!(r.status, 415);
+    let r = request(
+        &s,
+        "POST",
+        "/api/stream/stop",
+        &[("Content-Type", "application/json")],
+        b"[1]",
+    );
+    assert_eq!(r.status, 400);
+    assert_eq!(get(&s, "/api/stream").json()["state"], "idle");
+}
