@@ -55,7 +55,7 @@ pub struct StreamArgs {
 /// servo.
 #[derive(Clone, Copy, Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct ChannelSection {
+pub(crate) struct ChannelSection {
     neutral_us: Option<f64>,
     us_per_rad: Option<f64>,
     direction: Option<DirectionName>,
@@ -98,7 +98,7 @@ impl JointSection {
 
 #[derive(Clone, Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct CalibrationFile {
+pub(crate) struct CalibrationFile {
     #[serde(default)]
     first_channel: u8,
     #[serde(default)]
@@ -132,6 +132,44 @@ fn channel(base: &ChannelCalibration, over: &ChannelSection) -> Result<ChannelCa
     .map_err(|e| e.to_string())
 }
 
+impl CalibrationFile {
+    /// The calibration of `joints` joints this file describes. Messages name the key
+    /// (`default`, `first_channel`, `joint = N`, `joint N`) without the file; callers prefix it.
+    pub(crate) fn build(&self, joints: usize) -> Result<(Calibration, LimitPolicy), String> {
+        let default = channel(&ChannelCalibration::hobby_servo(), &self.default)
+            .map_err(|m| format!("default: {m}"))?;
+        let mut list = Vec::with_capacity(joints);
+        for j in 0..joints {
+            let channel = u8::try_from(usize::from(self.first_channel) + j)
+                .map_err(|_| format!("first_channel + {joints} joints passes channel 255"))?;
+            list.push(JointChannel {
+                channel,
+                calibration: default,
+            });
+        }
+        for j in &self.joint {
+            if !(1..=joints).contains(&j.joint) {
+                return Err(format!(
+                    "joint = {}: expected a joint number from 1 to {joints}",
+                    j.joint
+                ));
+            }
+            let slot = &mut list[j.joint - 1];
+            if let Some(c) = j.channel {
+                slot.channel = c;
+            }
+            slot.calibration =
+                channel(&default, &j.values()).map_err(|m| format!("joint {}: {m}", j.joint))?;
+        }
+        let policy = match self.limit {
+            Some(LimitName::Saturate) => LimitPolicy::Saturate,
+            _ => LimitPolicy::Reject,
+        };
+        let cal = Calibration::new(list).map_err(|e| e.to_string())?;
+        Ok((cal, policy))
+    }
+}
+
 fn calibration(path: Option<&Path>, joints: usize) -> Result<(Calibration, LimitPolicy), CliError> {
     let (file, name) = match path {
         Some(p) => {
@@ -142,58 +180,35 @@ fn calibration(path: Option<&Path>, joints: usize) -> Result<(Calibration, Limit
         }
         None => (CalibrationFile::default(), "calibration".to_owned()),
     };
-    let bad = |m: String| CliError::user(format!("{name}: {m}"));
-    let default = channel(&ChannelCalibration::hobby_servo(), &file.default)
-        .map_err(|m| bad(format!("[default]: {m}")))?;
-    let mut list: Vec<JointChannel> = (0..joints)
-        .map(|j| {
-            let ch = usize::from(file.first_channel) + j;
-            u8::try_from(ch)
-                .map(|channel| JointChannel {
-                    channel,
-                    calibration: default,
-                })
-                .map_err(|_| {
-                    bad(format!(
-                        "first_channel + {joints} joints passes channel 255"
-                    ))
-                })
-        })
-        .collect::<Result<_, _>>()?;
-    for j in &file.joint {
-        if !(1..=joints).contains(&j.joint) {
-            return Err(bad(format!(
-                "joint = {}: expected a joint number from 1 to {joints}",
-                j.joint
-            )));
-        }
-        let slot = &mut list[j.joint - 1];
-        if let Some(c) = j.channel {
-            slot.channel = c;
-        }
-        slot.calibration =
-            channel(&default, &j.values()).map_err(|m| bad(format!("joint {}: {m}", j.joint)))?;
-    }
-    let policy = match file.limit {
-        Some(LimitName::Saturate) => LimitPolicy::Saturate,
-        _ => LimitPolicy::Reject,
-    };
-    let cal = Calibration::new(list).map_err(|e| bad(e.to_string()))?;
-    Ok((cal, policy))
+    file.build(joints)
+        .map_err(|m| CliError::user(format!("{name}: {m}")))
 }
 
-fn protocol(name: &str, device: u8) -> Result<FrameProtocol, CliError> {
-    Ok(match name {
+/// The protocol names `stream` and `console` accept.
+pub(crate) const PROTOCOLS: [&str; 4] = [
+    "maestro-compact",
+    "maestro-pololu",
+    "maestro-set-target",
+    "ssc",
+];
+
+/// The frame protocol called `name` (one of [`PROTOCOLS`], or `maestro` for `maestro-compact`).
+pub(crate) fn frame_protocol(name: &str, device: u8) -> Option<FrameProtocol> {
+    Some(match name {
         "maestro-compact" | "maestro" => FrameProtocol::MaestroMultipleTargets(Framing::COMPACT),
         "maestro-pololu" => FrameProtocol::MaestroMultipleTargets(Framing::pololu(device)),
         "maestro-set-target" => FrameProtocol::MaestroSetTarget(Framing::COMPACT),
         "ssc" => FrameProtocol::SscAbsolute,
-        other => {
-            return Err(CliError::user(format!(
-                "--protocol {other}: expected maestro-compact, maestro-pololu, \
-                 maestro-set-target or ssc"
-            )));
-        }
+        _ => return None,
+    })
+}
+
+fn protocol(name: &str, device: u8) -> Result<FrameProtocol, CliError> {
+    frame_protocol(name, device).ok_or_else(|| {
+        CliError::user(format!(
+            "--protocol {name}: expected {}",
+            PROTOCOLS.join(", ")
+        ))
     })
 }
 

@@ -16,11 +16,8 @@ use axum::body::Bytes;
 use axum::extract::State;
 use axum::http::{HeaderMap, StatusCode};
 use nereis::gaits::{PaperGait, ShapeTrajectory};
-use nereis::pololu::calibration::{
-    Calibration, ChannelCalibration, Direction, JointChannel, LimitPolicy,
-};
+use nereis::pololu::calibration::{Calibration, LimitPolicy};
 use nereis::pololu::frame::{FrameEncoder, FrameProtocol};
-use nereis::pololu::maestro::Framing;
 use serde::Deserialize;
 
 use super::AppState;
@@ -28,12 +25,7 @@ use super::http::{ApiError, parse_json};
 use crate::scenario::ScenarioFile;
 
 /// The protocol names (as `nereis stream --protocol`).
-pub const PROTOCOLS: [&str; 4] = [
-    "maestro-compact",
-    "maestro-pololu",
-    "maestro-set-target",
-    "ssc",
-];
+pub const PROTOCOLS: [&str; 4] = crate::stream::PROTOCOLS;
 
 /// Where the bytes go.
 #[derive(Clone, Debug, Deserialize)]
@@ -98,130 +90,22 @@ fn default_rate() -> f64 {
     50.0
 }
 
-/// Calibration values of one channel (the calibration file's `[default]`).
-#[derive(Clone, Copy, Debug, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ChannelSpec {
-    neutral_us: Option<f64>,
-    us_per_rad: Option<f64>,
-    direction: Option<DirectionName>,
-    min_us: Option<f64>,
-    max_us: Option<f64>,
-}
+/// The calibration, with the calibration file's keys (shared with `nereis stream`).
+pub type CalibrationSpec = crate::stream::CalibrationFile;
 
-#[derive(Clone, Copy, Debug, Deserialize)]
-#[serde(rename_all = "lowercase")]
-enum DirectionName {
-    Forward,
-    Reversed,
-}
-
-#[derive(Clone, Copy, Debug, Deserialize)]
-#[serde(rename_all = "lowercase")]
-enum LimitName {
-    Reject,
-    Saturate,
-}
-
-/// One joint's overrides (the calibration file's `[[joint]]`).
-#[derive(Clone, Copy, Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct JointSpec {
-    joint: usize,
-    channel: Option<u8>,
-    neutral_us: Option<f64>,
-    us_per_rad: Option<f64>,
-    direction: Option<DirectionName>,
-    min_us: Option<f64>,
-    max_us: Option<f64>,
-}
-
-/// The calibration, with the calibration file's keys.
-#[derive(Clone, Debug, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct CalibrationSpec {
-    #[serde(default)]
-    first_channel: u8,
-    #[serde(default)]
-    limit: Option<LimitName>,
-    #[serde(default)]
-    default: ChannelSpec,
-    #[serde(default)]
-    joint: Vec<JointSpec>,
-}
-
-fn channel(base: &ChannelCalibration, over: &ChannelSpec) -> Result<ChannelCalibration, String> {
-    let (min, max) = base.limits_us();
-    ChannelCalibration::new(
-        over.neutral_us.unwrap_or(base.neutral_us()),
-        over.us_per_rad.unwrap_or(base.us_per_rad()),
-        match over.direction {
-            Some(DirectionName::Forward) => Direction::Forward,
-            Some(DirectionName::Reversed) => Direction::Reversed,
-            None => base.direction(),
-        },
-        over.min_us.unwrap_or(min),
-        over.max_us.unwrap_or(max),
-    )
-    .map_err(|e| e.to_string())
-}
-
-impl CalibrationSpec {
-    fn build(&self, joints: usize) -> Result<(Calibration, LimitPolicy), String> {
-        let default = channel(&ChannelCalibration::hobby_servo(), &self.default)
-            .map_err(|m| format!("calibration.default: {m}"))?;
-        let mut list = Vec::with_capacity(joints);
-        for j in 0..joints {
-            let channel = u8::try_from(usize::from(self.first_channel) + j).map_err(|_| {
-                format!("calibration.first_channel + {joints} joints passes channel 255")
-            })?;
-            list.push(JointChannel {
-                channel,
-                calibration: default,
-            });
-        }
-        for j in &self.joint {
-            if !(1..=joints).contains(&j.joint) {
-                return Err(format!(
-                    "calibration.joint = {}: expected a joint number from 1 to {joints}",
-                    j.joint
-                ));
-            }
-            let slot = &mut list[j.joint - 1];
-            if let Some(c) = j.channel {
-                slot.channel = c;
-            }
-            let over = ChannelSpec {
-                neutral_us: j.neutral_us,
-                us_per_rad: j.us_per_rad,
-                direction: j.direction,
-                min_us: j.min_us,
-                max_us: j.max_us,
-            };
-            slot.calibration = channel(&default, &over)
-                .map_err(|m| format!("calibration.joint {}: {m}", j.joint))?;
-        }
-        let policy = match self.limit {
-            Some(LimitName::Saturate) => LimitPolicy::Saturate,
-            _ => LimitPolicy::Reject,
-        };
-        let cal = Calibration::new(list).map_err(|e| format!("calibration: {e}"))?;
-        Ok((cal, policy))
-    }
+fn calibration(
+    spec: &CalibrationSpec,
+    joints: usize,
+) -> Result<(Calibration, LimitPolicy), String> {
+    spec.build(joints).map_err(|m| format!("calibration.{m}"))
 }
 
 fn protocol(name: &str, device: u8) -> Result<FrameProtocol, String> {
-    Ok(match name {
-        "maestro-compact" | "maestro" => FrameProtocol::MaestroMultipleTargets(Framing::COMPACT),
-        "maestro-pololu" => FrameProtocol::MaestroMultipleTargets(Framing::pololu(device)),
-        "maestro-set-target" => FrameProtocol::MaestroSetTarget(Framing::COMPACT),
-        "ssc" => FrameProtocol::SscAbsolute,
-        other => {
-            return Err(format!(
-                "protocol = {other:?}: expected one of {}",
-                PROTOCOLS.join(", ")
-            ));
-        }
+    crate::stream::frame_protocol(name, device).ok_or_else(|| {
+        format!(
+            "protocol = {name:?}: expected one of {}",
+            PROTOCOLS.join(", ")
+        )
     })
 }
 
@@ -366,7 +250,7 @@ impl Streamer {
             .map_err(|e| ApiError::bad(format!("scenario: {e}")))?;
         let joints = gait.joint_count();
         let protocol = protocol(&req.protocol, req.device).map_err(ApiError::bad)?;
-        let (cal, policy) = req.calibration.build(joints).map_err(ApiError::bad)?;
+        let (cal, policy) = calibration(&req.calibration, joints).map_err(ApiError::bad)?;
         let encoder = FrameEncoder::new(cal, protocol, policy)
             .map_err(|e| ApiError::bad(format!("protocol = {:?}: {e}", req.protocol)))?;
         if !(req.rate_hz.is_finite() && req.rate_hz > 0.0 && req.rate_hz <= 1000.0) {
@@ -837,7 +721,7 @@ mod tests {
         let (cal, policy) = CalibrationSpec::default().build(10).unwrap();
         FrameEncoder::new(
             cal,
-            FrameProtocol::MaestroMultipleTargets(Framing::COMPACT),
+            FrameProtocol::MaestroMultipleTargets(nereis::pololu::maestro::Framing::COMPACT),
             policy,
         )
         .unwrap()
