@@ -510,8 +510,9 @@ impl BladeStudy {
 pub struct TurningStudy {
     /// `(psi in deg, heading change in deg per cycle)` of the turning gait, as sampled.
     pub turning: Vec<(f64, f64)>,
-    /// The offset `psi` (deg) that gives a heading change of 3.2 deg per cycle in magnitude
-    /// (interpolated between the samples), if the samples bracket it.
+    /// The smallest offset `psi` (deg) at which the heading change reaches 3.2 deg per cycle in
+    /// magnitude (linear interpolation of the signed heading change between samples), if the
+    /// samples bracket it.
     pub psi_for_paper_turn_deg: Option<f64>,
     /// The offset used for rotation and parking (deg).
     pub psi_deg: f64,
@@ -569,13 +570,16 @@ impl TurningStudy {
         for &psi in &offsets {
             turning.push((psi, sand_run(GaitKind::Turning, psi)?.heading_change_deg));
         }
+        // The first psi, by linear interpolation of the signed heading change between samples,
+        // where it reaches +3.2 or -3.2 deg per cycle (its sign can change with psi).
         let psi_for_paper_turn_deg = turning.windows(2).find_map(|w| {
             let ((p0, h0), (p1, h1)) = (w[0], w[1]);
-            let (a0, a1) = (
-                h0.abs() - PAPER_TURN_DEG_PER_CYCLE,
-                h1.abs() - PAPER_TURN_DEG_PER_CYCLE,
-            );
-            (a0 * a1 <= 0.0 && a0 != a1).then(|| p0 + (p1 - p0) * a0 / (a0 - a1))
+            [PAPER_TURN_DEG_PER_CYCLE, -PAPER_TURN_DEG_PER_CYCLE]
+                .into_iter()
+                .find_map(|target| {
+                    let (a0, a1) = (h0 - target, h1 - target);
+                    (a0 * a1 <= 0.0 && a0 != a1).then(|| p0 + (p1 - p0) * a0 / (a0 - a1))
+                })
         });
         let rot = sand_run(GaitKind::InPlaceRotation, psi_deg)?;
         let park = sand_run(GaitKind::ParallelParking, psi_deg)?;
