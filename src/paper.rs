@@ -214,6 +214,10 @@ impl RatioStudy {
                     mu_n: 0.22,
                 },
             },
+            // The default steps resolve strides and power to < 0.2 %; the head-link force is the
+            // small mean of a large oscillating force and needs finer steps (viscous: 1.6 % off
+            // at the default 32 steps, 0.02 % at 256).
+            steps_per_cycle: Some(RATIO_STUDY_STEPS),
             ..Scenario::default()
         };
         let (grid, rows) = sweep(
@@ -522,6 +526,9 @@ pub struct TurningStudy {
     /// heading change (deg/cycle).
     pub parking: (f64, f64, f64),
 }
+
+/// Steps per cycle of the ratio studies (both laws), chosen for the head-link force.
+pub const RATIO_STUDY_STEPS: usize = 256;
 
 /// The smallest friction differential at which item 6 (head-link force) is judged: below it
 /// both modes barely move (at 1.15 the stride is 1.5 mm per cycle against 46 mm at 2).

@@ -18,12 +18,17 @@ use crate::{Chain, ChainError, Environment};
 ///
 /// The defaults give stride lengths within 0.5 % of the converged value for the paper's cases
 /// (11-link robot, f = 1 Hz, A = 10-50 deg, viscous, Coulomb and fine-sand laws); the crate's
-/// convergence test checks this against runs with 8x more steps and a 100x smaller regularisation.
+/// convergence test checks this against runs with 8x more steps and a 10x smaller regularisation.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Accuracy {
     /// Time steps per period of a periodic gait; `None` (the default) chooses by the laws:
-    /// 32 when every link is viscous, 256 for Coulomb-type laws without stiction, 1600 when a
-    /// law has stiction (`sigma > mu`, whose break-away dynamics are the fastest time scale).
+    /// 32 when every link is viscous, 256 for Coulomb-type laws without stiction, 6400 when a
+    /// law has stiction (`sigma > mu`). With stiction the stride converges only to first order in
+    /// the step (stick and slip switch within steps): on fine sand at 1600 steps it is 0.8 % off at
+    /// A = 10 deg and 3 % off at A = 40 deg (where the stride is small, near its change of sign),
+    /// at 6400 within 0.2 %. The defaults are set for strides (and power); quantities that are a
+    /// small mean of a large oscillation need finer steps: the head-link force of a viscous run
+    /// is 1.6 % off at 32 steps and 0.3 % at 128.
     pub steps_per_cycle: Option<usize>,
     /// Time step for gaits without a period (s; default 2.5e-3 s).
     pub time_step: f64,
@@ -60,7 +65,7 @@ impl Accuracy {
             {
                 32
             } else if env.links().iter().any(|l| has_stiction(l.law())) {
-                1600
+                6400
             } else {
                 256
             }

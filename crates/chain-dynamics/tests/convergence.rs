@@ -65,7 +65,7 @@ fn coulomb_default_accuracy() {
 
 #[test]
 fn fine_sand_default_accuracy() {
-    for a in [20.0, 30.0] {
+    for a in [10.0, 30.0, 40.0, 50.0] {
         check(Preset::FineSandSingleBladeTransverse.contact_law(), a);
     }
 }
