@@ -116,6 +116,19 @@ fn linspace(a: f64, b: f64, n: usize) -> Vec<f64> {
 /// study the heading relaxes slowly (tens of cycles) although the stride settles within a few.
 pub const STUDY_MAX_CYCLES: usize = 100;
 
+/// Absolute tolerances of the fine-sand studies' steady-state detection. On fine sand some gaits
+/// settle on a stick-slip pattern that repeats every 3-4 cycles: the stride agrees between cycles to
+/// 3e-5 relative, but the lateral displacement alternates by up to 1.3e-5 m (3.4e-5 body lengths)
+/// and the heading change by up to 3.1e-4 rad (0.018 deg, at A = 50 deg, f = 1.5 Hz), above the
+/// metrics defaults (1e-6). These tolerances are still far below what the studies report (strides
+/// of millimetres, turning rates of degrees per cycle). The friction-ratio studies keep the
+/// defaults (their item 1 needs strides resolved to 1e-6 body lengths).
+pub const SAND_STRIDE_TOLERANCE_BODY_LENGTHS: f64 = 1e-4;
+
+/// Heading tolerance of the fine-sand studies (rad per cycle, 0.029 deg); see
+/// [`SAND_STRIDE_TOLERANCE_BODY_LENGTHS`].
+pub const SAND_HEADING_TOLERANCE_RAD: f64 = 5e-4;
+
 fn study_steady() -> SteadyOptions {
     SteadyOptions {
         max_cycles: STUDY_MAX_CYCLES,
@@ -123,12 +136,19 @@ fn study_steady() -> SteadyOptions {
     }
 }
 
+fn sand_steady() -> SteadyOptions {
+    SteadyOptions {
+        atol_heading: SAND_HEADING_TOLERANCE_RAD,
+        atol_stride: SAND_STRIDE_TOLERANCE_BODY_LENGTHS,
+        ..study_steady()
+    }
+}
+
 fn sweep(
-    mut base: Scenario,
+    base: Scenario,
     axes: Vec<Axis>,
     progress: Option<&(dyn Fn(Progress) + Sync)>,
 ) -> Result<(Grid, Vec<Row>), PaperError> {
-    base.steady = study_steady();
     let grid = Grid::new(axes);
     let sweep = Sweep::new(base, grid.clone())?;
     let rows = sweep.run(&RunOptions {
@@ -218,6 +238,7 @@ impl RatioStudy {
             // small mean of a large oscillating force and needs finer steps (viscous: 1.6 % off
             // at the default 32 steps, 0.02 % at 256).
             steps_per_cycle: Some(RATIO_STUDY_STEPS),
+            steady: study_steady(),
             ..Scenario::default()
         };
         let (grid, rows) = sweep(
@@ -363,6 +384,7 @@ impl SandStudy {
             law: Law::Preset {
                 name: Preset::FineSandSingleBladeTransverse.name().into(),
             },
+            steady: sand_steady(),
             ..Scenario::default()
         };
         let (grid, rows) = sweep(
@@ -457,7 +479,10 @@ impl BladeStudy {
             Preset::FineSandSingleBladeLongitudinal.name(),
         ];
         let (grid, rows) = sweep(
-            Scenario::default(),
+            Scenario {
+                steady: sand_steady(),
+                ..Scenario::default()
+            },
             vec![
                 Axis::names("law.preset", presets),
                 Axis::new("gait.amplitude_deg", amplitudes_deg.clone()),
@@ -547,7 +572,7 @@ fn sand_run(kind: GaitKind, psi_deg: f64) -> Result<RowMetrics, PaperError> {
             offset_deg: psi_deg,
             ..GaitSpec::default()
         },
-        steady: study_steady(),
+        steady: sand_steady(),
         ..Scenario::default()
     };
     let outcome = scenario.run()?;
