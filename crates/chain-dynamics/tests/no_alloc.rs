@@ -1,8 +1,10 @@
 //! The hot path allocates nothing: a counting global allocator around `Simulation::step` and
-//! `QuasiStatic::step`.
+//! `QuasiStatic::step`. Only allocations made by the stepping thread itself are counted (the test
+//! harness's own threads may allocate at any time, and did on a loaded CI machine).
 #![allow(unsafe_code)] // a GlobalAlloc impl is unsafe by definition; it only forwards to System.
 
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use chain_dynamics::*;
@@ -13,9 +15,16 @@ use resistive_friction::{ContactLaw, Preset};
 struct Counting;
 static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
 
+thread_local! {
+    // Const-initialised and without a destructor, so reading it never allocates.
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+}
+
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        if COUNTING.with(Cell::get) {
+            ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        }
         // SAFETY: forwarded unchanged to the system allocator.
         unsafe { System.alloc(layout) }
     }
@@ -49,6 +58,7 @@ fn stepping_does_not_allocate() {
     let mut torques = [0.0; 10];
     sim.step().unwrap();
     qs.step().unwrap();
+    COUNTING.with(|c| c.set(true));
     let before = ALLOCATIONS.load(Ordering::SeqCst);
     for _ in 0..500 {
         sim.step().unwrap();
@@ -58,6 +68,7 @@ fn stepping_does_not_allocate() {
     }
     sim.advance_to(1.2345).unwrap();
     let after = ALLOCATIONS.load(Ordering::SeqCst);
+    COUNTING.with(|c| c.set(false));
     assert_eq!(
         after - before,
         0,
