@@ -11,6 +11,36 @@
 //! The physics follows M. Sfakiotakis and D. P. Tsakiris, "Polychaete-like undulatory robotic
 //! locomotion in unstructured substrates" (reduced Lagrangian dynamics on SE(2), resistive
 //! environment forces, travelling-wave gaits).
+//!
+//! | module | crate | what it is |
+//! |---|---|---|
+//! | [`se2`] | `lie-se2` | SE(2) poses, twists, wrenches |
+//! | [`friction`] | `resistive-friction` | environment force laws (3)-(5) and the fine-sand presets |
+//! | [`gaits`] | `gaits` | the gaits (6)-(8) and general travelling waves |
+//! | [`dynamics`] | `chain-dynamics` | the reduced dynamics (2): simulation, inverse dynamics |
+//! | [`metrics`] | `nereis-metrics` | stride, power, efficiency, head-link force; sweeps |
+//! | [`pololu`] | `protocol-pololu` | the servo controllers' serial protocols |
+//! | [`plot`] | (this crate) | SVG figures |
+//! | [`paper`] | (this crate) | the paper's studies and the check of its claims |
+//!
+//! # Example: the stride of the 11-link robot, polychaete-like against eel-like
+//!
+//! With viscous drag (3), a larger tangential coefficient makes the body move the way its wave
+//! travels (stride > 0), a larger normal one the other way (MODEL.md §6 item 1):
+//!
+//! ```
+//! use nereis::metrics::{Law, Scenario};
+//!
+//! let stride = |c_t: f64, c_n: f64| {
+//!     let scenario = Scenario { law: Law::Viscous { c_t, c_n }, ..Scenario::default() };
+//!     scenario.run().unwrap().steady_metrics().unwrap().stride_m
+//! };
+//! let (polychaete, eel) = (stride(0.44, 0.22), stride(0.22, 0.44));
+//! assert!(polychaete > 0.0 && eel < 0.0);
+//! // Within 0.5 mm of the 46.3 mm and -58.4 mm per cycle measured at 8x the steps.
+//! approx::assert_abs_diff_eq!(polychaete, 0.0463, epsilon = 5e-4);
+//! approx::assert_abs_diff_eq!(eel, -0.0584, epsilon = 5e-4);
+//! ```
 
 #![deny(missing_docs)]
 
