@@ -576,18 +576,7 @@ fn sand_run(kind: GaitKind, psi_deg: f64) -> Result<RowMetrics, PaperError> {
         ..Scenario::default()
     };
     let outcome = scenario.run()?;
-    let m = outcome.steady_metrics()?;
-    Ok(RowMetrics {
-        stride_m: m.stride_m,
-        stride_body_lengths: m.stride_body_lengths,
-        velocity_m_per_s: m.velocity_m_per_s(),
-        velocity_m_per_h: m.velocity_m_per_h(),
-        power_w: m.power_w,
-        efficiency: m.efficiency,
-        head_force_n: m.head_force_n,
-        heading_change_deg: m.heading_change_deg(),
-        lateral_m: m.lateral_m,
-    })
+    Ok(RowMetrics::from(outcome.steady_metrics()?))
 }
 
 impl TurningStudy {

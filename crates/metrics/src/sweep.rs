@@ -12,7 +12,7 @@ use gaits::GaitKind;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::{Law, MetricsError, ModelKind, Scenario};
+use crate::{CycleMetrics, Law, MetricsError, ModelKind, Outcome, Scenario};
 
 /// Every parameter a sweep axis can set, with the kind of value it takes:
 ///
@@ -494,6 +494,62 @@ const PARAM_COLUMNS: [&str; 9] = [
     "model",
 ];
 
+impl From<&CycleMetrics> for RowMetrics {
+    fn from(m: &CycleMetrics) -> Self {
+        Self {
+            stride_m: m.stride_m,
+            stride_body_lengths: m.stride_body_lengths,
+            velocity_m_per_s: m.velocity_m_per_s(),
+            velocity_m_per_h: m.velocity_m_per_h(),
+            power_w: m.power_w,
+            efficiency: m.efficiency,
+            head_force_n: m.head_force_n,
+            heading_change_deg: m.heading_change_deg(),
+            lateral_m: m.lateral_m,
+        }
+    }
+}
+
+impl Row {
+    /// The row of grid point `index` (at `axes`) for `scenario` and the outcome of running it:
+    /// its last cycle's metrics and steady flag, or, if the run failed, the error as a one-line
+    /// message (so that a results file stays one row per line).
+    pub fn from_run<E: std::fmt::Display>(
+        index: usize,
+        axes: Vec<AxisEntry>,
+        scenario: &Scenario,
+        outcome: Result<Outcome, E>,
+    ) -> Self {
+        let s = scenario;
+        let mut row = Row {
+            index,
+            axes,
+            links: s.robot.links,
+            law: s.law.label().to_owned(),
+            ratio: s.law.ratio(),
+            gait: gait_kind_name(s.gait.kind).to_owned(),
+            amplitude_deg: s.gait.amplitude_deg,
+            frequency_hz: s.gait.frequency_hz,
+            phase_lag_rad: s.gait.phase_lag_for(s.robot.links),
+            offset_deg: s.gait.offset_deg,
+            model: s.model.name().to_owned(),
+            steady: false,
+            cycles: 0,
+            metrics: None,
+            error: None,
+        };
+        match outcome {
+            Ok(outcome) => {
+                row.steady = outcome.state.steady;
+                row.cycles = outcome.state.cycles;
+                row.metrics = outcome.state.last().map(RowMetrics::from);
+            }
+            Err(e) => row.error = Some(e.to_string().replace(['\n', '\r'], " ")),
+        }
+        row
+    }
+}
+
 impl RowMetrics {
     fn values(&self) -> [f64; 9] {
         [
@@ -839,45 +895,13 @@ impl Sweep {
                 value: v.clone(),
             })
             .collect();
-        let scenario = self.scenario(index);
-        let s = scenario.as_ref().unwrap_or(&self.base);
-        let mut row = Row {
-            index,
-            axes,
-            links: s.robot.links,
-            law: s.law.label().to_owned(),
-            ratio: s.law.ratio(),
-            gait: gait_kind_name(s.gait.kind).to_owned(),
-            amplitude_deg: s.gait.amplitude_deg,
-            frequency_hz: s.gait.frequency_hz,
-            phase_lag_rad: s.gait.phase_lag_for(s.robot.links),
-            offset_deg: s.gait.offset_deg,
-            model: s.model.name().to_owned(),
-            steady: false,
-            cycles: 0,
-            metrics: None,
-            error: None,
-        };
-        match scenario.and_then(|s| s.run()) {
-            Ok(outcome) => {
-                row.steady = outcome.state.steady;
-                row.cycles = outcome.state.cycles;
-                row.metrics = outcome.state.last().map(|m| RowMetrics {
-                    stride_m: m.stride_m,
-                    stride_body_lengths: m.stride_body_lengths,
-                    velocity_m_per_s: m.velocity_m_per_s(),
-                    velocity_m_per_h: m.velocity_m_per_h(),
-                    power_w: m.power_w,
-                    efficiency: m.efficiency,
-                    head_force_n: m.head_force_n,
-                    heading_change_deg: m.heading_change_deg(),
-                    lateral_m: m.lateral_m,
-                });
+        match self.scenario(index) {
+            Ok(s) => {
+                let outcome = s.run();
+                Row::from_run(index, axes, &s, outcome)
             }
-            // One line, so that a results file stays one row per line.
-            Err(e) => row.error = Some(e.to_string().replace(['\n', '\r'], " ")),
+            Err(e) => Row::from_run(index, axes, &self.base, Err::<Outcome, _>(e)),
         }
-        row
     }
 
     fn in_pool<T: Send>(

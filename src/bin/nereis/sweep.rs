@@ -21,8 +21,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use indicatif::{ProgressBar, ProgressStyle};
 use nereis::metrics::{
-    Axis, AxisEntry, AxisValue, Grid, Row, RowMetrics, Scenario, Shard, csv_header, gait_kind_name,
-    read_results, write_csv,
+    Axis, AxisEntry, AxisValue, Grid, Row, Scenario, Shard, csv_header, read_results, write_csv,
 };
 use serde::Deserialize;
 
@@ -185,42 +184,7 @@ fn point_scenario(
 /// Runs one point into a metrics [`Row`] (failures become the row's `error`, as in
 /// `metrics::Sweep`).
 fn run_point(index: usize, axes: Vec<AxisEntry>, s: &Scenario) -> Row {
-    let mut row = Row {
-        index,
-        axes,
-        links: s.robot.links,
-        law: s.law.label().to_owned(),
-        ratio: s.law.ratio(),
-        gait: gait_kind_name(s.gait.kind).to_owned(),
-        amplitude_deg: s.gait.amplitude_deg,
-        frequency_hz: s.gait.frequency_hz,
-        phase_lag_rad: s.gait.phase_lag_for(s.robot.links),
-        offset_deg: s.gait.offset_deg,
-        model: s.model.name().to_owned(),
-        steady: false,
-        cycles: 0,
-        metrics: None,
-        error: None,
-    };
-    match s.run() {
-        Ok(outcome) => {
-            row.steady = outcome.state.steady;
-            row.cycles = outcome.state.cycles;
-            row.metrics = outcome.state.last().map(|m| RowMetrics {
-                stride_m: m.stride_m,
-                stride_body_lengths: m.stride_body_lengths,
-                velocity_m_per_s: m.velocity_m_per_s(),
-                velocity_m_per_h: m.velocity_m_per_h(),
-                power_w: m.power_w,
-                efficiency: m.efficiency,
-                head_force_n: m.head_force_n,
-                heading_change_deg: m.heading_change_deg(),
-                lateral_m: m.lateral_m,
-            });
-        }
-        Err(e) => row.error = Some(e.to_string().replace(['\n', '\r'], " ")),
-    }
-    row
+    Row::from_run(index, axes, s, s.run())
 }
 
 fn csv_line(cells: &[String]) -> Result<Vec<u8>, String> {
