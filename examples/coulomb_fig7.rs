@@ -8,30 +8,12 @@
 //! Files go to `out/coulomb_fig7/`: `results.csv` (one row per grid point, units in the header) and
 //! SVG figures. Built from [`nereis::paper`], which `reproduce_paper` also uses.
 
-use std::process::ExitCode;
+use nereis::paper;
 
-use nereis::paper::{self, Resolution};
-
-fn main() -> ExitCode {
-    let res = if std::env::args().any(|a| a == "--fast") {
-        Resolution::fast()
-    } else {
-        Resolution::full()
-    };
-    let out = std::path::Path::new("out/coulomb_fig7");
-    let run = || -> Result<(), paper::PaperError> {
-        let study = paper::RatioStudy::run(paper::RatioLaw::Coulomb, &res, None)?;
+fn main() -> std::process::ExitCode {
+    paper::example_main("coulomb_fig7", |res, out| {
+        let study = paper::RatioStudy::run(paper::RatioLaw::Coulomb, res, None)?;
         study.write(out)?;
         Ok(())
-    };
-    match run() {
-        Ok(()) => {
-            println!("wrote {}", out.display());
-            ExitCode::SUCCESS
-        }
-        Err(e) => {
-            eprintln!("coulomb_fig7: {e}");
-            ExitCode::from(2)
-        }
-    }
+    })
 }

@@ -8,30 +8,12 @@
 //! Files go to `out/gaits_fig4/`: `results.csv` (one row per grid point, units in the header) and
 //! SVG figures. Built from [`nereis::paper`], which `reproduce_paper` also uses.
 
-use std::process::ExitCode;
-
 use nereis::paper::{self, Resolution};
 
-fn main() -> ExitCode {
-    let res = if std::env::args().any(|a| a == "--fast") {
-        Resolution::fast()
-    } else {
-        Resolution::full()
-    };
-    let out = std::path::Path::new("out/gaits_fig4");
-    let run = || -> Result<(), paper::PaperError> {
-        let cycles = if res == Resolution::fast() { 2 } else { 5 };
+fn main() -> std::process::ExitCode {
+    paper::example_main("gaits_fig4", |res, out| {
+        let cycles = if *res == Resolution::fast() { 2 } else { 5 };
         paper::gait_figures(out, cycles, 10.0)?;
         Ok(())
-    };
-    match run() {
-        Ok(()) => {
-            println!("wrote {}", out.display());
-            ExitCode::SUCCESS
-        }
-        Err(e) => {
-            eprintln!("gaits_fig4: {e}");
-            ExitCode::from(2)
-        }
-    }
+    })
 }

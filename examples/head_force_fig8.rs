@@ -8,34 +8,16 @@
 //! Files go to `out/head_force_fig8/`: `results.csv` (one row per grid point, units in the header) and
 //! SVG figures. Built from [`nereis::paper`], which `reproduce_paper` also uses.
 
-use std::process::ExitCode;
+use nereis::paper;
 
-use nereis::paper::{self, Resolution};
-
-fn main() -> ExitCode {
-    let res = if std::env::args().any(|a| a == "--fast") {
-        Resolution::fast()
-    } else {
-        Resolution::full()
-    };
-    let out = std::path::Path::new("out/head_force_fig8");
-    let run = || -> Result<(), paper::PaperError> {
+fn main() -> std::process::ExitCode {
+    paper::example_main("head_force_fig8", |res, out| {
         for (law, dir) in [
             (paper::RatioLaw::Viscous, "viscous"),
             (paper::RatioLaw::Coulomb, "coulomb"),
         ] {
-            paper::RatioStudy::run(law, &res, None)?.write(out.join(dir))?;
+            paper::RatioStudy::run(law, res, None)?.write(out.join(dir))?;
         }
         Ok(())
-    };
-    match run() {
-        Ok(()) => {
-            println!("wrote {}", out.display());
-            ExitCode::SUCCESS
-        }
-        Err(e) => {
-            eprintln!("head_force_fig8: {e}");
-            ExitCode::from(2)
-        }
-    }
+    })
 }

@@ -1130,3 +1130,28 @@ pub fn friction_fits(dir: impl AsRef<Path>) -> Result<Vec<FitRow>, PaperError> {
     plot::line_plot(dir.join("fits.svg"), &spec)?;
     Ok(rows)
 }
+
+/// The command-line shell of the figure examples: `--fast` among the arguments selects
+/// [`Resolution::fast`] (else [`Resolution::full`]), `study` writes into `out/NAME`, and the
+/// outcome is printed (`wrote out/NAME`, or the error with exit status 2).
+pub fn example_main(
+    name: &str,
+    study: impl FnOnce(&Resolution, &Path) -> Result<(), PaperError>,
+) -> std::process::ExitCode {
+    let res = if std::env::args().any(|a| a == "--fast") {
+        Resolution::fast()
+    } else {
+        Resolution::full()
+    };
+    let out = Path::new("out").join(name);
+    match study(&res, &out) {
+        Ok(()) => {
+            println!("wrote {}", out.display());
+            std::process::ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("{name}: {e}");
+            std::process::ExitCode::from(2)
+        }
+    }
+}
