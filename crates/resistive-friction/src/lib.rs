@@ -98,6 +98,7 @@ mod contact;
 mod directional;
 mod error;
 mod fit;
+mod law;
 mod preset;
 mod regularization;
 
@@ -105,6 +106,7 @@ pub use contact::{ContactLaw, LinkEnvironment, RestForceSet, chain_forces};
 pub use directional::{DirectionalLaw, GeneralLaw, STRIBECK_EXP_CUTOFF, StribeckParams};
 pub use error::{Direction, FrictionError, Parameter, Requirement, Side};
 pub use fit::{Fit, FitModel, MAX_FIT_CONDITION, VB_SEARCH_GRID_POINTS, fit};
+pub use law::{FrictionLaw, LawContext, QuasiStaticForm, Stiction};
 pub use preset::{
     BladeOrientation, ContactModule, FINE_SAND_BREAKAWAY_VELOCITY, Mounting, Preset,
     ScmMeasurements, TABLE_I_MULTI_BLADE, TABLE_I_SINGLE_BLADE, TABLE_I_VELOCITIES,
