@@ -9,7 +9,7 @@
 
 use std::process::ExitCode;
 
-use nereis::paper;
+use nereis_paper::paper;
 
 fn main() -> ExitCode {
     let out = std::path::Path::new("out/friction_fit");

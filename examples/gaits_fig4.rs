@@ -6,9 +6,9 @@
 //! ```
 //!
 //! Files go to `out/gaits_fig4/`: `results.csv` (one row per grid point, units in the header) and
-//! SVG figures. Built from [`nereis::paper`], which `reproduce_paper` also uses.
+//! SVG figures. Built from [`nereis_paper::paper`], which `reproduce_paper` also uses.
 
-use nereis::paper::{self, Resolution};
+use nereis_paper::paper::{self, Resolution};
 
 fn main() -> std::process::ExitCode {
     paper::example_main("gaits_fig4", |res, out| {

@@ -6,9 +6,9 @@
 //! ```
 //!
 //! Files go to `out/head_force_fig8/`: `results.csv` (one row per grid point, units in the header) and
-//! SVG figures. Built from [`nereis::paper`], which `reproduce_paper` also uses.
+//! SVG figures. Built from [`nereis_paper::paper`], which `reproduce_paper` also uses.
 
-use nereis::paper;
+use nereis_paper::paper;
 
 fn main() -> std::process::ExitCode {
     paper::example_main("head_force_fig8", |res, out| {

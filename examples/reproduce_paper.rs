@@ -15,7 +15,9 @@ use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
 use nereis::metrics::Progress;
-use nereis::paper::{self, BladeStudy, RatioLaw, RatioStudy, Resolution, SandStudy, TurningStudy};
+use nereis_paper::paper::{
+    self, BladeStudy, RatioLaw, RatioStudy, Resolution, SandStudy, TurningStudy,
+};
 
 fn bar(label: &str) -> ProgressBar {
     let bar = ProgressBar::new(0);

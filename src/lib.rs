@@ -20,8 +20,12 @@
 //! | [`dynamics`] | `chain-dynamics` | the reduced dynamics (2): simulation, inverse dynamics |
 //! | [`metrics`] | `nereis-metrics` | stride, power, efficiency, head-link force; sweeps |
 //! | [`pololu`] | `protocol-pololu` | the servo controllers' serial protocols |
-//! | [`plot`] | (this crate) | SVG figures |
-//! | [`paper`] | (this crate) | the paper's studies and the check of its claims |
+//! | [`nalgebra`] | `nalgebra` | the small fixed-size vectors and matrices of every API (`Vector2`, ...) |
+//!
+//! This is a library only: its dependencies are the six crates and what they need. The
+//! applications built on it live in their own packages: the `nereis` command and its console
+//! (`crates/nereis-cli`), and the paper's studies and SVG figures (`crates/nereis-paper`, driven
+//! by `examples/`).
 //!
 //! # Example: the stride of the 11-link robot, polychaete-like against eel-like
 //!
@@ -44,14 +48,10 @@
 
 #![deny(missing_docs)]
 
-/// SVG figures (heat maps with contours, line plots, trajectories, body animations) from plain numbers.
-pub mod plot;
-
-pub mod paper;
-
 pub use chain_dynamics as dynamics;
 pub use gaits;
 pub use lie_se2 as se2;
-pub use metrics;
+pub use nalgebra;
+pub use nereis_metrics as metrics;
 pub use protocol_pololu as pololu;
 pub use resistive_friction as friction;

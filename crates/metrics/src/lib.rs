@@ -45,7 +45,7 @@
 //! ## Example
 //! ```
 //! use approx::assert_relative_eq;
-//! use metrics::{GaitSpec, Law, Scenario};
+//! use nereis_metrics::{GaitSpec, Law, Scenario};
 //!
 //! // The 11-link robot, viscous c_T = 2 c_N, forward gait A = 30 deg, f = 1 Hz, 2 pi / 11.
 //! let scenario = Scenario::new(Law::Viscous { c_t: 0.44, c_n: 0.22 }, GaitSpec::default());
@@ -54,7 +54,7 @@
 //! assert!(steady.stride_m > 0.0); // polychaete-like: along the wave
 //! assert_relative_eq!(steady.stride_m, 0.0463, max_relative = 3e-3);
 //! assert_relative_eq!(steady.velocity_m_per_h(), 3600.0 * steady.stride_m, max_relative = 1e-12);
-//! # Ok::<(), metrics::MetricsError>(())
+//! # Ok::<(), nereis_metrics::MetricsError>(())
 //! ```
 //!
 //! ## Sweeps
@@ -67,7 +67,7 @@
 //! a point that hit the cycle cap has `steady = false`.
 //!
 //! ```
-//! use metrics::{Axis, GaitSpec, Grid, Law, RunOptions, Scenario, Sweep};
+//! use nereis_metrics::{Axis, GaitSpec, Grid, Law, RunOptions, Scenario, Sweep};
 //! let mut base = Scenario::new(Law::Viscous { c_t: 0.22, c_n: 0.22 }, GaitSpec::default());
 //! base.robot.links = 5;
 //! let sweep = Sweep::new(base, Grid::new(vec![
@@ -77,9 +77,9 @@
 //! let rows = sweep.run(&RunOptions::default())?;
 //! assert!(rows[0].metrics.unwrap().stride_m < 0.0 && rows[3].metrics.unwrap().stride_m > 0.0);
 //! let mut csv = Vec::new();
-//! metrics::write_csv(&sweep.grid, &rows, &mut csv)?;
+//! nereis_metrics::write_csv(&sweep.grid, &rows, &mut csv)?;
 //! assert!(String::from_utf8(csv).unwrap().starts_with("index,law.ratio,gait.amplitude_deg,"));
-//! # Ok::<(), metrics::MetricsError>(())
+//! # Ok::<(), nereis_metrics::MetricsError>(())
 //! ```
 //!
 //! Results serialise to CSV ([`write_csv`], one row per point: index, axis values, the

@@ -215,7 +215,7 @@ impl ModelKind {
 ///
 /// # Example
 /// ```
-/// let s: metrics::Scenario = serde_json::from_str(
+/// let s: nereis_metrics::Scenario = serde_json::from_str(
 ///     r#"{ "law": { "kind": "viscous", "c_t": 0.44, "c_n": 0.22 }, "gait": { "amplitude_deg": 30 } }"#,
 /// ).unwrap();
 /// assert_eq!(s.robot.links, 11);

@@ -4,7 +4,7 @@ use approx::assert_relative_eq;
 use chain_dynamics::{Accuracy, Chain, Environment, InitialVelocity, Simulation};
 use gaits::{GaitKind, PaperGait, one_wavelength_phase_lag};
 use lie_se2::Pose;
-use metrics::{
+use nereis_metrics::{
     GaitSpec, Law, MetricsError, ModelKind, Robot, Scenario, SteadyOptions, run_to_steady,
 };
 use resistive_friction::{ContactLaw, STANDARD_GRAVITY};

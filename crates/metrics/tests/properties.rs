@@ -2,7 +2,7 @@
 //! dynamic model, to a tight steady state).
 
 use gaits::GaitKind;
-use metrics::{CycleMetrics, GaitSpec, Law, Robot, Scenario, SteadyOptions};
+use nereis_metrics::{CycleMetrics, GaitSpec, Law, Robot, Scenario, SteadyOptions};
 use proptest::prelude::*;
 
 fn tight() -> SteadyOptions {
@@ -37,7 +37,8 @@ fn steady_from(links: usize, law: Law, gait: GaitSpec, start: f64) -> (CycleMetr
     let body_length = s.robot.links as f64 * s.robot.link_length_m;
     let (mut model, wave) = s.build().expect("the scenario builds");
     model.advance_to(start).expect("the run starts");
-    let state = metrics::run_to_steady(model.as_mut(), wave, &s.steady).expect("the scenario runs");
+    let state =
+        nereis_metrics::run_to_steady(model.as_mut(), wave, &s.steady).expect("the scenario runs");
     (
         *state
             .steady_metrics()

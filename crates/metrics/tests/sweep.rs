@@ -2,7 +2,7 @@
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use metrics::{
+use nereis_metrics::{
     Axis, AxisValue, GaitSpec, Grid, Law, MetricsError, Progress, RunOptions, Scenario, Shard,
     SteadyOptions, Sweep, read_results,
 };
@@ -194,9 +194,9 @@ fn csv_and_json_round_trip_and_progress() {
     ] {
         assert!(header.split(',').any(|c| c == col), "{col} in {header}");
     }
-    let json = metrics::to_json(&rows).unwrap();
+    let json = nereis_metrics::to_json(&rows).unwrap();
     assert_eq!(
-        serde_json::from_str::<Vec<metrics::Row>>(&json).unwrap(),
+        serde_json::from_str::<Vec<nereis_metrics::Row>>(&json).unwrap(),
         rows
     );
     // A file of another sweep is refused.
@@ -312,7 +312,7 @@ proptest! {
 /// A grid without axes is the base scenario alone: one point, no axis values, no panic.
 #[test]
 fn grid_without_axes_is_the_base_scenario() {
-    let grid = metrics::Grid::new(vec![]);
+    let grid = nereis_metrics::Grid::new(vec![]);
     assert_eq!(grid.len(), 1);
     assert_eq!(grid.point(0), Some(vec![]));
     assert_eq!(grid.point(1), None);

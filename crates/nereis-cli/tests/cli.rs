@@ -506,7 +506,7 @@ fn presets_lists_table_i() {
 fn example_scenario_is_valid_and_polychaete_like() {
     // MODEL.md §6.4: fine sand, blades transverse, A = 30 deg, f = 1 Hz: polychaete-like, of
     // the order of the paper's 90-200 m/h.
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/forward-fine-sand.toml");
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/forward-fine-sand.toml");
     let v = simulate_json(&path);
     assert_eq!(v["steady"], true);
     let speed = num(&v, "velocity_m_per_h");

@@ -17,7 +17,7 @@
 //! `phi_lag = 2 pi / 11` and the dynamic model at its default accuracy.
 //!
 //! ```no_run
-//! use nereis::paper::{RatioLaw, RatioStudy, Resolution};
+//! use nereis_paper::paper::{RatioLaw, RatioStudy, Resolution};
 //! let study = RatioStudy::run(RatioLaw::Viscous, &Resolution::fast(), None).unwrap();
 //! study.write("out/viscous_fig6").unwrap();
 //! ```

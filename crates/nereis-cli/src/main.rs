@@ -31,17 +31,11 @@
 
 #![deny(missing_docs)]
 
-#[path = "nereis/console.rs"]
 mod console;
-#[path = "nereis/presets.rs"]
 mod presets;
-#[path = "nereis/scenario.rs"]
 mod scenario;
-#[path = "nereis/simulate.rs"]
 mod simulate;
-#[path = "nereis/stream.rs"]
 mod stream;
-#[path = "nereis/sweep.rs"]
 mod sweep;
 
 use std::path::PathBuf;

@@ -110,7 +110,8 @@ where
     let until = Instant::now() + Duration::from_secs(seconds);
     while !f().await {
         if Instant::now() > until {
-            let out = Path::new(env!("CARGO_MANIFEST_DIR")).join("out/console-e2e-failure.png");
+            let out =
+                Path::new(env!("CARGO_MANIFEST_DIR")).join("../../out/console-e2e-failure.png");
             if let Ok(png) = c.screenshot().await {
                 let _ = std::fs::write(&out, png);
             }
@@ -160,7 +161,7 @@ async fn console_in_a_headless_browser() {
         eprintln!("console_browser: SKIPPED: {message}");
         return;
     };
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     let out = root.join("out");
     std::fs::create_dir_all(&out).unwrap();
     let scratch = Path::new(env!("CARGO_TARGET_TMPDIR")).join("console-browser");

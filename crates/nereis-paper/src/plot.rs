@@ -21,7 +21,7 @@
 //! [`PlotError`](crate::plot::PlotError). How each figure treats non-finite numbers is documented on its spec.
 //!
 //! ```
-//! use nereis::plot::{heatmap, ColorMap, ContourLevel, HeatmapSpec};
+//! use nereis_paper::plot::{heatmap, ColorMap, ContourLevel, HeatmapSpec};
 //!
 //! // Signed "stride" z = (x - 1) y over a log-spaced friction ratio x and amplitude y (deg).
 //! let x: Vec<f64> = (0..9).map(|i| 0.25 * 2f64.powf(i as f64 / 2.0)).collect();

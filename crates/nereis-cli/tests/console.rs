@@ -186,7 +186,7 @@ fn serves_the_embedded_page_without_network_references() {
 
 #[test]
 fn info_lists_presets_protocols_and_the_initial_scenario() {
-    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/forward-fine-sand.toml");
+    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/forward-fine-sand.toml");
     let s = start(&[file.to_str().unwrap(), "--port", "/dev/ttyTEST"]);
     let r = get(&s, "/api/info");
     assert_eq!(r.status, 200);

@@ -1,7 +1,9 @@
 //! The paper's asserted claims (MODEL.md §6 items 1-6) hold on the coarse grids, and the reported
 //! items are computed. This is the same code path as `reproduce_paper --fast`.
 
-use nereis::paper::{self, BladeStudy, RatioLaw, RatioStudy, Resolution, SandStudy, TurningStudy};
+use nereis_paper::paper::{
+    self, BladeStudy, RatioLaw, RatioStudy, Resolution, SandStudy, TurningStudy,
+};
 
 #[test]
 fn asserted_claims_hold_on_the_fast_grids() {

@@ -1,11 +1,11 @@
-//! Tests of `nereis::plot`: every figure type renders valid-looking SVG with its text, marching
+//! Tests of `nereis_paper::plot`: every figure type renders valid-looking SVG with its text, marching
 //! squares matches closed forms, and bad input gives errors rather than panics.
 //!
 //! Set `NEREIS_PLOT_SAMPLES=/some/dir` to also keep sample figures there for visual review.
 
 use std::path::PathBuf;
 
-use nereis::plot::{
+use nereis_paper::plot::{
     AnimationSpec, BodySnapshot, ColorMap, ContourLevel, HeatmapSpec, LegendPosition, LineSpec,
     PlotError, Series, TrajectoryPath, TrajectorySpec, body_animation_svg, contour_segments,
     heatmap, line_plot, trajectories,
