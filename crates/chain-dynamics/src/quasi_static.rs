@@ -55,7 +55,7 @@ pub struct QuasiStatic<G> {
     data: ChainData,
     forces: Vec<Vector2<f64>>,
     terms: Vec<Term>,
-    active: [usize; 3],
+    walk: VertexWalk,
     time: f64,
     pose: Pose,
     heading: f64,
@@ -66,8 +66,14 @@ pub struct QuasiStatic<G> {
 
 #[derive(Clone, Copy, Debug, Default)]
 struct Term {
+    /// Row of the term: its velocity component is `a . xi + b` (m/s).
     a: Vector3<f64>,
+    /// Offset (m/s): the component the shape motion alone gives.
     b: f64,
+    /// Degeneracy-breaking offset (m/s) the vertex walk adds to `b` to choose its vertex; the
+    /// returned velocity is solved without it.
+    shift: f64,
+    /// Weight `m g mu` (N).
     w: f64,
 }
 
@@ -142,7 +148,7 @@ impl<G: ShapeTrajectory> QuasiStatic<G> {
             data,
             forces: vec![Vector2::zeros(); n],
             terms: vec![Term::default(); 2 * n],
-            active: [usize::MAX; 3],
+            walk: VertexWalk::new(2 * n),
             time: 0.0,
             pose: initial_pose,
             heading: initial_pose.theta(),
@@ -194,26 +200,29 @@ impl<G: ShapeTrajectory> QuasiStatic<G> {
                     );
                     self.terms[2 * i] = Term {
                         a: Vector3::new(t_i.x, t_i.y, cross(p, t_i)),
-                        b: t_i.dot(&pd) + dt,
+                        b: t_i.dot(&pd),
+                        shift: dt,
                         w: w[2 * i],
                     };
                     self.terms[2 * i + 1] = Term {
                         a: Vector3::new(n_i.x, n_i.y, cross(p, n_i)),
-                        b: n_i.dot(&pd) + dn,
+                        b: n_i.dot(&pd),
+                        shift: dn,
                         w: w[2 * i + 1],
                     };
                 }
-                let (xi, lambda) = l1_vertex_walk(&self.terms, &mut self.active)?;
+                let (xi, lambda) = l1_vertex_walk(&self.terms, &mut self.walk)?;
                 for i in 0..self.chain.link_count() {
                     let mut fl = [0.0; 2];
                     for (d, f) in fl.iter_mut().enumerate() {
                         let j = 2 * i + d;
-                        let term = &self.terms[j];
-                        let s = match self.active.iter().position(|&a| a == j) {
+                        // The inactive terms' signs are those of the walk's (shifted) vertex,
+                        // for which the multipliers balance the forces.
+                        let s = match self.walk.active.iter().position(|&a| a == j) {
                             Some(k) => lambda[k],
-                            None => (term.a.dot(&xi) + term.b).signum(),
+                            None => self.walk.residual[j].signum(),
                         };
-                        *f = -term.w * s;
+                        *f = -self.terms[j].w * s;
                     }
                     let t_i = self.data.tangent[i];
                     self.forces[i] = t_i * fl[0] + perp(t_i) * fl[1];
@@ -372,59 +381,94 @@ impl<G: ShapeTrajectory> QuasiStatic<G> {
     }
 }
 
+/// Scratch of the Coulomb vertex walk, sized at construction for `m = 2N` terms so that a
+/// step allocates nothing.
+#[derive(Clone, Debug)]
+struct VertexWalk {
+    /// The three terms that vanish at the current vertex (the warm start of the next solve;
+    /// `usize::MAX` entries force a cold start).
+    active: [usize; 3],
+    /// Residuals `a_j . x + b_j` (m/s) at the current vertex, length `m`.
+    residual: Vec<f64>,
+    /// Breakpoints of the line search, length `m` (every inactive term can be one).
+    breakpoints: Vec<Breakpoint>,
+}
+
+/// Where term `j` crosses zero along the search ray (`s`, m/s along the direction), and how
+/// much the directional derivative of the dissipation grows there (`2 w_j |a_j . d|`).
+#[derive(Clone, Copy, Debug, Default)]
+struct Breakpoint {
+    s: f64,
+    j: usize,
+    slope_increase: f64,
+}
+
+impl VertexWalk {
+    fn new(terms: usize) -> Self {
+        Self {
+            active: [usize::MAX; 3],
+            residual: vec![0.0; terms],
+            breakpoints: vec![Breakpoint::default(); terms],
+        }
+    }
+}
+
 /// Minimise `sum_j w_j |a_j . x + b_j|` over `x` in R^3 by walking the vertices of the
-/// piecewise-linear objective. `active` holds the three terms that vanish at the current vertex
-/// (a warm start; any invalid entry triggers a cold start). Returns the minimiser and the
-/// multipliers `lambda` (in [-1, 1]) of the active terms: the subgradient of `|.|` chosen there.
+/// piecewise-linear objective (a simplex method on the dual of the L1 regression), starting from
+/// `walk.active` (a warm start; an invalid entry triggers a cold start). Returns the minimiser
+/// and the multipliers `lambda` (in [-1, 1]) of the active terms: the subgradient of `|.|` chosen
+/// there. The walk runs on the offsets `b + shift` (every vertex non-degenerate) and returns the
+/// final active set's vertex for the true offsets `b`; `walk.residual` keeps the shifted
+/// residuals, whose signs are the inactive terms' subgradients.
+///
+/// Each iteration costs `O(m)` plus `O(k log m)` for the `k` breakpoints the exact line search
+/// passes (a binary heap built in place in `walk.breakpoints`); the iteration budget grows with
+/// `m` (a descent from a cold start may visit `O(m)` vertices).
 fn l1_vertex_walk(
     terms: &[Term],
-    active: &mut [usize; 3],
+    walk: &mut VertexWalk,
 ) -> Result<(Vector3<f64>, [f64; 3]), ChainError> {
-    const MAX_ITERATIONS: usize = 200;
     let m = terms.len();
+    debug_assert!(walk.residual.len() == m && walk.breakpoints.len() == m);
+    let max_iterations = 100 + 20 * m;
+    let rows_of = |z: &[usize; 3]| {
+        Matrix3::from_rows(&[
+            terms[z[0]].a.transpose(),
+            terms[z[1]].a.transpose(),
+            terms[z[2]].a.transpose(),
+        ])
+    };
     let valid = |z: &[usize; 3]| {
         z.iter().all(|&j| j < m)
             && z[0] != z[1]
             && z[1] != z[2]
             && z[0] != z[2]
-            && Matrix3::from_rows(&[
-                terms[z[0]].a.transpose(),
-                terms[z[1]].a.transpose(),
-                terms[z[2]].a.transpose(),
-            ])
-            .determinant()
-            .abs()
-                > 1e-12
+            && rows_of(z).determinant().abs() > 1e-12
     };
-    if !valid(active) {
-        *active = cold_start(terms)?;
+    if !valid(&walk.active) {
+        walk.active = cold_start(terms)?;
     }
-    for _ in 0..MAX_ITERATIONS {
-        let rows = Matrix3::from_rows(&[
-            terms[active[0]].a.transpose(),
-            terms[active[1]].a.transpose(),
-            terms[active[2]].a.transpose(),
-        ]);
+    let degenerate = || ChainError::QuasiStaticUnsupported {
+        reason: "degenerate vertex",
+    };
+    for _ in 0..max_iterations {
+        let active = walk.active;
+        let rows = rows_of(&active);
         let lu = rows.lu();
-        let rhs = -Vector3::new(terms[active[0]].b, terms[active[1]].b, terms[active[2]].b);
-        let x = lu.solve(&rhs).ok_or(ChainError::QuasiStaticUnsupported {
-            reason: "degenerate vertex",
-        })?;
-        // Subgradient of the inactive terms.
+        let offset = |k: usize| terms[active[k]].b + terms[active[k]].shift;
+        let x = lu
+            .solve(&-Vector3::new(offset(0), offset(1), offset(2)))
+            .ok_or_else(degenerate)?;
+        // Residuals, and the subgradient of the inactive terms.
         let mut g = Vector3::zeros();
-        for (j, t) in terms.iter().enumerate() {
+        for (j, (t, r)) in terms.iter().zip(walk.residual.iter_mut()).enumerate() {
+            *r = t.a.dot(&x) + t.b + t.shift;
             if !active.contains(&j) {
-                g += t.a * (t.w * (t.a.dot(&x) + t.b).signum());
+                g += t.a * (t.w * r.signum());
             }
         }
         // rows^T mu = -g, lambda = mu / w.
-        let mu = rows
-            .transpose()
-            .lu()
-            .solve(&(-g))
-            .ok_or(ChainError::QuasiStaticUnsupported {
-                reason: "degenerate vertex",
-            })?;
+        let mu = rows.transpose().lu().solve(&(-g)).ok_or_else(degenerate)?;
         let lambda = [
             mu[0] / terms[active[0]].w,
             mu[1] / terms[active[1]].w,
@@ -436,23 +480,23 @@ fn l1_vertex_walk(
             .filter(|&k| lambda[k].abs() > 1.0 + 1e-9)
             .min_by_key(|&k| active[k]);
         let Some(k_out) = leaving else {
+            // The optimal vertex of the unshifted problem: the same active set, solved with the
+            // true offsets (the shifts only chose among near-ties).
+            let exact = -Vector3::new(terms[active[0]].b, terms[active[1]].b, terms[active[2]].b);
+            let x = lu.solve(&exact).ok_or_else(degenerate)?;
             return Ok((x, lambda.map(|l| l.clamp(-1.0, 1.0))));
         };
         let worst = lambda[k_out].abs();
 
         // Leave term k_out: direction d with a_out . d = sign(lambda), other actives fixed.
-        let sigma = lambda[k_out].signum();
         let mut e = Vector3::zeros();
-        e[k_out] = sigma;
-        let d = lu.solve(&e).ok_or(ChainError::QuasiStaticUnsupported {
-            reason: "degenerate vertex",
-        })?;
+        e[k_out] = lambda[k_out].signum();
+        let d = lu.solve(&e).ok_or_else(degenerate)?;
+        // Directional derivative of the dissipation along x + s d at s = 0+ (negative).
         let mut slope = terms[active[k_out]].w * (1.0 - worst);
-        // Breakpoints along x + s d of the inactive terms, in increasing s.
-        let mut best: Option<(f64, usize)> = None;
-        let mut candidates = [(0.0f64, 0usize, 0.0f64); 64];
+        // Breakpoints ahead (s >= 0) of the inactive terms: every one of the m - 3 can be.
         let mut count = 0;
-        for (j, t) in terms.iter().enumerate() {
+        for (j, (t, &r)) in terms.iter().zip(walk.residual.iter()).enumerate() {
             if active.contains(&j) {
                 continue;
             }
@@ -460,53 +504,92 @@ fn l1_vertex_walk(
             if sj.abs() < 1e-14 {
                 continue;
             }
-            let tj = -(t.a.dot(&x) + t.b) / sj;
-            if tj >= -1e-15 && count < candidates.len() {
-                candidates[count] = (tj.max(0.0), j, 2.0 * t.w * sj.abs());
+            let s = -r / sj;
+            if s >= -1e-15 {
+                walk.breakpoints[count] = Breakpoint {
+                    s: s.max(0.0),
+                    j,
+                    slope_increase: 2.0 * t.w * sj.abs(),
+                };
                 count += 1;
             }
         }
-        let cand = &mut candidates[..count];
-        cand.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-        for &(s, j, inc) in cand.iter() {
-            slope += inc;
+        // Exact line search: pass breakpoints in increasing s until the slope turns >= 0.
+        let heap = &mut walk.breakpoints[..count];
+        for i in (0..count / 2).rev() {
+            sift_down(heap, i);
+        }
+        let mut len = count;
+        let mut entering = None;
+        while len > 0 {
+            let top = heap[0];
+            len -= 1;
+            heap[0] = heap[len];
+            sift_down(&mut heap[..len], 0);
+            slope += top.slope_increase;
             if slope >= 0.0 {
-                best = Some((s, j));
+                entering = Some(top.j);
                 break;
             }
         }
-        let Some((_, j_in)) = best else {
+        let Some(j_in) = entering else {
             return Err(ChainError::QuasiStaticUnsupported {
                 reason: "the dissipation is unbounded below",
             });
         };
-        active[k_out] = j_in;
+        walk.active[k_out] = j_in;
     }
     Err(ChainError::QuasiStaticUnsupported {
         reason: "the vertex walk did not terminate (degenerate shape)",
     })
 }
 
-fn cold_start(terms: &[Term]) -> Result<[usize; 3], ChainError> {
-    // Greedy: the best-conditioned triple among the first term and the rest.
-    let m = terms.len();
-    let mut best = (0.0, [0, 0, 0]);
-    for j in 1..m {
-        for k in j + 1..m {
-            let det = Matrix3::from_rows(&[
-                terms[0].a.transpose(),
-                terms[j].a.transpose(),
-                terms[k].a.transpose(),
-            ])
-            .determinant()
-            .abs();
-            if det > best.0 {
-                best = (det, [0, j, k]);
-            }
+/// Heap order of breakpoints: increasing `s`, ties by term index (deterministic).
+#[inline]
+fn precedes(a: &Breakpoint, b: &Breakpoint) -> bool {
+    a.s < b.s || (a.s == b.s && a.j < b.j)
+}
+
+/// Restore the min-heap property of `heap` below node `i`.
+fn sift_down(heap: &mut [Breakpoint], mut i: usize) {
+    let n = heap.len();
+    loop {
+        let l = 2 * i + 1;
+        if l >= n {
+            return;
+        }
+        let r = l + 1;
+        let c = if r < n && precedes(&heap[r], &heap[l]) {
+            r
+        } else {
+            l
+        };
+        if precedes(&heap[c], &heap[i]) {
+            heap.swap(c, i);
+            i = c;
+        } else {
+            return;
         }
     }
-    if best.0 > 1e-12 {
-        Ok(best.1)
+}
+
+/// A first vertex in `O(m)`: greedily the term of largest `|a|`, the one most transverse to it,
+/// and the one that best completes a non-singular triple.
+fn cold_start(terms: &[Term]) -> Result<[usize; 3], ChainError> {
+    let argmax = |f: &dyn Fn(&Term) -> f64| {
+        terms
+            .iter()
+            .enumerate()
+            .map(|(j, t)| (f(t), j))
+            .fold((0.0, 0), |best, c| if c.0 > best.0 { c } else { best })
+    };
+    let (_, j0) = argmax(&|t| t.a.norm());
+    let a0 = terms[j0].a;
+    let (_, j1) = argmax(&|t| a0.cross(&t.a).norm());
+    let a1 = terms[j1].a;
+    let (det, j2) = argmax(&|t| a0.cross(&a1).dot(&t.a).abs());
+    if det > 1e-12 {
+        Ok([j0, j1, j2])
     } else {
         Err(ChainError::QuasiStaticUnsupported {
             reason: "the link velocities do not determine the body velocity",
