@@ -101,6 +101,7 @@ mod fit;
 mod law;
 mod preset;
 mod regularization;
+mod tabulated;
 
 pub use contact::{ContactLaw, LinkEnvironment, RestForceSet, chain_forces};
 pub use directional::{DirectionalLaw, GeneralLaw, STRIBECK_EXP_CUTOFF, StribeckParams};
@@ -112,6 +113,10 @@ pub use preset::{
     ScmMeasurements, TABLE_I_MULTI_BLADE, TABLE_I_SINGLE_BLADE, TABLE_I_VELOCITIES,
 };
 pub use regularization::Regularization;
+pub use tabulated::{
+    AngleFit, AngleFitOptions, AngleRow, AngleSample, TABLE_CSV_HEADER, TableColumn, TableError,
+    TabulatedLaw,
+};
 
 /// Standard gravity used by MODEL.md, 9.81 m/s^2 (the paper's value, not the CGPM 9.80665).
 pub const STANDARD_GRAVITY: f64 = 9.81;
