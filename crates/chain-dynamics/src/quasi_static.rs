@@ -36,7 +36,14 @@ enum Law {
 ///   piecewise-linear function of `xi` (the velocities are affine in `xi`): a weighted L1
 ///   regression with 3 unknowns and `2N` terms. It is solved exactly by walking the vertices of
 ///   `D` (at the optimum three velocity components vanish and their forces are the multipliers
-///   of the optimality condition), warm-started from the previous instant's vertex.
+///   of the optimality condition), warm-started from the previous instant's vertex. Each pivot
+///   costs `O(N)` (an exact line search over the `2N` breakpoints with a heap built in place in
+///   a buffer sized at construction, so stepping allocates nothing); ties between vertices are
+///   broken by offsets of at most `2N * 1e-14` m/s, and the returned velocity is the chosen
+///   vertex solved without them. Tested for chains of 3 to 1000 links against an independent
+///   linear program (`tests/quasi_static_lp.rs`): the same minimum dissipation (to the LP's
+///   optimality tolerance, about 1e-9 relative), and the same
+///   velocity wherever the minimiser is provably unique.
 ///
 /// Where it is valid: when inertial forces are small against the environment's, i.e. the
 /// relaxation time `m / c` (viscous) or the ratio `a / (mu g)` of the links' accelerations to the
