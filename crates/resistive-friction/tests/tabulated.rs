@@ -539,3 +539,21 @@ proptest! {
         prop_assert!((j - num).amax() <= 1e-4 * scale, "analytic {} numeric {} scale {:e}", j, num, scale);
     }
 }
+
+/// Usable as a trait object (how a simulator holds per-link laws); a NaN velocity gives a NaN
+/// force, not a panic.
+#[test]
+fn works_as_a_trait_object_and_propagates_nan() {
+    let law: Box<dyn FrictionLaw> = Box::new(
+        TabulatedLaw::new(&[AngleRow::new(0.0, 0.5, 0.0), AngleRow::new(90.0, 0.0, 0.9)])
+            .unwrap(),
+    );
+    let reg = Regularization::default();
+    let c = ctx(1.0, &reg);
+    let (f, j) = law.force_and_jacobian(&Vector2::new(f64::NAN, 0.01), &c);
+    assert!(f.x.is_nan() && j.iter().any(|v| v.is_nan()));
+    let f = law.force(&Vector2::new(0.01, 0.01), &c);
+    // Two rows: linear-in-angle cubic with the symmetric end slopes, f_t(45) = f_n(45)/0.9*0.5 ...
+    // checked only for sign and bounds here.
+    assert!(f.x < 0.0 && f.y < 0.0 && f.x >= -0.5 && f.y >= -0.9);
+}
