@@ -1351,7 +1351,8 @@ pub struct AnimationSpec {
     pub title: String,
     /// Frames in time order; each is the joint (and end-point) positions `(x, y)` along the
     /// body in world units. All frames must have the same number of points (at least 2). The
-    /// first point is called the head, the last the tail.
+    /// points run tail first, as everywhere in nereis (link 1's rear end first, link N's front
+    /// end last): the first point is the tail, the last the head.
     pub frames: Vec<Vec<(f64, f64)>>,
     /// Duration of one pass through all frames, in seconds (finite, `> 0`; default 4 s). The
     /// animation repeats indefinitely.
@@ -1474,7 +1475,7 @@ pub fn body_animation_svg(path: impl AsRef<Path>, spec: &AnimationSpec) -> Resul
         );
     }
     if spec.trails {
-        for (name, idx, color) in [("head", 0, "#0072b2"), ("tail", n - 1, "#d55e00")] {
+        for (name, idx, color) in [("head", n - 1, "#0072b2"), ("tail", 0, "#d55e00")] {
             let trail = pts(&mut spec.frames.iter().map(|f| &f[idx]));
             let _ = writeln!(
                 s,

@@ -508,6 +508,51 @@ fn animation_structure() {
     std::fs::remove_dir_all(dir).unwrap();
 }
 
+/// The points of the polyline of class `class`, as numbers.
+fn polyline_points(svg: &str, class: &str) -> Vec<(f64, f64)> {
+    let start = svg.find(&format!(r#"class="{class}""#)).unwrap();
+    let pts = svg[start..].split(r#"points=""#).nth(1).unwrap();
+    let pts = pts.split('"').next().unwrap();
+    pts.split(' ')
+        .map(|p| {
+            let (x, y) = p.split_once(',').unwrap();
+            (x.parse().unwrap(), y.parse().unwrap())
+        })
+        .collect()
+}
+
+/// Frames run tail first: the trail labelled "head" follows the last point of each frame and
+/// the one labelled "tail" the first (it was the other way round).
+#[test]
+fn animation_trails_follow_head_and_tail() {
+    let dir = temp_dir("anim-trails");
+    let path = dir.join("anim.svg");
+    // A straight three-point body moving along +x: the tail at x = t, the head at x = t + 2.
+    // Only the head moves up as well, so its trail rises and the tail's stays flat.
+    let frames: Vec<Vec<(f64, f64)>> = (0..5)
+        .map(|k| {
+            let t = k as f64;
+            vec![(t, 0.0), (t + 1.0, 0.0), (t + 2.0, 0.5 * t)]
+        })
+        .collect();
+    let spec = AnimationSpec {
+        frames,
+        ..AnimationSpec::default()
+    };
+    body_animation_svg(&path, &spec).unwrap();
+    let svg = read_svg(&path);
+    let spread = |pts: &[(f64, f64)]| {
+        let ys = pts.iter().map(|p| p.1);
+        ys.clone().fold(f64::MIN, f64::max) - ys.fold(f64::MAX, f64::min)
+    };
+    let head = polyline_points(&svg, "head-trail");
+    let tail = polyline_points(&svg, "tail-trail");
+    assert_eq!((head.len(), tail.len()), (5, 5));
+    assert!(spread(&head) > 1.0, "head trail should rise: {head:?}");
+    assert!(spread(&tail) < 1e-9, "tail trail should be flat: {tail:?}");
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
 #[test]
 fn animation_errors() {
     let path = temp_dir("anim-err").join("x.svg");
