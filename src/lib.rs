@@ -48,6 +48,13 @@
 
 #![deny(missing_docs)]
 
+/// The model page: the conventions, equations and definitions every crate of the workspace
+/// follows (frames, signs, indices, units; the paper's equations (1)-(8); the metrics). The
+/// crates' documentation cites it as "the model page, §N". Also in the repository as
+/// `docs/model.md`.
+#[doc = include_str!("../docs/model.md")]
+pub mod model {}
+
 pub use chain_dynamics as dynamics;
 pub use gaits;
 pub use lie_se2 as se2;
