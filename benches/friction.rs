@@ -23,7 +23,7 @@ fn setup() -> ([LinkEnvironment; LINKS], [Vector2<f64>; LINKS]) {
         let phase = 2.0 * std::f64::consts::PI * s;
         Vector2::new(3e-3 * (1.0 + phase.cos()) + 3e-4, 5e-3 * phase.sin())
     });
-    ([link; LINKS], v)
+    (core::array::from_fn(|_| link.clone()), v)
 }
 
 fn forces(c: &mut Criterion) {

@@ -4,7 +4,7 @@ use std::sync::Arc;
 
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 use resistive_friction::{
-    ContactLaw, DirectionalLaw, LinkEnvironment, Regularization, STRIBECK_EXP_CUTOFF,
+    ContactLaw, FrictionLaw, LinkEnvironment, Regularization, STANDARD_GRAVITY,
 };
 
 use crate::kinematics::{ChainData, cross, perp};
@@ -23,22 +23,20 @@ pub struct Environment {
 
 impl Environment {
     /// The same contact law on every link of `chain` (standard gravity 9.81 m/s^2).
+    ///
+    /// # Errors
+    /// As [`per_link`](Self::per_link).
     pub fn uniform(chain: &Chain, law: ContactLaw) -> Result<Self, ChainError> {
         Self::per_link(chain, vec![law; chain.link_count()])
     }
 
-    /// One contact law per link, tail (link 0) first.
+    /// One contact law per link, tail (link 0) first (standard gravity 9.81 m/s^2).
     ///
     /// # Errors
     /// [`ChainError::LawCountMismatch`] if `laws.len() != N`; [`ChainError::Friction`] if a
     /// law rejects its link's mass.
     pub fn per_link(chain: &Chain, laws: Vec<ContactLaw>) -> Result<Self, ChainError> {
-        if laws.len() != chain.link_count() {
-            return Err(ChainError::LawCountMismatch {
-                links: chain.link_count(),
-                laws: laws.len(),
-            });
-        }
+        Self::check_count(chain, laws.len())?;
         let links = laws
             .into_iter()
             .zip(chain.links())
@@ -47,6 +45,58 @@ impl Environment {
         Ok(Self {
             links: links.into(),
         })
+    }
+
+    /// The same law of any kind (a user's [`FrictionLaw`]) on every link of `chain` (standard
+    /// gravity 9.81 m/s^2); the links share it.
+    ///
+    /// # Errors
+    /// As [`from_laws`](Self::from_laws).
+    pub fn uniform_law(chain: &Chain, law: Arc<dyn FrictionLaw>) -> Result<Self, ChainError> {
+        Self::from_laws(chain, vec![law; chain.link_count()])
+    }
+
+    /// One law of any kind (a user's [`FrictionLaw`], or a shipped law as
+    /// `Arc::new(PreparedContactLaw::new(law)?)`) per link, tail (link 0) first, under standard
+    /// gravity 9.81 m/s^2.
+    ///
+    /// # Errors
+    /// [`ChainError::LawCountMismatch`] if `laws.len() != N`; [`ChainError::Friction`] if a
+    /// law's [`FrictionLaw::validate`] fails or it rejects its link's mass.
+    pub fn from_laws(chain: &Chain, laws: Vec<Arc<dyn FrictionLaw>>) -> Result<Self, ChainError> {
+        Self::check_count(chain, laws.len())?;
+        let links = laws
+            .into_iter()
+            .zip(chain.links())
+            .map(|(law, link)| LinkEnvironment::with_law(law, link.mass(), STANDARD_GRAVITY))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Self {
+            links: links.into(),
+        })
+    }
+
+    /// One bound link environment per link, tail first (each with its own mass and gravity).
+    ///
+    /// # Errors
+    /// [`ChainError::LawCountMismatch`] if `links.len() != N`.
+    pub fn from_link_environments(
+        chain: &Chain,
+        links: Vec<LinkEnvironment>,
+    ) -> Result<Self, ChainError> {
+        Self::check_count(chain, links.len())?;
+        Ok(Self {
+            links: links.into(),
+        })
+    }
+
+    fn check_count(chain: &Chain, laws: usize) -> Result<(), ChainError> {
+        if laws != chain.link_count() {
+            return Err(ChainError::LawCountMismatch {
+                links: chain.link_count(),
+                laws,
+            });
+        }
+        Ok(())
     }
 
     /// The per-link environments, tail first.
@@ -73,81 +123,14 @@ pub(crate) fn wrench_and_jacobian(
     wrench_and_jacobian_lagged(env, reg, data, xi, None, forces)
 }
 
-/// A separable law with its Coulomb-type magnitude fixed for one time step: per direction
-/// (tangential, normal) and side (v >= 0, v < 0), `F = -sat(v / eps) magnitude - c v`.
-#[derive(Clone, Copy, Debug, Default)]
-pub(crate) struct Frozen {
-    /// Whether the link's law is separable (otherwise it is evaluated as it is).
-    separable: bool,
-    /// `[direction][side]` magnitudes (N).
-    magnitude: [[f64; 2]; 2],
-    /// `[direction][side]` viscous coefficients (kg/s).
-    viscous: [[f64; 2]; 2],
-}
-
-/// Freeze every separable law at the links' previous local velocities `lag` (`(v_T, v_N)`):
-/// the general law's Stribeck factor `mu + (sigma - mu) exp(-|3 v/(2 v_b)|^3)` is evaluated there
-/// once per step (semi-implicit stiction); viscous and Coulomb laws are frozen exactly.
-pub(crate) fn freeze(env: &Environment, lag: &[Vector2<f64>], out: &mut [Frozen]) {
-    for ((link, v), frozen) in env.links.iter().zip(lag).zip(out.iter_mut()) {
-        let ContactLaw::Separable { tangential, normal } = link.law() else {
-            frozen.separable = false;
-            continue;
-        };
-        frozen.separable = true;
-        let weight = link.weight();
-        for (d, (law, v_lag)) in [(tangential, v.x), (normal, v.y)].into_iter().enumerate() {
-            let (magnitude, viscous) = match law {
-                DirectionalLaw::Viscous { c } => ([0.0; 2], [*c; 2]),
-                DirectionalLaw::Coulomb { mu } => ([mu * weight; 2], [0.0; 2]),
-                DirectionalLaw::General(g) => {
-                    let factor = |side: &resistive_friction::StribeckParams| {
-                        let x = (1.5 * v_lag / side.v_b).abs();
-                        let x3 = x * x * x;
-                        let e = if x3 > STRIBECK_EXP_CUTOFF {
-                            0.0
-                        } else {
-                            (-x3).exp()
-                        };
-                        weight * (side.mu + (side.sigma - side.mu) * e)
-                    };
-                    (
-                        [factor(&g.positive), factor(&g.negative)],
-                        [g.positive.c, g.negative.c],
-                    )
-                }
-                // A directional law added to `resistive-friction` later: evaluate the link as is.
-                #[allow(unreachable_patterns)]
-                _ => {
-                    frozen.separable = false;
-                    ([0.0; 2], [0.0; 2])
-                }
-            };
-            frozen.magnitude[d] = magnitude;
-            frozen.viscous[d] = viscous;
-        }
-    }
-}
-
-#[inline]
-fn frozen_directional(magnitude: &[f64; 2], viscous: &[f64; 2], v: f64, eps: f64) -> (f64, f64) {
-    let side = usize::from(v < 0.0);
-    let (m, c) = (magnitude[side], viscous[side]);
-    if v.abs() < eps {
-        (-(v / eps) * m - c * v, -m / eps - c)
-    } else {
-        (-v.signum() * m - c * v, -c)
-    }
-}
-
-/// [`wrench_and_jacobian`] with, if `frozen` is given, every separable law evaluated in its
-/// frozen form (see [`freeze`]).
+/// [`wrench_and_jacobian`] with, if `lag` is given, every law's velocity-weakening part taken at
+/// the links' lagged local velocities `lag[i]` (see [`FrictionLaw::force_and_jacobian_lagged`]).
 pub(crate) fn wrench_and_jacobian_lagged(
     env: &Environment,
     reg: &Regularization,
     data: &ChainData,
     xi: &Vector3<f64>,
-    frozen: Option<&[Frozen]>,
+    lag: Option<&[Vector2<f64>]>,
     forces: &mut [Vector2<f64>],
 ) -> (Vector3<f64>, Matrix3<f64>) {
     let mut f = Vector3::zeros();
@@ -158,14 +141,9 @@ pub(crate) fn wrench_and_jacobian_lagged(
         let p = data.pos[i];
         let u = data.link_velocity_body(i, xi);
         let local = Vector2::new(u.dot(&t), u.dot(&n));
-        let (fl, dl) = match frozen.map(|f| &f[i]) {
-            Some(fz) if fz.separable => {
-                let eps = reg.velocity_scale();
-                let (ft, dt) = frozen_directional(&fz.magnitude[0], &fz.viscous[0], local.x, eps);
-                let (fnn, dn) = frozen_directional(&fz.magnitude[1], &fz.viscous[1], local.y, eps);
-                (Vector2::new(ft, fnn), Matrix2::new(dt, 0.0, 0.0, dn))
-            }
-            _ => link.force_and_jacobian(&local, reg),
+        let (fl, dl) = match lag {
+            Some(lag) => link.force_and_jacobian_lagged(&local, &lag[i], reg),
+            None => link.force_and_jacobian(&local, reg),
         };
         let fb = t * fl.x + n * fl.y;
         forces[i] = fb;

@@ -3,6 +3,7 @@
 use gaits::ShapeTrajectory;
 use lie_se2::{Pose, Twist};
 use nalgebra::{Matrix3, Vector2, Vector3};
+use resistive_friction::QuasiStaticForm;
 
 use crate::dynamics::vec_twist;
 use crate::environment::wrench_and_jacobian;
@@ -99,20 +100,26 @@ impl<G: ShapeTrajectory> QuasiStatic<G> {
             });
         }
         accuracy.validate()?;
-        let law = if env
+        let forms: Vec<Option<QuasiStaticForm>> = env
             .links()
             .iter()
-            .all(|l| l.law().viscous_coefficients().is_some())
+            .map(|l| l.law().quasi_static_form())
+            .collect();
+        let law = if forms
+            .iter()
+            .all(|f| matches!(f, Some(QuasiStaticForm::Viscous { .. })))
         {
             Law::Viscous
-        } else if env
-            .links()
+        } else if forms
             .iter()
-            .all(|l| l.law().coulomb_box_coefficients().is_some())
+            .all(|f| matches!(f, Some(QuasiStaticForm::CoulombBox { .. })))
         {
             let mut w = Vec::with_capacity(2 * chain.link_count());
-            for l in env.links() {
-                let (mu_t, mu_n) = l.law().coulomb_box_coefficients().unwrap_or((0.0, 0.0));
+            for (l, form) in env.links().iter().zip(&forms) {
+                let (mu_t, mu_n) = match *form {
+                    Some(QuasiStaticForm::CoulombBox { mu_t, mu_n }) => (mu_t, mu_n),
+                    _ => (0.0, 0.0),
+                };
                 if !(mu_t > 0.0 && mu_n > 0.0) {
                     return Err(ChainError::QuasiStaticUnsupported {
                         reason: "the Coulomb box law needs mu_T > 0 and mu_N > 0 for a unique force balance",

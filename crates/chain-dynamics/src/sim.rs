@@ -3,14 +3,12 @@
 use gaits::ShapeTrajectory;
 use lie_se2::{Pose, Twist, Wrench};
 use nalgebra::{Matrix3, Vector2, Vector3};
-use resistive_friction::{ContactLaw, DirectionalLaw, Regularization};
+use resistive_friction::{QuasiStaticForm, Regularization};
 
 use crate::dynamics::{
     forward_dynamics_vec, inverse_dynamics_vec, solve_spd, twist_vec, vec_twist, vec_wrench,
 };
-use crate::environment::{
-    Frozen, freeze, local_velocities, wrench_and_jacobian, wrench_and_jacobian_lagged,
-};
+use crate::environment::{local_velocities, wrench_and_jacobian, wrench_and_jacobian_lagged};
 use crate::kinematics::ChainData;
 use crate::{Chain, ChainError, Environment};
 
@@ -58,13 +56,14 @@ impl Accuracy {
     /// The steps per cycle used for `env`: the explicit setting, or the automatic choice.
     pub fn steps_per_cycle_for(&self, env: &Environment) -> usize {
         self.steps_per_cycle.unwrap_or_else(|| {
-            if env
-                .links()
-                .iter()
-                .all(|l| l.law().viscous_coefficients().is_some())
-            {
+            if env.links().iter().all(|l| {
+                matches!(
+                    l.law().quasi_static_form(),
+                    Some(QuasiStaticForm::Viscous { .. })
+                )
+            }) {
                 32
-            } else if env.links().iter().any(|l| has_stiction(l.law())) {
+            } else if env.links().iter().any(|l| l.law().stiction().is_some()) {
                 6400
             } else {
                 256
@@ -160,7 +159,6 @@ pub struct Simulation<G> {
     forces: Vec<Vector2<f64>>,
     scratch_forces: Vec<Vector2<f64>>,
     lag: Vec<Vector2<f64>>,
-    frozen: Vec<Frozen>,
     time: f64,
     pose: Pose,
     heading: f64,
@@ -246,7 +244,6 @@ impl<G: ShapeTrajectory> Simulation<G> {
             forces,
             scratch_forces: vec![Vector2::zeros(); n],
             lag,
-            frozen: vec![Frozen::default(); n],
             time: 0.0,
             pose: initial_pose,
             heading: initial_pose.theta(),
@@ -341,10 +338,9 @@ impl<G: ShapeTrajectory> Simulation<G> {
         let linear0 = self.momentum_world.xy();
         let half_step_per_mass = 0.5 * h / self.chain.total_mass();
         let com_body = self.data.com;
-        freeze(&self.env, &self.lag, &mut self.frozen);
         let env = &self.env;
         let data = &self.data;
-        let lag = Some(&self.frozen[..]);
+        let lag = Some(&self.lag[..]);
         // The pose at the end of the step for end velocity x: heading by the trapezoidal rule on
         // omega, centre of mass by the trapezoidal rule on the world linear momentum, and the
         // central link placed so that the chain's centre of mass is there.
@@ -604,20 +600,6 @@ pub(crate) fn next_step(time: f64, t_end: f64, h: f64) -> Result<Option<(f64, bo
     } else {
         (h, false)
     }))
-}
-
-/// Whether a law has a static coefficient above its dynamic one (velocity weakening).
-fn has_stiction(law: &ContactLaw) -> bool {
-    let dir = |d: &DirectionalLaw| match d {
-        DirectionalLaw::General(g) => {
-            g.positive.sigma > g.positive.mu || g.negative.sigma > g.negative.mu
-        }
-        _ => false,
-    };
-    match law {
-        ContactLaw::Separable { tangential, normal } => dir(tangential) || dir(normal),
-        _ => false,
-    }
 }
 
 fn wrench_vec(w: &Wrench) -> Vector3<f64> {

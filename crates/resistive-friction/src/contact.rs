@@ -1,10 +1,13 @@
 //! Per-link laws (two directions) and the link environment that binds a law to a link's weight.
 
+use std::sync::Arc;
+
 use nalgebra::{Matrix2, Vector2};
 
 use crate::STANDARD_GRAVITY;
 use crate::directional::{DirectionalLaw, GeneralLaw, Rates};
 use crate::error::{Direction, FrictionError, Parameter, Requirement, check};
+use crate::law::{FrictionLaw, LawContext, QuasiStaticForm, Stiction};
 use crate::regularization::Regularization;
 
 /// The force law of one link, in the link frame (tangent `t`, normal `n`).
@@ -214,12 +217,272 @@ impl RestForceSet {
     }
 }
 
-/// A [`ContactLaw`] bound to one link's mass and gravity: the object the dynamics asks
-/// "what force does this link feel at this velocity?".
+/// A [`ContactLaw`] with its Stribeck rates `(3/(2 v_b))^3` precomputed: the form in which
+/// [`LinkEnvironment::new`] stores a shipped law (evaluating a bare [`ContactLaw`] through
+/// [`FrictionLaw`] recomputes the rates at every call).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PreparedContactLaw {
+    law: ContactLaw,
+    /// Stribeck rates (tangential, normal) of general laws.
+    rates: [Rates; 2],
+}
+
+impl PreparedContactLaw {
+    /// Checks `law` and precomputes its rates.
+    ///
+    /// # Errors
+    /// Any error of [`ContactLaw::validate`].
+    pub fn new(law: ContactLaw) -> Result<Self, FrictionError> {
+        law.validate()?;
+        Ok(Self::unchecked(law))
+    }
+
+    #[inline(always)]
+    fn unchecked(law: ContactLaw) -> Self {
+        let rates = match &law {
+            ContactLaw::Separable { tangential, normal } => [tangential.rates(), normal.rates()],
+            _ => [Rates::default(); 2],
+        };
+        Self { law, rates }
+    }
+
+    /// The law.
+    #[inline]
+    pub fn law(&self) -> &ContactLaw {
+        &self.law
+    }
+}
+
+/// One direction of a separable law with its velocity-weakening level taken at `v_lag`: `F =
+/// -sat(v/eps) W level(v_lag) - c v`, the side chosen by the sign of `v`.
+#[inline(always)]
+fn lagged_directional(
+    law: &DirectionalLaw,
+    v: f64,
+    v_lag: f64,
+    w: f64,
+    reg: &Regularization,
+    k: &Rates,
+) -> (f64, f64) {
+    match law {
+        DirectionalLaw::General(g) => {
+            let (p, rate) = if v < 0.0 {
+                (&g.negative, k.negative)
+            } else {
+                (&g.positive, k.positive)
+            };
+            let a = v_lag.abs();
+            let x = rate * a * a * a;
+            let e = if x < crate::STRIBECK_EXP_CUTOFF {
+                (-x).exp()
+            } else {
+                0.0
+            };
+            let level = w * (p.mu + (p.sigma - p.mu) * e);
+            let (s, ds) = reg.sat_and_derivative(v);
+            (-s * level - p.c * v, -ds * level - p.c)
+        }
+        other => other.force_and_derivative_with(v, w, reg, k),
+    }
+}
+
+impl FrictionLaw for PreparedContactLaw {
+    /// Separable laws: each component by [`DirectionalLaw::force_and_derivative`] (diagonal
+    /// Jacobian). Friction circle: `-m g mu sat(|v|/eps) v/|v|`, i.e. `-(m g mu/eps) v` for
+    /// `|v| < eps`. Projected law: `-m g sat(|v|/eps) (mu_T u_T, mu_N u_N)`, `u = v/|v|`. For
+    /// the circle and projected laws outside the band the Jacobian is `-m g diag(mu) (I - u
+    /// u^T)/|v|`; inside it is `-(m g/eps) diag(mu)`.
+    #[inline]
+    fn force_and_jacobian(
+        &self,
+        v: &Vector2<f64>,
+        ctx: &LawContext<'_>,
+    ) -> (Vector2<f64>, Matrix2<f64>) {
+        let w = ctx.weight;
+        let reg = ctx.regularization;
+        let (mu_t, mu_n) = match &self.law {
+            ContactLaw::Separable { tangential, normal } => {
+                let (ft, dt) = tangential.force_and_derivative_with(v.x, w, reg, &self.rates[0]);
+                let (fn_, dn) = normal.force_and_derivative_with(v.y, w, reg, &self.rates[1]);
+                return (Vector2::new(ft, fn_), Matrix2::new(dt, 0.0, 0.0, dn));
+            }
+            ContactLaw::FrictionCircle { mu } => (*mu, *mu),
+            ContactLaw::Projected { mu_t, mu_n } => (*mu_t, *mu_n),
+        };
+        radial_force_and_jacobian(v, mu_t, mu_n, w, reg)
+    }
+
+    #[inline]
+    fn force(&self, v: &Vector2<f64>, ctx: &LawContext<'_>) -> Vector2<f64> {
+        let w = ctx.weight;
+        let reg = ctx.regularization;
+        match &self.law {
+            ContactLaw::Separable { tangential, normal } => Vector2::new(
+                tangential.force_with(v.x, w, reg, &self.rates[0]),
+                normal.force_with(v.y, w, reg, &self.rates[1]),
+            ),
+            ContactLaw::FrictionCircle { mu } => {
+                -(w * radial_gain(v, reg)) * Vector2::new(*mu * v.x, *mu * v.y)
+            }
+            ContactLaw::Projected { mu_t, mu_n } => {
+                -(w * radial_gain(v, reg)) * Vector2::new(*mu_t * v.x, *mu_n * v.y)
+            }
+        }
+    }
+
+    /// Separable laws: the general law's velocity-weakening level `mu + (sigma - mu) exp(-|3
+    /// v_lag/(2 v_b)|^3)` is taken at `v_lag` (per component), the sign and the viscous term at
+    /// `v`; the other directional laws and the circle and projected laws are not lagged.
+    #[inline]
+    fn force_and_jacobian_lagged(
+        &self,
+        v: &Vector2<f64>,
+        v_lag: &Vector2<f64>,
+        ctx: &LawContext<'_>,
+    ) -> (Vector2<f64>, Matrix2<f64>) {
+        match &self.law {
+            ContactLaw::Separable { tangential, normal } => {
+                let w = ctx.weight;
+                let reg = ctx.regularization;
+                let (ft, dt) = lagged_directional(tangential, v.x, v_lag.x, w, reg, &self.rates[0]);
+                let (fn_, dn) = lagged_directional(normal, v.y, v_lag.y, w, reg, &self.rates[1]);
+                (Vector2::new(ft, fn_), Matrix2::new(dt, 0.0, 0.0, dn))
+            }
+            _ => self.force_and_jacobian(v, ctx),
+        }
+    }
+
+    fn exact_force(&self, v: &Vector2<f64>, ctx: &LawContext<'_>) -> Option<Vector2<f64>> {
+        let w = ctx.weight;
+        match &self.law {
+            ContactLaw::Separable { tangential, normal } => Some(Vector2::new(
+                tangential.exact_force(v.x, w)?,
+                normal.exact_force(v.y, w)?,
+            )),
+            ContactLaw::FrictionCircle { mu } => projected_exact(v, *mu, *mu, w),
+            ContactLaw::Projected { mu_t, mu_n } => projected_exact(v, *mu_t, *mu_n, w),
+        }
+    }
+
+    fn rest_bounds(&self, weight: f64) -> RestForceSet {
+        let w = weight;
+        match &self.law {
+            ContactLaw::Separable { tangential, normal } => RestForceSet::Box {
+                tangential: tangential.rest_bounds(w),
+                normal: normal.rest_bounds(w),
+            },
+            ContactLaw::FrictionCircle { mu } => RestForceSet::Ellipse {
+                semi_axis_t: mu * w,
+                semi_axis_n: mu * w,
+            },
+            ContactLaw::Projected { mu_t, mu_n } => RestForceSet::Ellipse {
+                semi_axis_t: mu_t * w,
+                semi_axis_n: mu_n * w,
+            },
+        }
+    }
+
+    fn is_set_valued_at_rest(&self) -> bool {
+        match &self.law {
+            ContactLaw::Separable { tangential, normal } => {
+                tangential.is_set_valued_at_rest() || normal.is_set_valued_at_rest()
+            }
+            ContactLaw::FrictionCircle { mu } => *mu > 0.0,
+            ContactLaw::Projected { mu_t, mu_n } => *mu_t > 0.0 || *mu_n > 0.0,
+        }
+    }
+
+    /// The smallest break-away velocity `v_b` among the general law's sides with `sigma > mu`.
+    fn stiction(&self) -> Option<Stiction> {
+        let ContactLaw::Separable { tangential, normal } = &self.law else {
+            return None;
+        };
+        let mut scale: Option<f64> = None;
+        for d in [tangential, normal] {
+            if let DirectionalLaw::General(g) = d {
+                for side in [&g.positive, &g.negative] {
+                    if side.sigma > side.mu {
+                        scale = Some(scale.map_or(side.v_b, |s| s.min(side.v_b)));
+                    }
+                }
+            }
+        }
+        scale.map(Stiction::new)
+    }
+
+    fn quasi_static_form(&self) -> Option<QuasiStaticForm> {
+        if let Some((c_t, c_n)) = self.law.viscous_coefficients() {
+            return Some(QuasiStaticForm::Viscous { c_t, c_n });
+        }
+        self.law
+            .coulomb_box_coefficients()
+            .map(|(mu_t, mu_n)| QuasiStaticForm::CoulombBox { mu_t, mu_n })
+    }
+
+    fn as_contact_law(&self) -> Option<&ContactLaw> {
+        Some(&self.law)
+    }
+
+    fn validate(&self) -> Result<(), FrictionError> {
+        self.law.validate()
+    }
+}
+
+/// A bare [`ContactLaw`] through the trait: as [`PreparedContactLaw`], with the Stribeck rates
+/// recomputed at each call (store a [`PreparedContactLaw`], as [`LinkEnvironment`] does, on a
+/// hot path).
+impl FrictionLaw for ContactLaw {
+    #[inline]
+    fn force_and_jacobian(
+        &self,
+        v: &Vector2<f64>,
+        ctx: &LawContext<'_>,
+    ) -> (Vector2<f64>, Matrix2<f64>) {
+        PreparedContactLaw::unchecked(*self).force_and_jacobian(v, ctx)
+    }
+    #[inline]
+    fn force(&self, v: &Vector2<f64>, ctx: &LawContext<'_>) -> Vector2<f64> {
+        PreparedContactLaw::unchecked(*self).force(v, ctx)
+    }
+    fn force_and_jacobian_lagged(
+        &self,
+        v: &Vector2<f64>,
+        v_lag: &Vector2<f64>,
+        ctx: &LawContext<'_>,
+    ) -> (Vector2<f64>, Matrix2<f64>) {
+        PreparedContactLaw::unchecked(*self).force_and_jacobian_lagged(v, v_lag, ctx)
+    }
+    fn exact_force(&self, v: &Vector2<f64>, ctx: &LawContext<'_>) -> Option<Vector2<f64>> {
+        PreparedContactLaw::unchecked(*self).exact_force(v, ctx)
+    }
+    fn rest_bounds(&self, weight: f64) -> RestForceSet {
+        PreparedContactLaw::unchecked(*self).rest_bounds(weight)
+    }
+    fn is_set_valued_at_rest(&self) -> bool {
+        PreparedContactLaw::unchecked(*self).is_set_valued_at_rest()
+    }
+    fn stiction(&self) -> Option<Stiction> {
+        PreparedContactLaw::unchecked(*self).stiction()
+    }
+    fn quasi_static_form(&self) -> Option<QuasiStaticForm> {
+        PreparedContactLaw::unchecked(*self).quasi_static_form()
+    }
+    fn as_contact_law(&self) -> Option<&ContactLaw> {
+        Some(self)
+    }
+    fn validate(&self) -> Result<(), FrictionError> {
+        ContactLaw::validate(self)
+    }
+}
+
+/// A friction law bound to one link's mass and gravity: the object the dynamics asks "what
+/// force does this link feel at this velocity?".
 ///
 /// Velocities are the link's CoM velocity in the link frame, `v = (v_T, v_N)` (m/s); forces
-/// are `(F_T, F_N)` (N), applied at the CoM with no torque. The weight `m g` is precomputed;
-/// evaluation allocates nothing and cannot fail.
+/// are `(F_T, F_N)` (N), applied at the CoM with no torque. The law is any [`FrictionLaw`],
+/// shared behind an `Arc` (cheap to clone); a shipped [`ContactLaw`] is stored as a
+/// [`PreparedContactLaw`]. The weight `m g` is precomputed; evaluation allocates nothing and
+/// cannot fail.
 ///
 /// # Example
 /// ```
@@ -232,14 +495,12 @@ impl RestForceSet {
 /// assert_relative_eq!(f.x, -0.88 * 0.033 * 9.81, max_relative = 1e-12);
 /// assert_relative_eq!(f.y, 0.73 * 0.033 * 9.81, max_relative = 1e-12);
 /// ```
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug)]
 pub struct LinkEnvironment {
-    law: ContactLaw,
+    law: Arc<dyn FrictionLaw>,
     mass: f64,
     gravity: f64,
     weight: f64,
-    /// Stribeck rates (tangential, normal) of general laws, precomputed.
-    rates: [Rates; 2],
 }
 
 impl LinkEnvironment {
@@ -258,28 +519,50 @@ impl LinkEnvironment {
     /// [`FrictionError::InvalidParameter`] (`"mass"`, `"gravity"`, or `"weight"` if `m g`
     /// overflows) or any error of [`ContactLaw::validate`].
     pub fn with_gravity(law: ContactLaw, mass_kg: f64, g: f64) -> Result<Self, FrictionError> {
+        law.validate()?;
+        Self::with_law(Arc::new(PreparedContactLaw::unchecked(law)), mass_kg, g)
+    }
+
+    /// Binds any [`FrictionLaw`] (a user's own law) to a link of mass `mass_kg` (kg, finite,
+    /// > 0) under gravity `g` (m/s^2, finite, > 0; [`STANDARD_GRAVITY`] is the workspace's).
+    ///
+    /// # Errors
+    /// [`FrictionError::InvalidParameter`] (`"mass"`, `"gravity"`, `"weight"`) or any error of
+    /// the law's [`FrictionLaw::validate`].
+    pub fn with_law(
+        law: Arc<dyn FrictionLaw>,
+        mass_kg: f64,
+        g: f64,
+    ) -> Result<Self, FrictionError> {
         check(Parameter::named("mass"), mass_kg, Requirement::Positive)?;
         check(Parameter::named("gravity"), g, Requirement::Positive)?;
         let weight = mass_kg * g;
         check(Parameter::named("weight"), weight, Requirement::Positive)?;
         law.validate()?;
-        let rates = match &law {
-            ContactLaw::Separable { tangential, normal } => [tangential.rates(), normal.rates()],
-            _ => [Rates::default(); 2],
-        };
         Ok(Self {
             law,
             mass: mass_kg,
             gravity: g,
             weight,
-            rates,
         })
     }
 
     /// The link's law.
     #[inline]
-    pub fn law(&self) -> &ContactLaw {
+    pub fn law(&self) -> &dyn FrictionLaw {
+        &*self.law
+    }
+
+    /// The link's law, shared.
+    #[inline]
+    pub fn shared_law(&self) -> &Arc<dyn FrictionLaw> {
         &self.law
+    }
+
+    /// The link's law as a shipped [`ContactLaw`], if it is one.
+    #[inline]
+    pub fn contact_law(&self) -> Option<&ContactLaw> {
+        self.law.as_contact_law()
     }
 
     /// The link's mass (kg).
@@ -300,71 +583,41 @@ impl LinkEnvironment {
         self.weight
     }
 
-    /// Regularised force `(F_T, F_N)` (N) at link-frame velocity `v = (v_T, v_N)` (m/s).
-    ///
-    /// Separable laws: each component by [`DirectionalLaw::force`]. Friction circle:
-    /// `-m g mu sat(|v|/eps) v/|v|`, i.e. `-(m g mu/eps) v` for `|v| < eps`. Projected law:
-    /// `-m g sat(|v|/eps) (mu_T u_T, mu_N u_N)`, `u = v/|v|`.
+    /// The context the law is evaluated in: this link's weight and mass and `reg`.
+    #[inline]
+    pub fn context<'a>(&self, reg: &'a Regularization) -> LawContext<'a> {
+        LawContext::new(self.weight, self.mass, reg)
+    }
+
+    /// Regularised force `(F_T, F_N)` (N) at link-frame velocity `v = (v_T, v_N)` (m/s)
+    /// (see [`PreparedContactLaw`]'s [`FrictionLaw::force_and_jacobian`] for the shipped laws).
     #[inline]
     pub fn force(&self, v: &Vector2<f64>, reg: &Regularization) -> Vector2<f64> {
-        let w = self.weight;
-        match &self.law {
-            ContactLaw::Separable { tangential, normal } => Vector2::new(
-                tangential.force_with(v.x, w, reg, &self.rates[0]),
-                normal.force_with(v.y, w, reg, &self.rates[1]),
-            ),
-            ContactLaw::FrictionCircle { mu } => {
-                -(w * radial_gain(v, reg)) * Vector2::new(*mu * v.x, *mu * v.y)
-            }
-            ContactLaw::Projected { mu_t, mu_n } => {
-                -(w * radial_gain(v, reg)) * Vector2::new(*mu_t * v.x, *mu_n * v.y)
-            }
-        }
+        self.law.force(v, &self.context(reg))
     }
 
     /// Regularised force (N) and its Jacobian `dF/dv` (N s/m, 2x2; diagonal for separable
-    /// laws). For the circle and projected laws outside the band the Jacobian is
-    /// `-m g diag(mu) (I - u u^T)/|v|`; inside it is `-(m g/eps) diag(mu)`.
+    /// laws).
     #[inline]
     pub fn force_and_jacobian(
         &self,
         v: &Vector2<f64>,
         reg: &Regularization,
     ) -> (Vector2<f64>, Matrix2<f64>) {
-        let w = self.weight;
-        let (mu_t, mu_n) = match &self.law {
-            ContactLaw::Separable { tangential, normal } => {
-                let (ft, dt) = tangential.force_and_derivative_with(v.x, w, reg, &self.rates[0]);
-                let (fn_, dn) = normal.force_and_derivative_with(v.y, w, reg, &self.rates[1]);
-                return (Vector2::new(ft, fn_), Matrix2::new(dt, 0.0, 0.0, dn));
-            }
-            ContactLaw::FrictionCircle { mu } => (*mu, *mu),
-            ContactLaw::Projected { mu_t, mu_n } => (*mu_t, *mu_n),
-        };
-        let r = v.x.hypot(v.y);
-        let eps = reg.velocity_scale();
-        // F = -w D g(r) v with D = diag(mu), g = 1/eps (r < eps) or 1/r (r >= eps).
-        let (gain, dgain_over_r) = if r < eps {
-            (reg.inv_velocity_scale(), 0.0)
-        } else {
-            let g = 1.0 / r;
-            (g, -g * g * g) // d(1/r)/dv = -v/r^3
-        };
-        let f = Vector2::new(-w * gain * mu_t * v.x, -w * gain * mu_n * v.y);
-        // J = -w D (g I + (dg/dr / r) v v^T).
-        let m = Matrix2::new(
-            gain + dgain_over_r * v.x * v.x,
-            dgain_over_r * v.x * v.y,
-            dgain_over_r * v.y * v.x,
-            gain + dgain_over_r * v.y * v.y,
-        );
-        let j = Matrix2::new(
-            -w * mu_t * m[(0, 0)],
-            -w * mu_t * m[(0, 1)],
-            -w * mu_n * m[(1, 0)],
-            -w * mu_n * m[(1, 1)],
-        );
-        (f, j)
+        self.law.force_and_jacobian(v, &self.context(reg))
+    }
+
+    /// As [`force_and_jacobian`](Self::force_and_jacobian) with the law's velocity-weakening
+    /// part taken at `v_lag` (see [`FrictionLaw::force_and_jacobian_lagged`]).
+    #[inline]
+    pub fn force_and_jacobian_lagged(
+        &self,
+        v: &Vector2<f64>,
+        v_lag: &Vector2<f64>,
+        reg: &Regularization,
+    ) -> (Vector2<f64>, Matrix2<f64>) {
+        self.law
+            .force_and_jacobian_lagged(v, v_lag, &self.context(reg))
     }
 
     /// The exact (unregularised) force (N); `None` where the law is set-valued: a
@@ -372,35 +625,49 @@ impl LinkEnvironment {
     /// laws), or `v = 0` for the circle and projected laws.
     #[inline]
     pub fn exact_force(&self, v: &Vector2<f64>) -> Option<Vector2<f64>> {
-        let w = self.weight;
-        match &self.law {
-            ContactLaw::Separable { tangential, normal } => Some(Vector2::new(
-                tangential.exact_force(v.x, w)?,
-                normal.exact_force(v.y, w)?,
-            )),
-            ContactLaw::FrictionCircle { mu } => projected_exact(v, *mu, *mu, w),
-            ContactLaw::Projected { mu_t, mu_n } => projected_exact(v, *mu_t, *mu_n, w),
-        }
+        let reg = Regularization::default();
+        self.law.exact_force(v, &self.context(&reg))
     }
 
     /// The set of forces the law can supply at `v = 0` (N).
     pub fn rest_bounds(&self) -> RestForceSet {
-        let w = self.weight;
-        match &self.law {
-            ContactLaw::Separable { tangential, normal } => RestForceSet::Box {
-                tangential: tangential.rest_bounds(w),
-                normal: normal.rest_bounds(w),
-            },
-            ContactLaw::FrictionCircle { mu } => RestForceSet::Ellipse {
-                semi_axis_t: mu * w,
-                semi_axis_n: mu * w,
-            },
-            ContactLaw::Projected { mu_t, mu_n } => RestForceSet::Ellipse {
-                semi_axis_t: mu_t * w,
-                semi_axis_n: mu_n * w,
-            },
-        }
+        self.law.rest_bounds(self.weight)
     }
+}
+
+/// Force and Jacobian of the circle (`mu_t = mu_n`) and projected laws.
+#[inline(always)]
+fn radial_force_and_jacobian(
+    v: &Vector2<f64>,
+    mu_t: f64,
+    mu_n: f64,
+    w: f64,
+    reg: &Regularization,
+) -> (Vector2<f64>, Matrix2<f64>) {
+    let r = v.x.hypot(v.y);
+    let eps = reg.velocity_scale();
+    // F = -w D g(r) v with D = diag(mu), g = 1/eps (r < eps) or 1/r (r >= eps).
+    let (gain, dgain_over_r) = if r < eps {
+        (reg.inv_velocity_scale(), 0.0)
+    } else {
+        let g = 1.0 / r;
+        (g, -g * g * g) // d(1/r)/dv = -v/r^3
+    };
+    let f = Vector2::new(-w * gain * mu_t * v.x, -w * gain * mu_n * v.y);
+    // J = -w D (g I + (dg/dr / r) v v^T).
+    let m = Matrix2::new(
+        gain + dgain_over_r * v.x * v.x,
+        dgain_over_r * v.x * v.y,
+        dgain_over_r * v.y * v.x,
+        gain + dgain_over_r * v.y * v.y,
+    );
+    let j = Matrix2::new(
+        -w * mu_t * m[(0, 0)],
+        -w * mu_t * m[(0, 1)],
+        -w * mu_n * m[(1, 0)],
+        -w * mu_n * m[(1, 1)],
+    );
+    (f, j)
 }
 
 /// `sat(|v|/eps)/|v|`: `1/eps` inside the band, `1/|v|` outside.

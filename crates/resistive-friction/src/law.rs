@@ -125,6 +125,32 @@ pub trait FrictionLaw: fmt::Debug + Send + Sync {
         self.force_and_jacobian(v, ctx).0
     }
 
+    /// As [`force_and_jacobian`](Self::force_and_jacobian), with the law's velocity-weakening
+    /// (stiction) part evaluated at the lagged velocity `v_lag` (m/s) instead of at `v`: a
+    /// semi-implicit form for integrators that keep the solve of each step monotone. The
+    /// Jacobian is with respect to `v` only. Default: the unlagged law (a law without velocity
+    /// weakening needs nothing else).
+    fn force_and_jacobian_lagged(
+        &self,
+        v: &Vector2<f64>,
+        v_lag: &Vector2<f64>,
+        ctx: &LawContext<'_>,
+    ) -> (Vector2<f64>, Matrix2<f64>) {
+        let _ = v_lag;
+        self.force_and_jacobian(v, ctx)
+    }
+
+    /// The exact (unregularised) force (N) at `v`, `None` where the law is set-valued there
+    /// (default: `None` if the law [is set-valued at rest](Self::is_set_valued_at_rest) and
+    /// `v = 0`, else the regularised force, which a single-valued law equals).
+    fn exact_force(&self, v: &Vector2<f64>, ctx: &LawContext<'_>) -> Option<Vector2<f64>> {
+        if self.is_set_valued_at_rest() && v.x == 0.0 && v.y == 0.0 {
+            None
+        } else {
+            Some(self.force(v, ctx))
+        }
+    }
+
     /// The set of forces the law can supply at rest, for a link of weight `weight` (N)
     /// (default: only zero, a single-valued law).
     fn rest_bounds(&self, weight: f64) -> RestForceSet {

@@ -563,7 +563,7 @@ fn accessors_and_fast_path_queries() {
     assert_eq!(env.mass(), 2.0);
     assert_eq!(env.gravity(), 1.62);
     assert_eq!(env.weight(), 2.0 * 1.62);
-    assert_eq!(*env.law(), c);
+    assert_eq!(env.contact_law(), Some(&c));
     assert_eq!(LinkEnvironment::new(c, 2.0).unwrap().weight(), 2.0 * 9.81);
     // Viscous link force in closed form (3).
     let env = LinkEnvironment::new(v, 0.033).unwrap();
@@ -577,7 +577,7 @@ fn accessors_and_fast_path_queries() {
 
 #[test]
 fn chain_forces_fills_and_checks_lengths() {
-    let links = [fine_sand(); 11];
+    let links: [LinkEnvironment; 11] = core::array::from_fn(|_| fine_sand());
     let vel: Vec<Vector2<f64>> = (0..11)
         .map(|i| Vector2::new(1e-3 * (i as f64 - 5.0), 2e-4 * i as f64))
         .collect();
