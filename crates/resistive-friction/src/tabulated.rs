@@ -1,69 +1,5 @@
-//! A tabulated angle-of-attack law: granular drag as a function of the angle between a link's
-//! axis and its velocity, from a table of measurements.
-//!
-//! # The form
-//! In granular media the resistive force on a slender element barely depends on its speed but
-//! strongly on its orientation relative to its motion: granular resistive force theory writes
-//! the force per element as functions of the angle of attack only, scaled by the local
-//! resistance of the medium (R. D. Maladen, Y. Ding, C. Li and D. I. Goldman, "Undulatory
-//! swimming in sand: subsurface locomotion of the sandfish lizard", *Science* 325, 2009; C. Li,
-//! T. Zhang and D. I. Goldman, "A terradynamics of legged locomotion on granular media",
-//! *Science* 339, 2013). Table I of the paper shows the same for the SCMs on fine sand: the
-//! dynamic coefficients change by a few percent over a threefold range of traction speed
-//! (MODEL.md §3). Here the scale is the link's weight `W = m g`, as for the Coulomb-type laws.
-//!
-//! With the link-frame velocity `v = (v_T, v_N) = |v| (cos a, sin a)` and the angle of attack
-//! folded into the first quadrant, `theta = atan2(|v_N|, |v_T|)` in `[0, 90 deg]`, the law is
-//!
-//! `F_T = -W sgn(v_T) f_t(theta)`, `F_N = -W sgn(v_N) f_n(theta)`,
-//!
-//! where `f_t, f_n >= 0` (dimensionless) are the table's columns, the magnitudes of the force
-//! components over `W`.
-//!
-//! # Symmetries and dissipation
-//! The form assumes a link symmetric fore-aft and left-right (a plate or rod), which is what
-//! the folding into one quadrant encodes: `F_T` is odd in `v_T` and even in `v_N`, `F_N` is odd
-//! in `v_N` and even in `v_T`. Each component opposes its own velocity component, so
-//! `F_T v_T <= 0`, `F_N v_N <= 0` and `F . v <= 0` for every velocity (the law dissipates)
-//! exactly when the magnitudes are non-negative, which the table must be and the interpolation
-//! preserves.
-//!
-//! # Interpolation
-//! Monotone piecewise cubic Hermite interpolation in the angle (F. N. Fritsch and R. E.
-//! Carlson, SIAM J. Numer. Anal. 17, 1980), with the weighted-harmonic-mean node slopes of
-//! Fritsch and Butland (SIAM J. Sci. Stat. Comput. 5, 1984): on every interval the interpolant is
-//! monotone and stays between its two table values, so non-negative tables give non-negative
-//! magnitudes (no overshoot, hence no spurious force along the motion). It is `C^1` in the
-//! angle. At the two ends the slopes the symmetries require are imposed: `f_t'(0) = 0` and
-//! `f_n'(90 deg) = 0` (the reflections of `F_T` about `v_N = 0` and of `F_N` about `v_T = 0` are
-//! even, so any other slope would put a kink in the force there); the other two end slopes use
-//! the one-sided shape-preserving three-point formula. A table reproduces constant data exactly
-//! and smooth data with an error `O(h^2)` in the spacing `h`: measured for the projected law's
-//! `cos a` and `sin a` (tables at 0.5 to 15 deg), the largest error relative to the coefficient
-//! is about `1.1e-5 (h / 1 deg)^2`, i.e. 2.8e-4 at 5 deg and 1.1e-5 at 1 deg (the crate's tests
-//! check 3e-4 and 1.2e-5).
-//!
-//! # At rest, and the regularisation
-//! At `v = 0` the direction, hence the force, is undefined: the law is set-valued there, like
-//! the Coulomb laws, and where a table has `f_t(90 deg) > 0` or `f_n(0) > 0` (a box-like law) the
-//! sign of the component is set-valued on the whole axis `v_T = 0` or `v_N = 0` too. The law
-//! regularises each component's sign with the velocity scale of [`LawContext::regularization`]
-//! exactly as the box law (4) does, `sgn(v_T) -> sat(v_T / eps)`, `sgn(v_N) -> sat(v_N / eps)`;
-//! outside the bands `|v_T| < eps`, `|v_N| < eps` the regularised law is the exact one. A table of
-//! constants `(mu_t, mu_n)` *is* the regularised box law.
-//!
-//! # Jacobian
-//! With `s_T = sat(v_T / eps)`, `s_N = sat(v_N / eps)`, `theta_T = d theta / d v_T =
-//! -|v_N| sgn(v_T) / |v|^2` and `theta_N = |v_T| sgn(v_N) / |v|^2`:
-//!
-//! `dF_T/dv_T = -W (s_T' f_t + s_T f_t' theta_T)`, `dF_T/dv_N = -W s_T f_t' theta_N`,
-//! `dF_N/dv_T = -W s_N f_n' theta_T`, `dF_N/dv_N = -W (s_N' f_n + s_N f_n' theta_N)`
-//!
-//! (a coupled law: the off-diagonal terms do not vanish). The products `s theta` stay below
-//! `1 / eps` in magnitude everywhere; at `v = 0` exactly, where the derivative depends on the
-//! direction of approach, the axis limits `diag(-W f_t(0) / eps, -W f_n(90 deg) / eps)` are
-//! returned. At the kinks `|v_T| = eps`, `|v_N| = eps` the outer one-sided value is returned, as
-//! by [`Regularization::sat_and_derivative`].
+//! The tabulated angle-of-attack law [`TabulatedLaw`], its CSV table, its fit from samples and
+//! its errors.
 
 use std::fmt::Write as _;
 
@@ -273,8 +209,72 @@ pub enum TableError {
     },
 }
 
-/// A tabulated angle-of-attack law (the module docs give the form, the symmetries, the
-/// interpolation, the regularisation and the Jacobian).
+/// A tabulated angle-of-attack law: granular drag as a function of the angle between a link's
+/// axis and its velocity, from a table of measurements (a [`FrictionLaw`]).
+///
+/// # The form
+/// In granular media the resistive force on a slender element barely depends on its speed but
+/// strongly on its orientation relative to its motion: granular resistive force theory writes
+/// the force per element as functions of the angle of attack only, scaled by the local
+/// resistance of the medium (R. D. Maladen, Y. Ding, C. Li and D. I. Goldman, "Undulatory
+/// swimming in sand: subsurface locomotion of the sandfish lizard", *Science* 325, 2009; C. Li,
+/// T. Zhang and D. I. Goldman, "A terradynamics of legged locomotion on granular media",
+/// *Science* 339, 2013). Table I of the paper shows the same for the SCMs on fine sand: the
+/// dynamic coefficients change by a few percent over a threefold range of traction speed
+/// (MODEL.md §3). Here the scale is the link's weight `W = m g`, as for the Coulomb-type laws.
+///
+/// With the link-frame velocity `v = (v_T, v_N) = |v| (cos a, sin a)` and the angle of attack
+/// folded into the first quadrant, `theta = atan2(|v_N|, |v_T|)` in `[0, 90 deg]`, the law is
+///
+/// `F_T = -W sgn(v_T) f_t(theta)`, `F_N = -W sgn(v_N) f_n(theta)`,
+///
+/// where `f_t, f_n >= 0` (dimensionless) are the table's columns, the magnitudes of the force
+/// components over `W`.
+///
+/// # Symmetries and dissipation
+/// The form assumes a link symmetric fore-aft and left-right (a plate or rod), which is what
+/// the folding into one quadrant encodes: `F_T` is odd in `v_T` and even in `v_N`, `F_N` is odd
+/// in `v_N` and even in `v_T`. Each component opposes its own velocity component, so
+/// `F_T v_T <= 0`, `F_N v_N <= 0` and `F . v <= 0` for every velocity (the law dissipates)
+/// exactly when the magnitudes are non-negative, which the table must be and the interpolation
+/// preserves.
+///
+/// # Interpolation
+/// Monotone piecewise cubic Hermite interpolation in the angle (F. N. Fritsch and R. E.
+/// Carlson, SIAM J. Numer. Anal. 17, 1980), with the weighted-harmonic-mean node slopes of
+/// Fritsch and Butland (SIAM J. Sci. Stat. Comput. 5, 1984): on every interval the interpolant is
+/// monotone and stays between its two table values, so non-negative tables give non-negative
+/// magnitudes (no overshoot, hence no spurious force along the motion). It is `C^1` in the
+/// angle. At the two ends the slopes the symmetries require are imposed: `f_t'(0) = 0` and
+/// `f_n'(90 deg) = 0` (the reflections of `F_T` about `v_N = 0` and of `F_N` about `v_T = 0` are
+/// even, so any other slope would put a kink in the force there); the other two end slopes use
+/// the one-sided shape-preserving three-point formula. A table reproduces constant data exactly
+/// and smooth data with an error `O(h^2)` in the spacing `h`: measured for the projected law's
+/// `cos a` and `sin a` (tables at 0.5 to 15 deg), the largest error relative to the coefficient
+/// is about `1.1e-5 (h / 1 deg)^2`, i.e. 2.8e-4 at 5 deg and 1.1e-5 at 1 deg (the crate's tests
+/// check 3e-4 and 1.2e-5).
+///
+/// # At rest, and the regularisation
+/// At `v = 0` the direction, hence the force, is undefined: the law is set-valued there, like
+/// the Coulomb laws, and where a table has `f_t(90 deg) > 0` or `f_n(0) > 0` (a box-like law) the
+/// sign of the component is set-valued on the whole axis `v_T = 0` or `v_N = 0` too. The law
+/// regularises each component's sign with the velocity scale of [`LawContext::regularization`]
+/// exactly as the box law (4) does, `sgn(v_T) -> sat(v_T / eps)`, `sgn(v_N) -> sat(v_N / eps)`;
+/// outside the bands `|v_T| < eps`, `|v_N| < eps` the regularised law is the exact one. A table of
+/// constants `(mu_t, mu_n)` *is* the regularised box law.
+///
+/// # Jacobian
+/// With `s_T = sat(v_T / eps)`, `s_N = sat(v_N / eps)`, `theta_T = d theta / d v_T =
+/// -|v_N| sgn(v_T) / |v|^2` and `theta_N = |v_T| sgn(v_N) / |v|^2`:
+///
+/// `dF_T/dv_T = -W (s_T' f_t + s_T f_t' theta_T)`, `dF_T/dv_N = -W s_T f_t' theta_N`,
+/// `dF_N/dv_T = -W s_N f_n' theta_T`, `dF_N/dv_N = -W (s_N' f_n + s_N f_n' theta_N)`
+///
+/// (a coupled law: the off-diagonal terms do not vanish). The products `s theta` stay below
+/// `1 / eps` in magnitude everywhere; at `v = 0` exactly, where the derivative depends on the
+/// direction of approach, the axis limits `diag(-W f_t(0) / eps, -W f_n(90 deg) / eps)` are
+/// returned. At the kinks `|v_T| = eps`, `|v_N| = eps` the outer one-sided value is returned, as
+/// by [`Regularization::sat_and_derivative`].
 ///
 /// # Example
 /// ```
@@ -485,7 +485,7 @@ impl TabulatedLaw {
 
     /// Fits a smooth low-order series to samples and tabulates it (see [`AngleFit`]).
     ///
-    /// The series respect the symmetries of the law (module docs): with `K =
+    /// The series respect the symmetries of the law ([`TabulatedLaw`]'s docs): with `K =
     /// options.harmonics`,
     /// `f_t(theta) = sum_{k<K} a_k cos((2k+1) theta)`, `f_n(theta) = sum_{k<K} b_k sin((2k+1) theta)`,
     /// so `f_t'(0) = 0`, `f_t(90 deg) = 0`, `f_n(0) = 0` and `f_n'(90 deg) = 0` hold for any
@@ -847,6 +847,25 @@ impl FrictionLaw for TabulatedLaw {
             -ctx.weight * reg.sat(vt) * e.f_t,
             -ctx.weight * reg.sat(vn) * e.f_n,
         )
+    }
+
+    /// The unregularised law `-W (sgn(v_T) f_t(theta), sgn(v_N) f_n(theta))`; `None` where it is
+    /// set-valued: at `v = 0`, on the axis `v_T = 0` if `f_t(90 deg) > 0` and on the axis
+    /// `v_N = 0` if `f_n(0) > 0` (box-like tables).
+    fn exact_force(&self, v: &Vector2<f64>, ctx: &LawContext<'_>) -> Option<Vector2<f64>> {
+        let (vt, vn) = (v.x, v.y);
+        let n = self.angles.len();
+        if (vt == 0.0 && vn == 0.0 && self.is_set_valued_at_rest())
+            || (vt == 0.0 && self.f_t[n - 1] > 0.0)
+            || (vn == 0.0 && self.f_n[0] > 0.0)
+        {
+            return None;
+        }
+        let e = self.eval(vn.abs().atan2(vt.abs()));
+        Some(Vector2::new(
+            -ctx.weight * sign(vt) * e.f_t,
+            -ctx.weight * sign(vn) * e.f_n,
+        ))
     }
 
     /// The bounding box `[-W max f_t, W max f_t] x [-W max f_n, W max f_n]` of the forces the

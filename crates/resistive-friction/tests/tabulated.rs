@@ -545,8 +545,7 @@ proptest! {
 #[test]
 fn works_as_a_trait_object_and_propagates_nan() {
     let law: Box<dyn FrictionLaw> = Box::new(
-        TabulatedLaw::new(&[AngleRow::new(0.0, 0.5, 0.0), AngleRow::new(90.0, 0.0, 0.9)])
-            .unwrap(),
+        TabulatedLaw::new(&[AngleRow::new(0.0, 0.5, 0.0), AngleRow::new(90.0, 0.0, 0.9)]).unwrap(),
     );
     let reg = Regularization::default();
     let c = ctx(1.0, &reg);
@@ -556,4 +555,34 @@ fn works_as_a_trait_object_and_propagates_nan() {
     // Two rows: linear-in-angle cubic with the symmetric end slopes, f_t(45) = f_n(45)/0.9*0.5 ...
     // checked only for sign and bounds here.
     assert!(f.x < 0.0 && f.y < 0.0 && f.x >= -0.5 && f.y >= -0.9);
+}
+
+/// The exact (unregularised) law: equal to the regularised one outside the bands, `None` where
+/// it is set-valued (at rest, and on the axes a box-like table leaves set-valued).
+#[test]
+fn exact_force_outside_the_band_and_none_where_set_valued() {
+    let eps = 1e-4;
+    let reg = Regularization::new(eps).unwrap();
+    let c = ctx(0.5, &reg);
+    let smooth =
+        TabulatedLaw::new(&[AngleRow::new(0.0, 0.5, 0.0), AngleRow::new(90.0, 0.0, 0.9)]).unwrap();
+    let boxy =
+        TabulatedLaw::new(&[AngleRow::new(0.0, 0.5, 0.9), AngleRow::new(90.0, 0.5, 0.9)]).unwrap();
+    for law in [&smooth, &boxy] {
+        assert_eq!(law.exact_force(&Vector2::zeros(), &c), None);
+        let v = Vector2::new(-3e-3, 2e-3);
+        assert_eq!(law.exact_force(&v, &c), Some(law.force(&v, &c)));
+        // Inside the band the exact law has the full magnitude, the regularised one a ramp.
+        let v = Vector2::new(3e-5, 2e-3);
+        let exact = law.exact_force(&v, &c).unwrap();
+        assert!(exact.x.abs() > law.force(&v, &c).x.abs());
+    }
+    // On the axes: the smooth table is single-valued (its magnitude vanishes there) ...
+    assert_eq!(
+        smooth.exact_force(&Vector2::new(0.0, 1e-2), &c),
+        Some(Vector2::new(0.0, -0.5 * 0.9))
+    );
+    // ... the box-like one is not.
+    assert_eq!(boxy.exact_force(&Vector2::new(0.0, 1e-2), &c), None);
+    assert_eq!(boxy.exact_force(&Vector2::new(1e-2, 0.0), &c), None);
 }
