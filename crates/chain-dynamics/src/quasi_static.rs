@@ -72,15 +72,18 @@ pub struct QuasiStatic<G> {
     steps: u64,
 }
 
+/// Up to this many breakpoints the line search sorts them (cheaper than a heap for the short
+/// chains of robots); beyond, it pops them from an in-place binary heap.
+const SMALL_LINE_SEARCH: usize = 32;
+
 #[derive(Clone, Copy, Debug, Default)]
 struct Term {
     /// Row of the term: its velocity component is `a . xi + b` (m/s).
     a: Vector3<f64>,
-    /// Offset (m/s): the component the shape motion alone gives.
+    /// Offset (m/s): the component the shape motion alone gives, plus a degeneracy-breaking
+    /// shift with which the vertex walk chooses its vertex (the returned velocity is solved
+    /// with the exact offsets, [`VertexWalk::exact_offset`]).
     b: f64,
-    /// Degeneracy-breaking offset (m/s) the vertex walk adds to `b` to choose its vertex; the
-    /// returned velocity is solved without it.
-    shift: f64,
     /// Weight `m g mu` (N).
     w: f64,
 }
@@ -212,16 +215,17 @@ impl<G: ShapeTrajectory> QuasiStatic<G> {
                         DEGENERACY_SHIFT * (2 * i + 1) as f64,
                         DEGENERACY_SHIFT * (2 * i + 2) as f64,
                     );
+                    let (bt, bn) = (t_i.dot(&pd), n_i.dot(&pd));
+                    self.walk.exact_offset[2 * i] = bt;
+                    self.walk.exact_offset[2 * i + 1] = bn;
                     self.terms[2 * i] = Term {
                         a: Vector3::new(t_i.x, t_i.y, cross(p, t_i)),
-                        b: t_i.dot(&pd),
-                        shift: dt,
+                        b: bt + dt,
                         w: w[2 * i],
                     };
                     self.terms[2 * i + 1] = Term {
                         a: Vector3::new(n_i.x, n_i.y, cross(p, n_i)),
-                        b: n_i.dot(&pd),
-                        shift: dn,
+                        b: bn + dn,
                         w: w[2 * i + 1],
                     };
                 }
@@ -402,8 +406,10 @@ struct VertexWalk {
     /// The three terms that vanish at the current vertex (the warm start of the next solve;
     /// `usize::MAX` entries force a cold start).
     active: [usize; 3],
-    /// Residuals `a_j . x + b_j` (m/s) at the current vertex, length `m`.
+    /// Residuals `a_j . x + b_j` (m/s, shifted offsets) at the current vertex, length `m`.
     residual: Vec<f64>,
+    /// The terms' offsets without the degeneracy-breaking shifts (m/s), length `m`.
+    exact_offset: Vec<f64>,
     /// Breakpoints of the line search, length `m` (every inactive term can be one).
     breakpoints: Vec<Breakpoint>,
 }
@@ -422,6 +428,7 @@ impl VertexWalk {
         Self {
             active: [usize::MAX; 3],
             residual: vec![0.0; terms],
+            exact_offset: vec![0.0; terms],
             breakpoints: vec![Breakpoint::default(); terms],
         }
     }
@@ -431,13 +438,15 @@ impl VertexWalk {
 /// piecewise-linear objective (a simplex method on the dual of the L1 regression), starting from
 /// `walk.active` (a warm start; an invalid entry triggers a cold start). Returns the minimiser
 /// and the multipliers `lambda` (in [-1, 1]) of the active terms: the subgradient of `|.|` chosen
-/// there. The walk runs on the offsets `b + shift` (every vertex non-degenerate) and returns the
-/// final active set's vertex for the true offsets `b`; `walk.residual` keeps the shifted
-/// residuals, whose signs are the inactive terms' subgradients.
+/// there. The walk runs on the shifted offsets `terms[j].b` (every vertex non-degenerate) and
+/// returns the final active set's vertex for the exact offsets `walk.exact_offset`;
+/// `walk.residual` keeps the shifted residuals, whose signs are the inactive terms'
+/// subgradients.
 ///
 /// Each iteration costs `O(m)` plus `O(k log m)` for the `k` breakpoints the exact line search
-/// passes (a binary heap built in place in `walk.breakpoints`); the iteration budget grows with
-/// `m` (a descent from a cold start may visit `O(m)` vertices).
+/// passes (a binary heap built in place in `walk.breakpoints`; up to
+/// [`SMALL_LINE_SEARCH`] breakpoints are simply sorted); the iteration budget grows with `m` (a
+/// descent from a cold start may visit `O(m)` vertices).
 fn l1_vertex_walk(
     terms: &[Term],
     walk: &mut VertexWalk,
@@ -469,14 +478,12 @@ fn l1_vertex_walk(
         let active = walk.active;
         let rows = rows_of(&active);
         let lu = rows.lu();
-        let offset = |k: usize| terms[active[k]].b + terms[active[k]].shift;
-        let x = lu
-            .solve(&-Vector3::new(offset(0), offset(1), offset(2)))
-            .ok_or_else(degenerate)?;
+        let rhs = -Vector3::new(terms[active[0]].b, terms[active[1]].b, terms[active[2]].b);
+        let x = lu.solve(&rhs).ok_or_else(degenerate)?;
         // Residuals, and the subgradient of the inactive terms.
         let mut g = Vector3::zeros();
         for (j, (t, r)) in terms.iter().zip(walk.residual.iter_mut()).enumerate() {
-            *r = t.a.dot(&x) + t.b + t.shift;
+            *r = t.a.dot(&x) + t.b;
             if !active.contains(&j) {
                 g += t.a * (t.w * r.signum());
             }
@@ -496,7 +503,8 @@ fn l1_vertex_walk(
         let Some(k_out) = leaving else {
             // The optimal vertex of the unshifted problem: the same active set, solved with the
             // true offsets (the shifts only chose among near-ties).
-            let exact = -Vector3::new(terms[active[0]].b, terms[active[1]].b, terms[active[2]].b);
+            let b = &walk.exact_offset;
+            let exact = -Vector3::new(b[active[0]], b[active[1]], b[active[2]]);
             let x = lu.solve(&exact).ok_or_else(degenerate)?;
             return Ok((x, lambda.map(|l| l.clamp(-1.0, 1.0))));
         };
@@ -529,21 +537,32 @@ fn l1_vertex_walk(
             }
         }
         // Exact line search: pass breakpoints in increasing s until the slope turns >= 0.
-        let heap = &mut walk.breakpoints[..count];
-        for i in (0..count / 2).rev() {
-            sift_down(heap, i);
-        }
-        let mut len = count;
+        let found = &mut walk.breakpoints[..count];
         let mut entering = None;
-        while len > 0 {
-            let top = heap[0];
-            len -= 1;
-            heap[0] = heap[len];
-            sift_down(&mut heap[..len], 0);
-            slope += top.slope_increase;
-            if slope >= 0.0 {
-                entering = Some(top.j);
-                break;
+        if count <= SMALL_LINE_SEARCH {
+            found.sort_unstable_by(|a, b| a.s.total_cmp(&b.s).then(a.j.cmp(&b.j)));
+            for bp in found.iter() {
+                slope += bp.slope_increase;
+                if slope >= 0.0 {
+                    entering = Some(bp.j);
+                    break;
+                }
+            }
+        } else {
+            for i in (0..count / 2).rev() {
+                sift_down(found, i);
+            }
+            let mut len = count;
+            while len > 0 {
+                let top = found[0];
+                len -= 1;
+                found[0] = found[len];
+                sift_down(&mut found[..len], 0);
+                slope += top.slope_increase;
+                if slope >= 0.0 {
+                    entering = Some(top.j);
+                    break;
+                }
             }
         }
         let Some(j_in) = entering else {
