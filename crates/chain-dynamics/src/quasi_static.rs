@@ -72,8 +72,8 @@ pub struct QuasiStatic<G> {
     steps: u64,
 }
 
-/// Up to this many breakpoints the line search sorts them (cheaper than a heap for the short
-/// chains of robots); beyond, it pops them from an in-place binary heap.
+/// Up to this many breakpoints the line search selects them by linear scans (cheaper than a
+/// heap for the short chains of robots); beyond, it pops them from an in-place binary heap.
 const SMALL_LINE_SEARCH: usize = 32;
 
 #[derive(Clone, Copy, Debug, Default)]
@@ -445,8 +445,8 @@ impl VertexWalk {
 ///
 /// Each iteration costs `O(m)` plus `O(k log m)` for the `k` breakpoints the exact line search
 /// passes (a binary heap built in place in `walk.breakpoints`; up to
-/// [`SMALL_LINE_SEARCH`] breakpoints are simply sorted); the iteration budget grows with `m` (a
-/// descent from a cold start may visit `O(m)` vertices).
+/// [`SMALL_LINE_SEARCH`] breakpoints are selected by linear scans); the iteration budget grows
+/// with `m` (a descent from a cold start may visit `O(m)` vertices).
 fn l1_vertex_walk(
     terms: &[Term],
     walk: &mut VertexWalk,
@@ -540,11 +540,18 @@ fn l1_vertex_walk(
         let found = &mut walk.breakpoints[..count];
         let mut entering = None;
         if count <= SMALL_LINE_SEARCH {
-            found.sort_unstable_by(|a, b| a.s.total_cmp(&b.s).then(a.j.cmp(&b.j)));
-            for bp in found.iter() {
-                slope += bp.slope_increase;
+            // Few breakpoints, of which the search passes only a few: select them one by one.
+            for start in 0..count {
+                let mut best = start;
+                for i in start + 1..count {
+                    if precedes(&found[i], &found[best]) {
+                        best = i;
+                    }
+                }
+                found.swap(start, best);
+                slope += found[start].slope_increase;
                 if slope >= 0.0 {
-                    entering = Some(bp.j);
+                    entering = Some(found[start].j);
                     break;
                 }
             }
