@@ -53,6 +53,112 @@ impl FrameProtocol {
     }
 }
 
+impl FrameProtocol {
+    /// The protocol names [`FromStr`](core::str::FromStr) accepts, one spelling each, in the
+    /// order of [`FrameProtocol::named`]:
+    ///
+    /// | name | protocol |
+    /// |---|---|
+    /// | `maestro-compact` | Set Multiple Targets, compact framing (Mini Maestro 12/18/24) |
+    /// | `maestro-pololu` | Set Multiple Targets, Pololu framing, device 12 (change it with [`with_device_number`](Self::with_device_number)) |
+    /// | `maestro-set-target` | one Set Target per joint, compact framing (every Maestro) |
+    /// | `ssc` | old controllers, Pololu mode, absolute positions (the paper's Serial 16-Servo Controller) |
+    pub const NAMES: [&'static str; 4] = [
+        "maestro-compact",
+        "maestro-pololu",
+        "maestro-set-target",
+        "ssc",
+    ];
+
+    /// The protocols of [`NAMES`](Self::NAMES), in the same order.
+    pub const fn named() -> [Self; 4] {
+        [
+            Self::MaestroMultipleTargets(Framing::COMPACT),
+            Self::MaestroMultipleTargets(Framing::pololu(crate::maestro::DEFAULT_DEVICE_NUMBER)),
+            Self::MaestroSetTarget(Framing::COMPACT),
+            Self::SscAbsolute,
+        ]
+    }
+
+    /// The name of this protocol, if it has one (a Pololu framing with another device number
+    /// than 12 is still `maestro-pololu`; CRC framings and Set Target with Pololu framing have
+    /// no name).
+    pub fn name(&self) -> Option<&'static str> {
+        let plain = match *self {
+            Self::MaestroMultipleTargets(Framing {
+                addressing: Addressing::Pololu { .. },
+                crc: false,
+            }) => Self::named()[1],
+            other => other,
+        };
+        Self::named()
+            .iter()
+            .position(|p| *p == plain)
+            .map(|i| Self::NAMES[i])
+    }
+
+    /// The same protocol addressed to Pololu-protocol device `device` (0-127); compact
+    /// framings and the old controllers are returned unchanged.
+    pub const fn with_device_number(self, device: u8) -> Self {
+        match self {
+            Self::MaestroMultipleTargets(Framing {
+                addressing: Addressing::Pololu { .. },
+                crc,
+            }) => Self::MaestroMultipleTargets(Framing::pololu(device).with_crc(crc)),
+            Self::MaestroSetTarget(Framing {
+                addressing: Addressing::Pololu { .. },
+                crc,
+            }) => Self::MaestroSetTarget(Framing::pololu(device).with_crc(crc)),
+            other => other,
+        }
+    }
+}
+
+/// A protocol name that is not one of [`FrameProtocol::NAMES`].
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "unknown protocol {name:?}: expected one of maestro-compact, maestro-pololu, \
+     maestro-set-target, ssc"
+)]
+pub struct UnknownProtocol {
+    /// The name given (cut to 64 characters).
+    pub name: String,
+}
+
+impl core::str::FromStr for FrameProtocol {
+    type Err = UnknownProtocol;
+
+    /// Parses one of [`FrameProtocol::NAMES`] (exact, lower case).
+    ///
+    /// ```
+    /// use protocol_pololu::frame::FrameProtocol;
+    /// use protocol_pololu::maestro::Framing;
+    /// let p: FrameProtocol = "maestro-pololu".parse().unwrap();
+    /// assert_eq!(p, FrameProtocol::MaestroMultipleTargets(Framing::pololu(12)));
+    /// assert_eq!(p.name(), Some("maestro-pololu"));
+    /// assert!("maestro".parse::<FrameProtocol>().is_err());
+    /// ```
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Self::NAMES
+            .iter()
+            .position(|n| *n == s)
+            .map(|i| Self::named()[i])
+            .ok_or_else(|| UnknownProtocol {
+                name: s.chars().take(64).collect(),
+            })
+    }
+}
+
+impl core::fmt::Display for FrameProtocol {
+    /// The [name](FrameProtocol::name), or the debug form for unnamed framings.
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self.name() {
+            Some(n) => f.write_str(n),
+            None => write!(f, "{self:?}"),
+        }
+    }
+}
+
 /// Why a frame encoder could not be made or could not encode.
 #[non_exhaustive]
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]

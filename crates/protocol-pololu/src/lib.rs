@@ -17,11 +17,16 @@
 //! * **Calibration** ([`calibration`]): `pulse_us = neutral_us + direction * us_per_rad *
 //!   angle`, per channel, with limits; an angle outside them is an error or a reported
 //!   saturation, never a silent clip.
-//! * **Frames and streaming** ([`frame`], [`stream`]): a gait (`gaits::ShapeTrajectory`)
-//!   sampled at a frame rate, encoded without allocating per frame, written to any
-//!   [`std::io::Write`] on absolute deadlines from a [`stream::Clock`], with statistics of the
-//!   achieved period; a dry run into a capture file and the decoder back to angles. A real
-//!   serial port is behind the cargo feature `serialport` (no libudev needed).
+//! * **Frames and streaming** ([`frame`], [`stream`]): joint angles (from any closure or
+//!   [`stream::AngleSource`]) turned into frames without allocating per frame;
+//!   [`stream::Streamer`] is a sans-IO, cancellable state machine (`poll(now)` answers
+//!   write these bytes, query the controller, sleep until, or done) on absolute deadlines,
+//!   with controller-reply polling (Maestro Get Errors), a safe pose at every end and
+//!   statistics of the achieved period. [`stream::run`] drives it against a
+//!   [`stream::Transport`] and a [`stream::Clock`]; [`stream::record_capture`] is the dry run
+//!   into a file and [`stream::read_capture`] the decoder back to angles. A real serial port
+//!   is behind the cargo feature `serialport` (no libudev needed). Protocol names parse with
+//!   [`FromStr`](core::str::FromStr) ([`frame::FrameProtocol::NAMES`]).
 //!
 //! ## Conventions
 //! * Bytes are hex. A *data byte* has bit 7 clear, a *command byte* has it set.
@@ -99,8 +104,8 @@
 //! # Ok::<(), protocol_pololu::EncodeError>(())
 //! ```
 //!
-//! Streaming a gait is shown at [`stream::stream`]; the `stream_gait` example of the `nereis`
-//! package streams the 11-link robot's forward gait to a port or a capture file.
+//! Streaming is shown at [`stream::Streamer`] and [`stream::run`]; the `stream_gait` example of
+//! the `nereis` package streams the 11-link robot's forward gait to a port or a capture file.
 //!
 //! ## Out of scope
 //! * Maestro configuration over USB control transfers (Min/Max, home, neutral, range, device
@@ -111,8 +116,8 @@
 //! * Sub-step firmware arithmetic of the old controllers' 7/8-bit positions and of their Mini
 //!   SSC II pulse mapping, which are not documented (spec §7.4-7.5): the model uses the
 //!   spec's derived formulas and says so.
-//! * Reading replies from a port with timeouts: the reply parser is sans-IO; the caller reads
-//!   [`reply::ReplyKind::len`] bytes.
+//! * Reading replies with time-outs is the transport's business ([`stream::Duplex`] relies on
+//!   the port's read time-out); the reply parser is sans-IO.
 #![deny(missing_docs)]
 
 pub mod calibration;
