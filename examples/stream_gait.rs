@@ -9,12 +9,15 @@
 //!
 //! Options: `--port PATH` (real port, needs `--features serialport`), `--baud N` (default
 //! 115200), `--capture PATH`, `--seconds S` (default 10), `--rate HZ` (default 50),
-//! `--amplitude DEG` (default 30), `--protocol maestro|maestro-pololu|ssc` (default
-//! `maestro`: Mini Maestro Set Multiple Targets; `ssc`: the paper's Serial 16-Servo
-//! Controller, absolute positions). Joint i of the paper drives channel i - 1.
+//! `--amplitude DEG` (default 30), `--protocol NAME` with the names of `nereis stream
+//! --protocol` (`FrameProtocol::NAMES`: maestro-compact, the default, Mini Maestro Set
+//! Multiple Targets; maestro-pololu, the same with Pololu addressing, device 12;
+//! maestro-set-target; ssc, the paper's Serial 16-Servo Controller, absolute positions).
+//! Joint i of the paper drives channel i - 1.
 //!
-//! The dry run records the exact bytes without waiting, then decodes the capture back into
-//! joint angles and prints the largest difference from the gait (within half a pulse step).
+//! The dry run checks every frame, records the exact bytes without waiting (the gait, then
+//! the neutral safe pose), then decodes the capture back into joint angles and prints the
+//! largest difference from the gait (within half a pulse step).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -22,8 +25,9 @@ use std::process::ExitCode;
 use nereis::gaits::{PaperGait, ShapeTrajectory, one_wavelength_phase_lag};
 use nereis::pololu::calibration::{Calibration, ChannelCalibration, LimitPolicy};
 use nereis::pololu::frame::{FrameEncoder, FrameProtocol};
-use nereis::pololu::maestro::Framing;
-use nereis::pololu::stream::{StreamConfig, StreamStats, read_capture, record_capture};
+use nereis::pololu::stream::{
+    AngleSource, SafePose, StreamConfig, StreamStats, Streamer, read_capture, record_capture,
+};
 
 const LINKS: usize = 11;
 
@@ -45,7 +49,7 @@ fn parse() -> Result<Options, String> {
         seconds: 10.0,
         rate_hz: 50.0,
         amplitude_deg: 30.0,
-        protocol: FrameProtocol::MaestroMultipleTargets(Framing::COMPACT),
+        protocol: "maestro-compact".parse().map_err(|e| format!("{e}"))?,
     };
     let mut args = std::env::args().skip(1);
     while let Some(flag) = args.next() {
@@ -59,18 +63,13 @@ fn parse() -> Result<Options, String> {
             "--rate" => o.rate_hz = number(value()?)?,
             "--amplitude" => o.amplitude_deg = number(value()?)?,
             "--protocol" => {
-                o.protocol = match value()?.as_str() {
-                    "maestro" => FrameProtocol::MaestroMultipleTargets(Framing::COMPACT),
-                    "maestro-pololu" => FrameProtocol::MaestroSetTarget(Framing::pololu(12)),
-                    "ssc" => FrameProtocol::SscAbsolute,
-                    other => return Err(format!("unknown protocol {other}")),
-                }
+                o.protocol = value()?.parse().map_err(|e| format!("--protocol: {e}"))?;
             }
             "-h" | "--help" => {
                 return Err(
                     "usage: stream_gait [--port PATH] [--baud N] [--capture PATH] \
                             [--seconds S] [--rate HZ] [--amplitude DEG] \
-                            [--protocol maestro|maestro-pololu|ssc]"
+                            [--protocol maestro-compact|maestro-pololu|maestro-set-target|ssc]"
                         .into(),
                 );
             }
@@ -103,23 +102,36 @@ fn run(o: &Options) -> Result<(), Box<dyn std::error::Error>> {
     let encoder = FrameEncoder::new(calibration, o.protocol, LimitPolicy::Reject)?;
     let config = StreamConfig::new(o.rate_hz, o.seconds)?;
     println!(
-        "forward gait, {LINKS} links, A = {} deg, f = 1 Hz: {} frames of {} bytes at {} Hz ({:?})",
+        "forward gait, {LINKS} links, A = {} deg, f = 1 Hz: {} frames of {} bytes at {} Hz ({})",
         o.amplitude_deg,
-        config.frames(),
+        config.frames().unwrap_or_default(),
         encoder.frame_len(),
         o.rate_hz,
         o.protocol
     );
+    let source = {
+        let gait = gait.clone();
+        move |t: f64, out: &mut [f64]| gait.angles(t, out)
+    };
+    let mut streamer = Streamer::new(source, encoder.clone(), config, SafePose::Neutral)?;
     if let Some(port) = &o.port {
-        return stream_to_port(port, o.baud, &gait, &encoder, &config);
+        return stream_to_port(port, o.baud, streamer);
     }
-    let stats = record_capture(&gait, &encoder, &config, &o.capture)?;
+    if let Some(dir) = o.capture.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)?;
+    }
+    let stats = record_capture(&mut streamer, &o.capture, 1 << 30)?;
     print_stats(&stats);
     println!("dry run: capture written to {}", o.capture.display());
     let frames = read_capture(&o.capture, &encoder)?;
     let mut want = vec![0.0; LINKS - 1];
     let mut worst = 0.0f64;
-    for (k, got) in frames.iter().enumerate() {
+    // The last frame is the safe pose.
+    for (k, got) in frames
+        .iter()
+        .take(frames.len().saturating_sub(1))
+        .enumerate()
+    {
         gait.angles(config.time_of(k as u64), &mut want)?;
         for (a, b) in got.iter().zip(&want) {
             worst = worst.max((a - b).abs());
@@ -127,8 +139,8 @@ fn run(o: &Options) -> Result<(), Box<dyn std::error::Error>> {
     }
     let step = ChannelCalibration::hobby_servo().quantisation_rad(o.protocol.step_us());
     println!(
-        "round trip: {} frames decoded, largest angle error {:.2e} rad (one pulse step = {:.2e} rad)",
-        frames.len(),
+        "round trip: {} frames and the safe pose decoded, largest angle error {:.2e} rad (one pulse step = {:.2e} rad)",
+        frames.len().saturating_sub(1),
         worst,
         step
     );
@@ -136,32 +148,35 @@ fn run(o: &Options) -> Result<(), Box<dyn std::error::Error>> {
 }
 
 #[cfg(feature = "serialport")]
-fn stream_to_port(
+fn stream_to_port<S: AngleSource>(
     port: &str,
     baud: u32,
-    gait: &PaperGait,
-    encoder: &FrameEncoder,
-    config: &StreamConfig,
+    mut streamer: Streamer<S>,
 ) -> Result<(), Box<dyn std::error::Error>> {
-    use std::io::Write;
-    let mut serial = nereis::pololu::stream::open_serial_port(port, baud)?;
-    if !matches!(encoder.protocol(), FrameProtocol::SscAbsolute) {
+    use nereis::pololu::stream::{Duplex, SystemClock, run};
+    streamer.check_all()?;
+    let serial = nereis::pololu::stream::open_serial_port(port, baud)?;
+    if !matches!(streamer.encoder().protocol(), FrameProtocol::SscAbsolute) {
         // Baud-rate indication for a Maestro in "UART, detect baud rate" mode.
-        serial.write_all(&[nereis::pololu::maestro::POLOLU_START])?;
+        streamer = streamer
+            .with_preamble(&[nereis::pololu::maestro::POLOLU_START])
+            .poll_errors_every(std::time::Duration::from_secs(1));
     }
-    let mut clock = nereis::pololu::stream::SystemClock::new();
-    let stats = nereis::pololu::stream::stream(gait, encoder, config, &mut serial, &mut clock)?;
+    let stats = run(
+        &mut streamer,
+        &mut Duplex(serial),
+        &mut SystemClock::new(),
+        &mut (),
+    )?;
     print_stats(&stats);
     Ok(())
 }
 
 #[cfg(not(feature = "serialport"))]
-fn stream_to_port(
+fn stream_to_port<S: AngleSource>(
     port: &str,
     _baud: u32,
-    _gait: &PaperGait,
-    _encoder: &FrameEncoder,
-    _config: &StreamConfig,
+    _streamer: Streamer<S>,
 ) -> Result<(), Box<dyn std::error::Error>> {
     Err(format!(
         "streaming to the port {port} needs the serial port support: rebuild with \

@@ -1,7 +1,8 @@
 //! `nereis console`: the gait console as a local web page.
 //!
-//! A small HTTP server (axum on tokio) serves an embedded page (`console_assets/`: plain HTML,
-//! CSS and one JavaScript module, no build step, no network at run time) and a JSON API:
+//! A small HTTP server (axum on tokio, hyper's HTTP/1 connections with header and body read
+//! time-outs) serves an embedded page (`console_assets/`: plain HTML, CSS and one JavaScript
+//! module, no build step, no network at run time) and a JSON API:
 //!
 //! * `GET /api/info`: presets, gait kinds, protocols, the initial scenario, whether serial
 //!   ports are built in.
@@ -9,11 +10,16 @@
 //!   through `nereis::metrics`; the steady cycle's metrics, the last cycles' link poses for the
 //!   animation and one cycle of joint angles.
 //! * `GET /api/stream`, `POST /api/stream/start`, `POST /api/stream/stop`: one servo stream
-//!   at a time, owned by the server (to a capture file, or a serial port with the `serialport`
-//!   feature); stop is checked every frame and ends with the safe pose.
+//!   at a time, owned by the server (to a capture file in `--capture-dir`, or a serial port
+//!   with the `serialport` feature); every end of a stream sends the safe pose.
 //!
 //! Bad input gets a 4xx answer with `{"error": "..."}`; simulations run on blocking threads
 //! with a time cap and are cancelled when the page drops the request.
+//!
+//! Remote use (`--allow-remote`) needs the access token on every request (`--token`, or a
+//! random one printed at start): `Authorization: Bearer TOKEN`, the `nereis_token` cookie
+//! that opening `/?token=TOKEN` sets, or `?token=TOKEN`. The `Host` header must always name
+//! a loopback address, the listen address or a name given with `--allow-host`.
 
 #[path = "console/http.rs"]
 mod http;
@@ -42,12 +48,26 @@ pub struct ConsoleArgs {
     /// The address to listen on (port 0 picks a free port).
     #[arg(long, value_name = "ADDR:PORT", default_value = "127.0.0.1:8317")]
     listen: SocketAddr,
-    /// Allow a non-loopback --listen address (anyone who can reach it can drive the robot).
+    /// Allow a non-loopback --listen address; every request then needs the access token.
     #[arg(long)]
     allow_remote: bool,
+    /// The access token for --allow-remote (default: a random one, printed at start); at
+    /// least 16 characters.
+    #[arg(long, value_name = "TOKEN", requires = "allow_remote")]
+    token: Option<String>,
+    /// A host name the page may be reached by besides the loopback names and the --listen
+    /// address (the Host header check against DNS rebinding); repeatable.
+    #[arg(long = "allow-host", value_name = "NAME")]
+    allow_host: Vec<String>,
+    /// The directory capture files are written into (created when needed).
+    #[arg(long, value_name = "DIR", default_value = "out/console")]
+    capture_dir: PathBuf,
     /// Wall-clock cap on one simulation request, seconds.
     #[arg(long, default_value_t = 10.0, value_name = "S")]
     sim_timeout: f64,
+    /// Seconds a connection may take to send a request's headers, and its body.
+    #[arg(long, default_value_t = 10.0, value_name = "S")]
+    read_timeout: f64,
 }
 
 /// What the handlers share.
@@ -61,8 +81,15 @@ pub struct AppState {
     /// Simulations running at once (at most two, for the two cores of a small machine).
     pub sim_slots: Arc<tokio::sync::Semaphore>,
     /// The one stream.
-    pub stream: streaming::Streamer,
+    pub stream: streaming::StreamOwner,
+    /// The request guards: allowed hosts, the token, the body time-out.
+    pub access: http::Access,
 }
+
+/// Most connections open at once; more are closed at once.
+const MAX_CONNECTIONS: usize = 256;
+/// Longest life of one connection (keep-alive included); the page reconnects.
+const MAX_CONNECTION_AGE: std::time::Duration = std::time::Duration::from_secs(120);
 
 const DEFAULT_SCENARIO: &str = r#"
 [substrate]
@@ -85,7 +112,10 @@ pub fn router(state: Arc<AppState>) -> Router {
         .route("/api/stream/start", post(streaming::start))
         .route("/api/stream/stop", post(streaming::stop))
         .fallback(http::not_found)
-        .layer(axum::middleware::from_fn(http::check_host))
+        .layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            http::guard,
+        ))
         .with_state(state)
 }
 
@@ -94,7 +124,7 @@ pub fn run(a: &ConsoleArgs) -> Result<(), CliError> {
     if !a.listen.ip().is_loopback() && !a.allow_remote {
         return Err(CliError::user(format!(
             "--listen {}: not a loopback address; the console drives real servos, so add \
-             --allow-remote to listen on it anyway",
+             --allow-remote to listen on it anyway (every request then needs the access token)",
             a.listen
         )));
     }
@@ -104,8 +134,45 @@ pub fn run(a: &ConsoleArgs) -> Result<(), CliError> {
             a.sim_timeout
         )));
     }
-    if !a.listen.ip().is_loopback() {
-        http::REMOTE.store(true, std::sync::atomic::Ordering::Relaxed);
+    if !(a.read_timeout.is_finite() && a.read_timeout >= 0.1 && a.read_timeout <= 600.0) {
+        return Err(CliError::user(format!(
+            "--read-timeout {}: expected seconds from 0.1 to 600",
+            a.read_timeout
+        )));
+    }
+    let token = match (&a.token, a.allow_remote) {
+        (Some(t), _) if t.len() < 16 || !t.chars().all(|c| c.is_ascii_graphic()) => {
+            return Err(CliError::user(
+                "--token: expected at least 16 printable ASCII characters without spaces",
+            ));
+        }
+        (Some(t), _) => Some(t.clone()),
+        (None, true) => Some(http::random_token()),
+        (None, false) => None,
+    };
+    let mut hosts: Vec<String> = ["127.0.0.1", "localhost", "[::1]"]
+        .iter()
+        .map(|h| (*h).to_owned())
+        .collect();
+    let mut allow = |h: String| {
+        if !hosts.contains(&h) {
+            hosts.push(h);
+        }
+    };
+    if !a.listen.ip().is_unspecified() {
+        allow(match a.listen.ip() {
+            std::net::IpAddr::V6(ip) => format!("[{ip}]"),
+            ip => ip.to_string(),
+        });
+    }
+    for h in &a.allow_host {
+        let h = h.trim().to_ascii_lowercase();
+        if h.is_empty() || h.contains(['/', ' ', ':']) && !h.starts_with('[') {
+            return Err(CliError::user(format!(
+                "--allow-host {h:?}: expected a host name or address without a port"
+            )));
+        }
+        allow(h);
     }
     let (text, name) = match &a.scenario {
         Some(p) => (scenario::read_text(p)?, p.clone()),
@@ -128,22 +195,33 @@ pub fn run(a: &ConsoleArgs) -> Result<(), CliError> {
             checked.gait.phase_lag_for(checked.robot.links).into(),
         );
     }
+    let read_timeout = std::time::Duration::from_secs_f64(a.read_timeout);
     let state = Arc::new(AppState {
         initial,
         port: a.port.clone(),
         sim_timeout: std::time::Duration::from_secs_f64(a.sim_timeout),
         sim_slots: Arc::new(tokio::sync::Semaphore::new(2)),
-        stream: streaming::Streamer::default(),
+        stream: streaming::StreamOwner::new(a.capture_dir.clone()),
+        access: http::Access {
+            hosts,
+            token,
+            body_timeout: read_timeout,
+        },
     });
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
         .build()
         .map_err(|e| CliError::run(format!("cannot start the server runtime: {e}")))?;
-    runtime.block_on(serve(a.listen, state))
+    runtime.block_on(serve(a.listen, state, read_timeout))
 }
 
-async fn serve(addr: SocketAddr, state: Arc<AppState>) -> Result<(), CliError> {
+async fn serve(
+    addr: SocketAddr,
+    state: Arc<AppState>,
+    read_timeout: std::time::Duration,
+) -> Result<(), CliError> {
+    use hyper_util::rt::{TokioIo, TokioTimer};
     let listener = tokio::net::TcpListener::bind(addr)
         .await
         .map_err(|e| CliError::user(format!("--listen {addr}: cannot listen: {e}")))?;
@@ -153,21 +231,67 @@ async fn serve(addr: SocketAddr, state: Arc<AppState>) -> Result<(), CliError> {
     if !local.ip().is_loopback() {
         eprintln!(
             "nereis: warning: listening on {local}, not on loopback: anyone who can reach this \
-             address can run simulations and drive the servos"
+             address and has the token can run simulations and drive the servos"
         );
     }
-    println!("nereis console: http://{local}/");
+    eprintln!(
+        "nereis console: allowed host names: {}; captures go to {}",
+        state.access.hosts.join(", "),
+        state.stream.capture_dir().display()
+    );
+    match &state.access.token {
+        Some(t) => println!("nereis console: http://{local}/?token={t}"),
+        None => println!("nereis console: http://{local}/"),
+    }
     use std::io::Write as _;
     let _ = std::io::stdout().flush();
-    let shutdown_state = state.clone();
-    axum::serve(listener, router(state))
-        .with_graceful_shutdown(async move {
-            let _ = tokio::signal::ctrl_c().await;
-            eprintln!("nereis console: stopping");
-            // Leave the servos at the safe pose before exiting.
-            let s = shutdown_state;
-            let _ = tokio::task::spawn_blocking(move || s.stream.stop_and_wait()).await;
-        })
+    // Register SIGINT and SIGTERM before accepting anything.
+    let signals = crate::stream::Signals::new();
+    let mut shutdown = std::pin::pin!(signals.recv());
+    let app = router(state.clone());
+    let slots = Arc::new(tokio::sync::Semaphore::new(MAX_CONNECTIONS));
+    loop {
+        let accepted = tokio::select! {
+            a = listener.accept() => a,
+            () = &mut shutdown => break,
+        };
+        let Ok((tcp, _)) = accepted else {
+            // Out of file descriptors and the like: wait a little rather than spin.
+            tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+            continue;
+        };
+        let Ok(permit) = slots.clone().try_acquire_owned() else {
+            drop(tcp);
+            continue;
+        };
+        let service = hyper_util::service::TowerToHyperService::new(app.clone());
+        tokio::spawn(async move {
+            let _permit = permit;
+            let mut builder = hyper::server::conn::http1::Builder::new();
+            builder
+                .timer(TokioTimer::new())
+                .header_read_timeout(read_timeout);
+            let conn = builder.serve_connection(TokioIo::new(tcp), service);
+            let _ = tokio::time::timeout(MAX_CONNECTION_AGE, conn).await;
+        });
+    }
+    eprintln!("nereis console: stopping");
+    // Leave the servos at the safe pose before exiting.
+    let s = state.clone();
+    let last = tokio::task::spawn_blocking(move || s.stream.stop_and_wait())
         .await
-        .map_err(|e| CliError::run(format!("the server failed: {e}")))
+        .unwrap_or_default();
+    if last.get("id").is_some() {
+        eprintln!(
+            "nereis console: stream {}: {}, safe pose {}",
+            last["id"],
+            last["state"].as_str().unwrap_or("?"),
+            if last["safe_pose_sent"] == true {
+                "sent"
+            } else {
+                "NOT sent"
+            }
+        );
+    }
+    Ok(())
 }

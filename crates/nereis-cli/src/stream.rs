@@ -5,13 +5,19 @@
 
 use std::path::{Path, PathBuf};
 
-use nereis::gaits::PaperGait;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use nereis::gaits::{GaitError, PaperGait, ShapeTrajectory};
 use nereis::pololu::calibration::{
     Calibration, ChannelCalibration, Direction, JointChannel, LimitPolicy,
 };
 use nereis::pololu::frame::{FrameEncoder, FrameProtocol};
-use nereis::pololu::maestro::Framing;
-use nereis::pololu::stream::{StreamConfig, StreamStats, record_capture};
+use nereis::pololu::stream::{
+    AngleSource, Clock, Control, SafePose, StreamConfig, StreamError, StreamStats, Streamer,
+    record_capture,
+};
 use serde::Deserialize;
 
 use crate::{CliError, scenario};
@@ -25,14 +31,15 @@ pub struct StreamArgs {
     /// A serial port (e.g. /dev/ttyACM0); needs a build with `--features serialport`.
     #[arg(long, value_name = "PATH")]
     port: Option<String>,
-    /// Dry run: write the exact bytes to this file, without real-time pacing.
+    /// Dry run: write the exact bytes to this file, without real-time pacing (written to a
+    /// temporary file next to it and renamed when complete).
     #[arg(long, value_name = "FILE")]
     capture: Option<PathBuf>,
     /// maestro-compact (Set Multiple Targets, Mini Maestro), maestro-pololu (the same with
     /// Pololu addressing, --device), maestro-set-target (one Set Target per joint, every
     /// Maestro) or ssc (absolute positions, the paper's Serial 16-Servo Controller).
     #[arg(long, default_value = "maestro-compact", value_name = "PROTOCOL")]
-    protocol: String,
+    protocol: FrameProtocol,
     /// Device number for maestro-pololu.
     #[arg(long, default_value_t = 12)]
     device: u8,
@@ -40,16 +47,26 @@ pub struct StreamArgs {
     /// 2000/pi us per rad, 992-2000 us).
     #[arg(long, value_name = "FILE.toml")]
     calibration: Option<PathBuf>,
-    /// Seconds of gait to send.
+    /// Seconds of gait to send (to a port: at most 86400).
     #[arg(long, default_value_t = 10.0)]
     seconds: f64,
-    /// Frames per second.
+    /// Frames per second (0.001 to 1e6).
     #[arg(long, default_value_t = 50.0)]
     rate: f64,
     /// Serial baud rate.
     #[arg(long, default_value_t = 115_200)]
     baud: u32,
+    /// Largest capture file, bytes (frames and the safe pose).
+    #[arg(long, default_value_t = DEFAULT_MAX_BYTES, value_name = "N")]
+    max_bytes: u64,
 }
+
+/// Default of `--max-bytes`: 64 MiB (a 50 Hz Set Multiple Targets stream of 10 joints for
+/// about 32 hours).
+pub const DEFAULT_MAX_BYTES: u64 = 64 << 20;
+
+/// Longest real-time stream to a port, seconds (one day).
+pub const MAX_PORT_SECONDS: f64 = 86_400.0;
 
 /// Calibration values of one channel; unset ones fall back to `[default]`, then to the hobby
 /// servo.
@@ -184,45 +201,146 @@ fn calibration(path: Option<&Path>, joints: usize) -> Result<(Calibration, Limit
         .map_err(|m| CliError::user(format!("{name}: {m}")))
 }
 
-/// The protocol names `stream` and `console` accept.
-pub(crate) const PROTOCOLS: [&str; 4] = [
-    "maestro-compact",
-    "maestro-pololu",
-    "maestro-set-target",
-    "ssc",
-];
-
-/// The frame protocol called `name` (one of [`PROTOCOLS`], or `maestro` for `maestro-compact`).
-pub(crate) fn frame_protocol(name: &str, device: u8) -> Option<FrameProtocol> {
-    Some(match name {
-        "maestro-compact" | "maestro" => FrameProtocol::MaestroMultipleTargets(Framing::COMPACT),
-        "maestro-pololu" => FrameProtocol::MaestroMultipleTargets(Framing::pololu(device)),
-        "maestro-set-target" => FrameProtocol::MaestroSetTarget(Framing::COMPACT),
-        "ssc" => FrameProtocol::SscAbsolute,
-        _ => return None,
-    })
-}
-
-fn protocol(name: &str, device: u8) -> Result<FrameProtocol, CliError> {
-    frame_protocol(name, device).ok_or_else(|| {
-        CliError::user(format!(
-            "--protocol {name}: expected {}",
-            PROTOCOLS.join(", ")
-        ))
-    })
-}
-
 fn print_stats(s: &StreamStats) {
     println!(
         "sent {} frames, {} bytes; period mean {:.3} ms (nominal {:.3}); max lateness {:.3} ms; \
-         {} overruns",
+         {} overruns; safe pose {}",
         s.frames,
         s.bytes,
         1e3 * s.mean_period_s,
         1e3 * s.nominal_period_s,
         1e3 * s.max_lateness_s,
         s.overruns,
+        if s.safe_pose_sent { "sent" } else { "NOT sent" },
     );
+}
+
+/// A real-time clock whose sleeps end early once `cancel` is set (the setter unparks the
+/// sleeping thread, or the sleep wakes within 50 ms), so a stop is never a period late.
+#[derive(Debug)]
+pub(crate) struct CancellableClock {
+    origin: Instant,
+    cancel: Arc<AtomicBool>,
+}
+
+impl CancellableClock {
+    /// A clock whose origin is now, woken by `cancel`.
+    pub(crate) fn new(cancel: Arc<AtomicBool>) -> Self {
+        Self {
+            origin: Instant::now(),
+            cancel,
+        }
+    }
+}
+
+impl Clock for CancellableClock {
+    fn now(&mut self) -> Duration {
+        self.origin.elapsed()
+    }
+
+    fn sleep_until(&mut self, deadline: Duration) {
+        while !self.cancel.load(Ordering::SeqCst) {
+            let Some(left) = deadline.checked_sub(self.origin.elapsed()) else {
+                return;
+            };
+            if left.is_zero() {
+                return;
+            }
+            std::thread::park_timeout(left.min(Duration::from_millis(50)));
+        }
+    }
+}
+
+/// Asks `streamer` to cancel when the flag is set.
+pub(crate) struct Flag<'a>(pub(crate) &'a AtomicBool);
+
+impl Control for Flag<'_> {
+    fn cancelled(&mut self) -> bool {
+        self.0.load(Ordering::SeqCst)
+    }
+}
+
+#[cfg(feature = "serialport")]
+/// Sets `flag` (and unparks `thread`) on SIGINT or SIGTERM, from a small background thread.
+/// The signals no longer end the process: the stream ends at its safe pose instead.
+pub(crate) fn cancel_on_signals(flag: Arc<AtomicBool>, thread: std::thread::Thread) {
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build();
+    let Ok(runtime) = runtime else {
+        return;
+    };
+    // Register the handlers before returning, so no signal is missed after this call.
+    let signals = runtime.block_on(async { Signals::new() });
+    std::thread::spawn(move || {
+        runtime.block_on(async move {
+            signals.recv().await;
+        });
+        flag.store(true, Ordering::SeqCst);
+        thread.unpark();
+    });
+}
+
+/// SIGINT and SIGTERM (SIGINT only where there is no SIGTERM).
+pub(crate) struct Signals {
+    #[cfg(unix)]
+    term: Option<tokio::signal::unix::Signal>,
+    #[cfg(unix)]
+    int: Option<tokio::signal::unix::Signal>,
+}
+
+impl Signals {
+    /// Registers the handlers (inside a tokio runtime).
+    pub(crate) fn new() -> Self {
+        #[cfg(unix)]
+        {
+            use tokio::signal::unix::{SignalKind, signal};
+            Self {
+                term: signal(SignalKind::terminate()).ok(),
+                int: signal(SignalKind::interrupt()).ok(),
+            }
+        }
+        #[cfg(not(unix))]
+        Self {}
+    }
+
+    /// Waits for the first of them.
+    pub(crate) async fn recv(mut self) {
+        #[cfg(unix)]
+        {
+            let term = async {
+                match self.term.as_mut() {
+                    Some(s) => {
+                        s.recv().await;
+                    }
+                    None => std::future::pending().await,
+                }
+            };
+            let int = async {
+                match self.int.as_mut() {
+                    Some(s) => {
+                        s.recv().await;
+                    }
+                    None => std::future::pending().await,
+                }
+            };
+            tokio::select! {
+                () = term => {}
+                () = int => {}
+            }
+        }
+        #[cfg(not(unix))]
+        {
+            let _ = tokio::signal::ctrl_c().await;
+        }
+    }
+}
+
+/// The frame source of a gait: its joint angles at each time.
+pub(crate) fn gait_source(
+    gait: PaperGait,
+) -> impl FnMut(f64, &mut [f64]) -> Result<(), GaitError> + Send {
+    move |t, out| gait.angles(t, out)
 }
 
 /// Runs `nereis stream`.
@@ -233,75 +351,126 @@ pub fn run(a: &StreamArgs) -> Result<(), CliError> {
         .gait
         .gait(links)
         .map_err(|e| CliError::user(format!("{}: {e}", a.scenario.display())))?;
-    let protocol = protocol(&a.protocol, a.device)?;
+    let protocol = a.protocol.with_device_number(a.device);
     let (cal, policy) = calibration(a.calibration.as_deref(), links - 1)?;
     let encoder = FrameEncoder::new(cal, protocol, policy)
         .map_err(|e| CliError::user(format!("--protocol {}: {e}", a.protocol)))?;
     let config = StreamConfig::new(a.rate, a.seconds)
         .map_err(|e| CliError::user(format!("--rate/--seconds: {e}")))?;
+    if a.port.is_some() && a.seconds > MAX_PORT_SECONDS {
+        return Err(CliError::user(format!(
+            "--seconds {}: a stream to a port lasts at most {MAX_PORT_SECONDS} s (one day)",
+            a.seconds
+        )));
+    }
+    let frame_len = encoder.frame_len() as u64;
+    let frames = config.frames().unwrap_or_default();
+    let bytes = frames.saturating_add(1).saturating_mul(frame_len);
+    if a.capture.is_some() && bytes > a.max_bytes {
+        return Err(CliError::user(format!(
+            "--rate {} --seconds {}: the capture would hold {frames} frames of {frame_len} \
+             bytes and the safe pose, {bytes} bytes, over --max-bytes {}; lower --seconds or \
+             --rate, or raise --max-bytes",
+            a.rate, a.seconds, a.max_bytes
+        )));
+    }
     let prelude = format!(
-        "{} gait, {links} links, A = {} deg, f = {} Hz: {} frames of {} bytes at {} Hz ({})",
+        "{} gait, {links} links, A = {} deg, f = {} Hz: {frames} frames of {frame_len} bytes \
+         at {} Hz ({protocol})",
         nereis::metrics::gait_kind_name(s.gait.kind),
         s.gait.amplitude_deg,
         s.gait.frequency_hz,
-        config.frames(),
-        encoder.frame_len(),
         a.rate,
-        a.protocol
     );
+    let mut streamer = Streamer::new(gait_source(gait), encoder, config, SafePose::Neutral)
+        .map_err(|e| CliError::user(format!("calibration: {e}")))?;
     if let Some(port) = &a.port {
-        return to_port(port, a.baud, &gait, &encoder, &config, &prelude);
+        // Every frame is checked against the calibration before the port is opened.
+        streamer
+            .check_all()
+            .map_err(|e| CliError::user(format!("{}: {e}", a.scenario.display())))?;
+        eprintln!("{prelude}");
+        return to_port(port, a.baud, streamer);
     }
     eprintln!("{prelude}");
     let Some(capture) = &a.capture else {
         return Err(CliError::user("give --port PATH or --capture FILE"));
     };
-    let stats = record_capture(&gait, &encoder, &config, capture)
-        .map_err(|e| CliError::run(format!("{}: {e}", capture.display()).replace('\n', " ")))?;
+    if let Some(dir) = capture.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| CliError::run(format!("{}: {e}", dir.display())))?;
+    }
+    // Every frame is checked before the file is touched; an existing file is replaced only
+    // when the whole capture was written.
+    let stats = record_capture(&mut streamer, capture, a.max_bytes).map_err(|e| match e {
+        StreamError::Frame { .. } | StreamError::Source { .. } => {
+            CliError::user(format!("{}: {e}; nothing written", a.scenario.display()))
+        }
+        e => CliError::run(format!("{}: {e}", capture.display()).replace('\n', " ")),
+    })?;
     print_stats(&stats);
     println!("dry run: capture written to {}", capture.display());
     Ok(())
 }
 
 #[cfg(feature = "serialport")]
-fn to_port(
+fn to_port<S: AngleSource>(
     port: &str,
     baud: u32,
-    gait: &PaperGait,
-    encoder: &FrameEncoder,
-    config: &StreamConfig,
-    prelude: &str,
+    mut streamer: Streamer<S>,
 ) -> Result<(), CliError> {
-    use std::io::Write;
-    eprintln!("{prelude}");
-    let fail = |e: &dyn std::fmt::Display| CliError::run(format!("{port}: {e}"));
-    let mut serial = nereis::pololu::stream::open_serial_port(port, baud)
+    use nereis::pololu::stream::{Duplex, StreamEnd, run};
+    let serial = nereis::pololu::stream::open_serial_port(port, baud)
         .map_err(|e| CliError::user(format!("{port}: {e}")))?;
-    if !matches!(encoder.protocol(), FrameProtocol::SscAbsolute) {
-        // Baud-rate indication for a Maestro in "UART, detect baud rate" mode.
-        serial
-            .write_all(&[nereis::pololu::maestro::POLOLU_START])
-            .map_err(|e| fail(&e))?;
+    if !matches!(streamer.encoder().protocol(), FrameProtocol::SscAbsolute) {
+        // Baud-rate indication for a Maestro in "UART, detect baud rate" mode; its errors
+        // are asked once a second.
+        streamer = streamer
+            .with_preamble(&[nereis::pololu::maestro::POLOLU_START])
+            .poll_errors_every(Duration::from_secs(1));
     }
-    let mut clock = nereis::pololu::stream::SystemClock::new();
-    let stats = nereis::pololu::stream::stream(gait, encoder, config, &mut serial, &mut clock)
-        .map_err(|e| fail(&e))?;
+    let cancel = Arc::new(AtomicBool::new(false));
+    cancel_on_signals(cancel.clone(), std::thread::current());
+    let mut clock = CancellableClock::new(cancel.clone());
+    let result = run(
+        &mut streamer,
+        &mut Duplex(serial),
+        &mut clock,
+        &mut Flag(&cancel),
+    );
+    let stats = match result {
+        Ok(stats) => stats,
+        Err(f) => {
+            print_stats(&f.stats);
+            return Err(CliError::run(format!("{port}: {f}")));
+        }
+    };
     print_stats(&stats);
+    if !stats.controller_errors.is_empty() {
+        let names: Vec<String> = stats
+            .controller_errors
+            .iter()
+            .map(|e| e.to_string())
+            .collect();
+        eprintln!(
+            "nereis: warning: the controller reported: {}",
+            names.join(", ")
+        );
+    }
+    if stats.end == Some(StreamEnd::Cancelled) {
+        return Err(CliError::run(format!(
+            "{port}: interrupted after {} frames; the safe pose was sent",
+            stats.frames
+        )));
+    }
     Ok(())
 }
 
 #[cfg(not(feature = "serialport"))]
-fn to_port(
-    port: &str,
-    _baud: u32,
-    _gait: &PaperGait,
-    _encoder: &FrameEncoder,
-    _config: &StreamConfig,
-    _prelude: &str,
-) -> Result<(), CliError> {
+fn to_port<S: AngleSource>(port: &str, _baud: u32, _streamer: Streamer<S>) -> Result<(), CliError> {
     Err(CliError::user(format!(
         "--port {port}: this nereis was built without serial ports; rebuild with \
-         `--features serialport` (e.g. cargo install --path . --features serialport), or use \
-         --capture FILE for a dry run"
+         `--features serialport` (e.g. cargo install --path crates/nereis-cli --features \
+         serialport), or use --capture FILE for a dry run"
     )))
 }

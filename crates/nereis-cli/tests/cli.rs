@@ -528,9 +528,13 @@ fn stream_capture_is_maestro_set_multiple_targets() {
         "10",
     ]));
     let bytes = std::fs::read(&capture).unwrap();
-    // 10 frames; each one Set Multiple Targets (compact 0x9F), 4 joints from channel 0, two
-    // 7-bit bytes of quarter-microseconds per target: 3 + 2 * 4 bytes.
-    assert_eq!(bytes.len(), 10 * 11);
+    // 10 frames and the safe pose; each one Set Multiple Targets (compact 0x9F), 4 joints
+    // from channel 0, two 7-bit bytes of quarter-microseconds per target: 3 + 2 * 4 bytes.
+    assert_eq!(bytes.len(), 11 * 11);
+    assert_eq!(
+        &bytes[110..],
+        &[0x9F, 4, 0, 0x70, 0x2E, 0x70, 0x2E, 0x70, 0x2E, 0x70, 0x2E]
+    );
     for frame in bytes.chunks(11) {
         assert_eq!(&frame[..3], &[0x9F, 4, 0]);
         for t in frame[3..].chunks(2) {
@@ -544,7 +548,7 @@ fn stream_capture_is_maestro_set_multiple_targets() {
     // (1500 us + 2000/pi us per rad), to a quarter-microsecond.
     let gait = PaperGait::forward_deg(5, 30.0, 1.0, one_wavelength_phase_lag(5)).unwrap();
     let mut angles = [0.0; 4];
-    for (k, frame) in bytes.chunks(11).enumerate() {
+    for (k, frame) in bytes.chunks(11).take(10).enumerate() {
         gait.angles(k as f64 / 10.0, &mut angles).unwrap();
         for (t, angle) in frame[3..].chunks(2).zip(angles) {
             let quarter_us = f64::from(u32::from(t[0]) | (u32::from(t[1]) << 7));

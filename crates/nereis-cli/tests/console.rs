@@ -19,6 +19,8 @@ const BIN: &str = env!("CARGO_BIN_EXE_nereis");
 struct Server {
     child: Child,
     addr: String,
+    /// The access token it printed (with --allow-remote).
+    token: Option<String>,
 }
 
 impl Drop for Server {
@@ -28,10 +30,16 @@ impl Drop for Server {
     }
 }
 
+/// A console on a free loopback port; capture files go to a scratch directory unless
+/// `args` names one.
 fn start(args: &[&str]) -> Server {
-    let mut child = Command::new(BIN)
-        .arg("console")
-        .args(["--listen", "127.0.0.1:0"])
+    let default_dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("console/default-captures");
+    let mut command = Command::new(BIN);
+    command.arg("console").args(["--listen", "127.0.0.1:0"]);
+    if !args.contains(&"--capture-dir") {
+        command.arg("--capture-dir").arg(&default_dir);
+    }
+    let mut child = command
         .args(args)
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
@@ -41,13 +49,20 @@ fn start(args: &[&str]) -> Server {
     BufReader::new(child.stdout.take().unwrap())
         .read_line(&mut line)
         .unwrap();
-    let addr = line
+    let url = line
         .trim()
         .strip_prefix("nereis console: http://")
-        .and_then(|a| a.strip_suffix('/'))
-        .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
-        .to_owned();
-    Server { child, addr }
+        .unwrap_or_else(|| panic!("unexpected first line {line:?}"));
+    let (addr, token) = match url.split_once("/?token=") {
+        Some((a, t)) => (a.to_owned(), Some(t.to_owned())),
+        None => (
+            url.strip_suffix('/')
+                .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
+                .to_owned(),
+            None,
+        ),
+    };
+    Server { child, addr, token }
 }
 
 fn scratch(name: &str) -> PathBuf {
@@ -252,7 +267,11 @@ fn foreign_host_headers_are_refused() {
     let s = start(&[]);
     let r = request(&s, "GET", "/api/info", &[("Host", "evil.example:80")], b"");
     assert_eq!(r.status, 403);
-    assert!(r.error().contains("loopback"));
+    assert!(
+        r.error().contains("allowed: 127.0.0.1, localhost, [::1]"),
+        "{}",
+        r.error()
+    );
     let r = request(&s, "GET", "/api/info", &[("Host", "localhost:1234")], b"");
     assert_eq!(r.status, 200);
 }
@@ -486,24 +505,24 @@ fn check_capture(path: &Path, amplitude_deg: f64, rate: f64, safe: &[f64]) -> us
 
 #[test]
 fn stream_to_a_capture_file_start_conflict_stop_and_decode() {
-    let s = start(&[]);
     let dir = scratch("stream");
+    let s = start(&["--capture-dir", dir.join("sub").to_str().unwrap()]);
     let capture = dir.join("sub/gait.bin");
     assert_eq!(get(&s, "/api/stream").json()["state"], "idle");
     let mut scenario = viscous(25.0);
     scenario["gait"]["phase_lag"] = json!("2pi/N");
     let body = json!({
         "scenario": scenario,
-        "target": { "capture": capture.to_str().unwrap() },
+        "target": { "capture": "gait.bin" },
         "rate_hz": 50.0,
     });
     let r = post(&s, "/api/stream/start", &body);
     assert_eq!(r.status, 200, "{}", r.body);
     assert_eq!(r.json()["state"], "streaming");
     // A second writer (another tab) is refused while the first runs.
-    let other = dir.join("other.bin");
+    let other = dir.join("sub/other.bin");
     let mut second = body.clone();
-    second["target"] = json!({ "capture": other.to_str().unwrap() });
+    second["target"] = json!({ "capture": "other.bin" });
     let r = post(&s, "/api/stream/start", &second);
     assert_eq!(r.status, 409, "{}", r.body);
     assert!(r.error().contains("already running"));
@@ -530,8 +549,8 @@ fn stream_to_a_capture_file_start_conflict_stop_and_decode() {
 
 #[test]
 fn stream_with_a_duration_finishes_at_a_chosen_safe_pose() {
-    let s = start(&[]);
     let dir = scratch("duration");
+    let s = start(&["--capture-dir", dir.to_str().unwrap()]);
     let capture = dir.join("gait.bin");
     let safe: Vec<f64> = (0..10).map(|j| f64::from(j) - 4.5).collect();
     let r = post(
@@ -539,7 +558,7 @@ fn stream_with_a_duration_finishes_at_a_chosen_safe_pose() {
         "/api/stream/start",
         &json!({
             "scenario": viscous(20.0),
-            "target": { "capture": capture.to_str().unwrap() },
+            "target": { "capture": "gait.bin" },
             "rate_hz": 100.0,
             "seconds": 0.2,
             "safe_pose_deg": safe,
@@ -552,11 +571,11 @@ fn stream_with_a_duration_finishes_at_a_chosen_safe_pose() {
     assert_eq!(v["safe_pose_sent"], true);
     let safe_rad: Vec<f64> = safe.iter().map(|d| d.to_radians()).collect();
     assert_eq!(check_capture(&capture, 20.0, 100.0, &safe_rad), 20);
-    // A new stream may start once the last one finished.
+    // A new stream may start once the last one finished (replacing the file on request).
     let r = post(
         &s,
         "/api/stream/start",
-        &json!({ "scenario": viscous(20.0), "target": { "capture": capture.to_str().unwrap() }, "seconds": 0.05 }),
+        &json!({ "scenario": viscous(20.0), "target": { "capture": "gait.bin" }, "seconds": 0.05, "overwrite": true }),
     );
     assert_eq!(r.status, 200, "{}", r.body);
     wait_for_state(&s, "finished");
@@ -564,11 +583,10 @@ fn stream_with_a_duration_finishes_at_a_chosen_safe_pose() {
 
 #[test]
 fn stream_start_rejects_bad_input() {
-    let s = start(&[]);
     let dir = scratch("stream-bad");
+    let s = start(&["--capture-dir", dir.to_str().unwrap()]);
     let capture = dir.join("x.bin");
-    let base =
-        json!({ "scenario": viscous(20.0), "target": { "capture": capture.to_str().unwrap() } });
+    let base = json!({ "scenario": viscous(20.0), "target": { "capture": "x.bin" } });
     let with = |key: &str, value: Value| {
         let mut b = base.clone();
         b[key] = value;
@@ -577,7 +595,11 @@ fn stream_start_rejects_bad_input() {
     let cases: Vec<(Value, &str)> = vec![
         (with("protocol", json!("modbus")), "protocol"),
         (with("rate_hz", json!(0.0)), "rate_hz"),
+        // Issue 15: a rate of 1e-300 Hz was accepted and panicked the stream thread.
+        (with("rate_hz", json!(1e-300)), "rate_hz"),
+        (with("rate_hz", json!(5000.0)), "rate_hz"),
         (with("seconds", json!(-1.0)), "seconds"),
+        (with("seconds", json!(1e7)), "seconds"),
         (with("baud", json!(5)), "baud"),
         (with("safe_pose_deg", json!([0.0, 1.0])), "safe_pose_deg"),
         (
@@ -636,4 +658,234 @@ fn stream_start_rejects_bad_input() {
     );
     assert_eq!(r.status, 400);
     assert_eq!(get(&s, "/api/stream").json()["state"], "idle");
+}
+
+// ---- Issue 15: hardening -----------------------------------------------------------------
+
+fn start_body(name: &str) -> Value {
+    json!({ "scenario": viscous(20.0), "target": { "capture": name }, "rate_hz": 50.0 })
+}
+
+#[test]
+fn captures_stay_inside_the_capture_directory_and_never_replace_files_unasked() {
+    let dir = scratch("capture-dir");
+    let captures = dir.join("captures");
+    let s = start(&["--capture-dir", captures.to_str().unwrap()]);
+    let outside = dir.join("escape.bin");
+    for name in [
+        "../escape.bin",
+        outside.to_str().unwrap(),
+        "sub/x.bin",
+        "..",
+        ".hidden",
+    ] {
+        let r = post(&s, "/api/stream/start", &start_body(name));
+        assert_eq!(r.status, 400, "{name}: {}", r.body);
+        assert!(r.error().contains("target.capture"), "{}", r.error());
+        assert!(r.error().contains("capture directory"), "{}", r.error());
+    }
+    assert!(
+        !outside.exists(),
+        "a path outside the capture directory was written"
+    );
+    assert!(!captures.join("sub").exists());
+    // An existing file is kept unless the request says to replace it.
+    std::fs::create_dir_all(&captures).unwrap();
+    std::fs::write(captures.join("keep.bin"), b"precious").unwrap();
+    let r = post(&s, "/api/stream/start", &start_body("keep.bin"));
+    assert_eq!(r.status, 409, "{}", r.body);
+    assert!(r.error().contains("overwrite"), "{}", r.error());
+    assert_eq!(
+        std::fs::read(captures.join("keep.bin")).unwrap(),
+        b"precious"
+    );
+    assert_eq!(get(&s, "/api/stream").json()["state"], "idle");
+    let mut body = start_body("keep.bin");
+    body["overwrite"] = json!(true);
+    body["seconds"] = json!(0.1);
+    let r = post(&s, "/api/stream/start", &body);
+    assert_eq!(r.status, 200, "{}", r.body);
+    let v = wait_for_state(&s, "finished");
+    assert_eq!(v["frames"], 5);
+    // 5 frames and the safe pose, 23 bytes each.
+    assert_eq!(
+        std::fs::metadata(captures.join("keep.bin")).unwrap().len(),
+        6 * 23
+    );
+    let info = get(&s, "/api/info").json();
+    assert_eq!(info["capture_dir"], captures.to_str().unwrap());
+}
+
+#[cfg(unix)]
+#[test]
+fn a_fifo_as_capture_target_does_not_hang_the_server() {
+    let dir = scratch("fifo");
+    let s = start(&["--capture-dir", dir.to_str().unwrap()]);
+    let fifo = dir.join("fifo.bin");
+    let made = Command::new("mkfifo").arg(&fifo).status().unwrap();
+    assert!(made.success());
+    let t0 = Instant::now();
+    let mut body = start_body("fifo.bin");
+    body["overwrite"] = json!(true);
+    let r = post(&s, "/api/stream/start", &body);
+    assert_eq!(r.status, 400, "{}", r.body);
+    assert!(r.error().contains("not a regular file"), "{}", r.error());
+    assert!(t0.elapsed() < Duration::from_secs(3), "{:?}", t0.elapsed());
+    let r = post(&s, "/api/stream/start", &start_body("fifo.bin"));
+    assert_eq!(r.status, 409, "{}", r.body);
+    // The server still answers, and nothing is streaming.
+    let v = get(&s, "/api/stream").json();
+    assert_eq!(v["state"], "idle", "{v}");
+}
+
+#[cfg(unix)]
+#[test]
+fn sigterm_and_sigint_stop_the_stream_at_the_safe_pose() {
+    for signal in ["-TERM", "-INT"] {
+        let dir = scratch(&format!("signal{signal}"));
+        let mut s = start(&["--capture-dir", dir.to_str().unwrap()]);
+        let safe: Vec<f64> = (0..10).map(|j| 2.0 * f64::from(j) - 9.0).collect();
+        let mut body = start_body("gait.bin");
+        body["safe_pose_deg"] = json!(safe);
+        let r = post(&s, "/api/stream/start", &body);
+        assert_eq!(r.status, 200, "{}", r.body);
+        let until = Instant::now() + Duration::from_secs(20);
+        while get(&s, "/api/stream").json()["frames"]
+            .as_u64()
+            .unwrap_or(0)
+            < 5
+        {
+            assert!(Instant::now() < until, "no frames");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let killed = Command::new("kill")
+            .args([signal, &s.child.id().to_string()])
+            .status()
+            .unwrap();
+        assert!(killed.success());
+        let until = Instant::now() + Duration::from_secs(10);
+        let status = loop {
+            if let Some(status) = s.child.try_wait().unwrap() {
+                break status;
+            }
+            assert!(Instant::now() < until, "{signal}: the console did not exit");
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        assert!(status.success(), "{signal}: {status:?}");
+        let safe_rad: Vec<f64> = safe.iter().map(|d| d.to_radians()).collect();
+        let n = check_capture(&dir.join("gait.bin"), 20.0, 50.0, &safe_rad);
+        assert!(n >= 5, "{signal}: {n} frames");
+    }
+}
+
+#[test]
+fn remote_use_needs_the_token_and_the_host_check_stays_on() {
+    let token = "0123456789abcdef-token";
+    let s = start(&[
+        "--allow-remote",
+        "--token",
+        token,
+        "--allow-host",
+        "robot.local",
+    ]);
+    assert_eq!(
+        s.token.as_deref(),
+        Some(token),
+        "the address carries the token"
+    );
+    let r = get(&s, "/api/info");
+    assert_eq!(r.status, 401, "{}", r.body);
+    assert!(r.error().contains("token"), "{}", r.error());
+    let bearer = format!("Bearer {token}");
+    let r = request(&s, "GET", "/api/info", &[("Authorization", &bearer)], b"");
+    assert_eq!(r.status, 200, "{}", r.body);
+    let wrong = format!("Bearer {token}x");
+    let r = request(&s, "GET", "/api/info", &[("Authorization", &wrong)], b"");
+    assert_eq!(r.status, 401);
+    // The printed address sets a cookie, which the page's own requests then carry.
+    let r = get(&s, &format!("/?token={token}"));
+    assert_eq!(r.status, 200);
+    let headers = r.headers.to_ascii_lowercase();
+    assert!(
+        headers.contains(&format!("set-cookie: nereis_token={token}")),
+        "{headers}"
+    );
+    let cookie = format!("nereis_token={token}");
+    let r = request(&s, "GET", "/api/stream", &[("Cookie", &cookie)], b"");
+    assert_eq!(r.status, 200);
+    // A start without the token is refused before anything is opened.
+    let r = post(&s, "/api/stream/start", &start_body("x.bin"));
+    assert_eq!(r.status, 401);
+    // The Host check: listed names pass (with the token), others do not.
+    let r = request(
+        &s,
+        "GET",
+        "/api/info",
+        &[("Host", "robot.local:8317"), ("Authorization", &bearer)],
+        b"",
+    );
+    assert_eq!(r.status, 200, "{}", r.body);
+    let r = request(
+        &s,
+        "GET",
+        "/api/info",
+        &[("Host", "evil.example"), ("Authorization", &bearer)],
+        b"",
+    );
+    assert_eq!(r.status, 403);
+    assert!(r.error().contains("robot.local"), "{}", r.error());
+    // Without --token a random one is made and printed.
+    let s = start(&["--allow-remote"]);
+    let t = s.token.clone().expect("a printed token");
+    assert_eq!(t.len(), 32, "{t}");
+    assert_eq!(get(&s, "/api/info").status, 401);
+    let r = request(
+        &s,
+        "GET",
+        "/api/info",
+        &[("Authorization", &format!("Bearer {t}"))],
+        b"",
+    );
+    assert_eq!(r.status, 200);
+}
+
+#[test]
+fn idle_and_slow_connections_are_closed_after_the_read_timeout() {
+    let s = start(&["--read-timeout", "1"]);
+    let mut idle: Vec<TcpStream> = (0..200)
+        .map(|_| TcpStream::connect(&s.addr).unwrap())
+        .collect();
+    // Some send half a request head, some a head and half a body.
+    for (k, c) in idle.iter_mut().enumerate() {
+        match k % 3 {
+            1 => c
+                .write_all(b"GET /api/info HTTP/1.1\r\nHost: 127.")
+                .unwrap(),
+            2 => c
+                .write_all(
+                    format!(
+                        "POST /api/stream/stop HTTP/1.1\r\nHost: {}\r\nContent-Type: \
+                         application/json\r\nContent-Length: 100\r\n\r\n{{",
+                        s.addr
+                    )
+                    .as_bytes(),
+                )
+                .unwrap(),
+            _ => {}
+        }
+    }
+    std::thread::sleep(Duration::from_millis(2500));
+    for (k, c) in idle.iter_mut().enumerate() {
+        c.set_read_timeout(Some(Duration::from_secs(3))).unwrap();
+        let mut buf = Vec::new();
+        // Closed by the server: EOF (possibly after a 408 answer), never a time-out here.
+        let r = c.read_to_end(&mut buf);
+        assert!(r.is_ok(), "connection {k} still open: {r:?}");
+        if k % 3 == 2 {
+            let text = String::from_utf8_lossy(&buf);
+            assert!(text.starts_with("HTTP/1.1 408"), "connection {k}: {text}");
+        }
+    }
+    // The server still answers.
+    assert_eq!(get(&s, "/api/info").status, 200);
 }

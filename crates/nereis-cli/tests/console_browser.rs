@@ -57,9 +57,10 @@ fn find(names: &[&str]) -> Option<PathBuf> {
     None
 }
 
-fn start_console() -> (Killed, String) {
+fn start_console(capture_dir: &Path) -> (Killed, String) {
     let mut child = Command::new(BIN)
-        .args(["console", "--listen", "127.0.0.1:0"])
+        .args(["console", "--listen", "127.0.0.1:0", "--capture-dir"])
+        .arg(capture_dir)
         .stdout(Stdio::piped())
         .spawn()
         .expect("run nereis console");
@@ -169,7 +170,7 @@ async fn console_in_a_headless_browser() {
     std::fs::create_dir_all(&scratch).unwrap();
     let capture = scratch.join("capture.bin");
 
-    let (_console, url) = start_console();
+    let (_console, url) = start_console(&scratch);
     let (_driver, port) = start_chromedriver(&driver);
     let profile = scratch.join("profile");
     let mut caps = serde_json::Map::new();
@@ -241,10 +242,12 @@ async fn console_in_a_headless_browser() {
     let stride_after = text(&c, "stride").await;
     assert_ne!(stride_after, stride_before);
 
-    // Stream the current gait to a capture file, then stop.
+    // Stream the current gait to a capture file (a name in the capture directory), then stop.
+    let note = text(&c, "port-note").await;
+    assert!(note.contains(scratch.to_str().unwrap()), "{note}");
     let path = c.find(Locator::Id("target-path")).await.unwrap();
     path.clear().await.unwrap();
-    path.send_keys(capture.to_str().unwrap()).await.unwrap();
+    path.send_keys("capture.bin").await.unwrap();
     c.find(Locator::Id("stream-start"))
         .await
         .unwrap()

@@ -79,35 +79,161 @@ pub fn parse_json<T: DeserializeOwned>(headers: &HeaderMap, body: &[u8]) -> Resu
     serde_json::from_slice(body).map_err(|e| ApiError::bad(format!("invalid request: {e}")))
 }
 
-/// Refuses requests whose `Host` is not the address the server was reached on by loopback
-/// (against DNS rebinding), unless the server listens on another address by choice.
-pub async fn check_host(request: Request, next: Next) -> Response {
+/// The request guards of the console.
+#[derive(Debug, Clone)]
+pub struct Access {
+    /// Host names (lower case, without port) the `Host` header may carry.
+    pub hosts: Vec<String>,
+    /// The access token every request must carry (`--allow-remote`), if any.
+    pub token: Option<String>,
+    /// Longest time to receive a request body.
+    pub body_timeout: std::time::Duration,
+}
+
+/// The name of the cookie that carries the token.
+pub const TOKEN_COOKIE: &str = "nereis_token";
+
+/// A random token: 128 bits from the standard library's randomly keyed hasher (keys from the
+/// operating system's random source), as 32 hex digits.
+pub fn random_token() -> String {
+    use std::hash::{BuildHasher, Hasher};
+    let mut out = String::with_capacity(32);
+    for k in 0..2u8 {
+        let mut h = std::collections::hash_map::RandomState::new().build_hasher();
+        h.write_u8(k);
+        h.write_u128(
+            std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_nanos()),
+        );
+        h.write_u32(std::process::id());
+        out.push_str(&format!("{:016x}", h.finish()));
+    }
+    out
+}
+
+/// Equal strings, in time independent of where they differ.
+fn same(a: &str, b: &str) -> bool {
+    a.len() == b.len()
+        && a.bytes()
+            .zip(b.bytes())
+            .fold(0u8, |acc, (x, y)| acc | (x ^ y))
+            == 0
+}
+
+/// The token a request carries: `Authorization: Bearer`, the cookie, or `?token=`, and
+/// whether it came in the query.
+fn presented(request: &Request) -> (Option<String>, bool) {
+    let headers = request.headers();
+    if let Some(t) = headers
+        .get(header::AUTHORIZATION)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.strip_prefix("Bearer "))
+    {
+        return (Some(t.trim().to_owned()), false);
+    }
+    for cookies in headers.get_all(header::COOKIE) {
+        if let Some(t) = cookies.to_str().ok().and_then(|c| {
+            c.split(';')
+                .filter_map(|kv| kv.trim().split_once('='))
+                .find(|(k, _)| *k == TOKEN_COOKIE)
+                .map(|(_, v)| v.to_owned())
+        }) {
+            return (Some(t), false);
+        }
+    }
+    let query = request.uri().query().unwrap_or_default();
+    let t = query
+        .split('&')
+        .filter_map(|kv| kv.split_once('='))
+        .find(|(k, _)| *k == "token")
+        .map(|(_, v)| v.to_owned());
+    let in_query = t.is_some();
+    (t, in_query)
+}
+
+/// The request guards, in order: the `Host` header must name an allowed host (against DNS
+/// rebinding); with a token, the request must carry it (a token given in the query is kept
+/// as a cookie for the page's own requests); the body must arrive within the time-out and
+/// be at most [`MAX_BODY`] bytes.
+pub async fn guard(State(state): State<Arc<AppState>>, request: Request, next: Next) -> Response {
+    let access = &state.access;
     let host = request
         .headers()
         .get(header::HOST)
         .and_then(|v| v.to_str().ok())
         .unwrap_or_default()
-        .to_owned();
+        .to_ascii_lowercase();
     let name = match host.rsplit_once(':') {
-        Some((h, p)) if p.chars().all(|c| c.is_ascii_digit()) => h,
+        Some((h, p)) if p.chars().all(|c| c.is_ascii_digit()) && !h.is_empty() => h,
         _ => host.as_str(),
     };
-    let loopback = matches!(name, "127.0.0.1" | "localhost" | "[::1]")
-        || name
-            .parse::<std::net::Ipv4Addr>()
-            .is_ok_and(|ip| ip.is_loopback());
-    if !loopback && !host.is_empty() && !REMOTE.load(std::sync::atomic::Ordering::Relaxed) {
+    let loopback_ip = name
+        .parse::<std::net::Ipv4Addr>()
+        .is_ok_and(|ip| ip.is_loopback());
+    if !host.is_empty() && !loopback_ip && !access.hosts.iter().any(|h| h == name) {
+        let shown: String = host.chars().take(64).collect();
         return ApiError::new(
             StatusCode::FORBIDDEN,
-            format!("Host {host:?} is not a loopback address"),
+            format!(
+                "Host {shown:?} is not allowed; allowed: {} (add names with --allow-host)",
+                access.hosts.join(", ")
+            ),
         )
         .into_response();
     }
-    next.run(request).await
+    let mut set_cookie = None;
+    if let Some(token) = &access.token {
+        let (given, in_query) = presented(&request);
+        if !given.as_deref().is_some_and(|g| same(g, token)) {
+            return ApiError::new(
+                StatusCode::UNAUTHORIZED,
+                "this console needs its access token: open the address it printed at start \
+                 (http://HOST:PORT/?token=...), or send Authorization: Bearer TOKEN",
+            )
+            .into_response();
+        }
+        if in_query {
+            set_cookie = Some(format!(
+                "{TOKEN_COOKIE}={token}; Path=/; HttpOnly; SameSite=Strict"
+            ));
+        }
+    }
+    let (parts, body) = request.into_parts();
+    let bytes = match tokio::time::timeout(
+        access.body_timeout,
+        axum::body::to_bytes(body, MAX_BODY + 1),
+    )
+    .await
+    {
+        Err(_) => {
+            return ApiError::new(
+                StatusCode::REQUEST_TIMEOUT,
+                format!(
+                    "the request body did not arrive within {} s",
+                    access.body_timeout.as_secs_f64()
+                ),
+            )
+            .into_response();
+        }
+        Ok(Err(_)) => {
+            return ApiError::new(
+                StatusCode::PAYLOAD_TOO_LARGE,
+                format!("request body over {MAX_BODY} bytes (or broken off)"),
+            )
+            .into_response();
+        }
+        Ok(Ok(b)) => b,
+    };
+    let request = Request::from_parts(parts, axum::body::Body::from(bytes));
+    let mut response = next.run(request).await;
+    if let Some(c) = set_cookie
+        && let Ok(v) = c.parse()
+    {
+        response.headers_mut().insert(header::SET_COOKIE, v);
+    }
+    response
 }
-
-/// Set by `--allow-remote` with a non-loopback `--listen`.
-pub static REMOTE: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
 fn asset(content_type: &'static str, body: &'static str) -> Response {
     (
@@ -153,6 +279,7 @@ pub async fn info(State(state): State<Arc<AppState>>) -> Response {
         "protocols": super::streaming::PROTOCOLS,
         "serialport": cfg!(feature = "serialport"),
         "port": state.port,
+        "capture_dir": state.stream.capture_dir().display().to_string(),
         "limits": {
             "links": [2, super::sim::MAX_LINKS],
             "max_cycles": super::sim::MAX_CYCLES,

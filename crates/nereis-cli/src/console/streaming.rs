@@ -1,11 +1,25 @@
 //! `/api/stream*`: one servo stream at a time, owned by the server.
 //!
-//! The stream runs on its own thread, paced in real time (to a serial port, or to a capture
-//! file so a dry run can be stopped like a real one). Stop sets an atomic flag and unparks the
-//! thread, which checks the flag before every frame, then sends the safe pose and closes the
-//! port. A second start while a stream runs is refused (409), so two tabs cannot both write.
+//! The stream is `nereis::pololu::stream::Streamer` (the same state machine as `nereis
+//! stream`), run on its own thread in real time, to a serial port or to a capture file (so a
+//! dry run can be stopped like a real one).
+//!
+//! * **One state machine**: idle -> starting -> streaming -> stopping -> idle. A start is
+//!   accepted only when idle (409 otherwise, also while the last stream is stopping), so two
+//!   stream threads never run at once.
+//! * **Opens off the lock, with a time-out**: the target is opened on a helper thread while
+//!   the state says "starting"; an open that does not return within [`OPEN_TIMEOUT`] is
+//!   refused (a FIFO or a hung port cannot block other requests).
+//! * **Capture files** only inside the capture directory (`--capture-dir`, default
+//!   `out/console/`), named by the request without path separators; an existing file is
+//!   replaced only with `"overwrite": true`, and only if it is a regular file.
+//! * **The safe pose on every exit**: the streamer sends it at the end, on stop, on a
+//!   calibration failure and on a failed source; a panic of the stream is caught and the safe
+//!   pose written after it; SIGINT and SIGTERM stop the stream before the server exits. The
+//!   status says whether it was sent (`safe_pose_sent`).
 
-use std::io::Write;
+use std::panic::AssertUnwindSafe;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::thread::JoinHandle;
@@ -15,35 +29,45 @@ use axum::Json;
 use axum::body::Bytes;
 use axum::extract::State;
 use axum::http::{HeaderMap, StatusCode};
-use nereis::gaits::{PaperGait, ShapeTrajectory};
+use nereis::gaits::ShapeTrajectory;
 use nereis::pololu::calibration::{Calibration, LimitPolicy};
 use nereis::pololu::frame::{FrameEncoder, FrameProtocol};
+use nereis::pololu::stream::{
+    Control, SafePose, StreamConfig, StreamEnd, StreamStats, Streamer, Transport, WriteOnly, run,
+};
 use serde::Deserialize;
 
 use super::AppState;
 use super::http::{ApiError, parse_json};
 use crate::scenario::ScenarioFile;
+use crate::stream::{CancellableClock, Flag, gait_source};
 
 /// The protocol names (as `nereis stream --protocol`).
-pub const PROTOCOLS: [&str; 4] = crate::stream::PROTOCOLS;
+pub const PROTOCOLS: [&str; 4] = FrameProtocol::NAMES;
+
+/// Longest wait for a capture file or a port to open.
+pub const OPEN_TIMEOUT: Duration = Duration::from_secs(2);
+
+/// Highest frame rate the console streams, Hz.
+pub const MAX_RATE_HZ: f64 = 1000.0;
+/// Lowest frame rate the console streams, Hz.
+pub const MIN_RATE_HZ: f64 = 0.1;
+/// Longest timed stream, s (one day; leave `seconds` out to stream until stopped).
+pub const MAX_SECONDS: f64 = 86_400.0;
+
+/// Longest capture file name, characters.
+const MAX_NAME: usize = 128;
 
 /// Where the bytes go.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(rename_all = "lowercase", deny_unknown_fields)]
 pub enum Target {
-    /// A capture file (raw bytes, exactly what a port would carry).
+    /// A capture file in the capture directory (raw bytes, exactly what a port would carry):
+    /// a plain name (letters, digits, `.`, `_`, `-`; no path separators, not starting with a
+    /// dot).
     Capture(String),
     /// A serial port (needs the `serialport` feature).
     Port(String),
-}
-
-impl Target {
-    fn describe(&self) -> String {
-        match self {
-            Target::Capture(p) => format!("capture file {p}"),
-            Target::Port(p) => format!("serial port {p}"),
-        }
-    }
 }
 
 /// The body of `POST /api/stream/start`.
@@ -52,8 +76,11 @@ impl Target {
 pub struct StartRequest {
     /// The scenario whose `[robot] links` and `[gait]` are streamed.
     pub scenario: ScenarioFile,
-    /// `{"capture": "FILE"}` or `{"port": "PATH"}`.
+    /// `{"capture": "NAME"}` or `{"port": "PATH"}`.
     pub target: Target,
+    /// Replace an existing capture file of that name (default false: refused).
+    #[serde(default)]
+    pub overwrite: bool,
     /// One of [`PROTOCOLS`] (default maestro-compact).
     #[serde(default = "default_protocol")]
     pub protocol: String,
@@ -100,22 +127,24 @@ fn calibration(
     spec.build(joints).map_err(|m| format!("calibration.{m}"))
 }
 
-fn protocol(name: &str, device: u8) -> Result<FrameProtocol, String> {
-    crate::stream::frame_protocol(name, device).ok_or_else(|| {
-        format!(
-            "protocol = {name:?}: expected one of {}",
-            PROTOCOLS.join(", ")
-        )
-    })
+/// The four states of the one stream.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Phase {
+    Idle,
+    Starting,
+    Streaming,
+    Stopping,
 }
 
-/// Whether the next controller query is due at `now` (and schedules the one after).
-fn now_due(next: &mut Instant, now: Instant) -> bool {
-    if now < *next {
-        return false;
+impl Phase {
+    fn name(self) -> &'static str {
+        match self {
+            Phase::Idle => "idle",
+            Phase::Starting => "starting",
+            Phase::Streaming => "streaming",
+            Phase::Stopping => "stopping",
+        }
     }
-    *next = now + Duration::from_secs_f64(ERROR_POLL_S);
-    true
 }
 
 /// What the stream thread reports.
@@ -131,11 +160,12 @@ struct Progress {
     started: Option<Instant>,
     errors: Vec<String>,
     controller_errors: u64,
+    controller_bits: u16,
     safe_pose_sent: bool,
 }
 
 struct Shared {
-    stop: AtomicBool,
+    stop: Arc<AtomicBool>,
     progress: Mutex<Progress>,
 }
 
@@ -152,21 +182,22 @@ struct Running {
     info: serde_json::Value,
 }
 
-#[derive(Default)]
 struct Inner {
+    phase: Phase,
     next_id: u64,
+    /// The running stream, or the last one (for its final status).
     current: Option<Running>,
 }
 
 /// The server's one stream.
-#[derive(Default)]
-pub struct Streamer {
+pub struct StreamOwner {
     inner: Mutex<Inner>,
+    capture_dir: PathBuf,
 }
 
-fn status_json(r: Option<&Running>) -> serde_json::Value {
+fn status_json(phase: Phase, r: Option<&Running>) -> serde_json::Value {
     let Some(r) = r else {
-        return serde_json::json!({ "state": "idle", "frames": 0, "errors": [] });
+        return serde_json::json!({ "state": phase.name(), "frames": 0, "errors": [] });
     };
     let p = r.shared.progress().clone();
     let achieved = match (p.first_write, p.last_write) {
@@ -176,9 +207,14 @@ fn status_json(r: Option<&Running>) -> serde_json::Value {
         _ => 0.0,
     };
     let elapsed = p.started.map_or(0.0, |s| s.elapsed().as_secs_f64());
+    // While starting or stopping, the state machine's phase is what the page must see.
+    let state = match phase {
+        Phase::Starting | Phase::Stopping => phase.name(),
+        Phase::Idle | Phase::Streaming => p.state,
+    };
     let mut v = serde_json::json!({
         "id": r.id,
-        "state": p.state,
+        "state": state,
         "frames": p.frames,
         "bytes": p.bytes,
         "achieved_hz": achieved,
@@ -197,14 +233,60 @@ fn status_json(r: Option<&Running>) -> serde_json::Value {
     v
 }
 
-impl Streamer {
+/// Returns the phase to idle if a start fails before the stream runs.
+struct StartGuard<'a> {
+    owner: &'a StreamOwner,
+    armed: bool,
+}
+
+impl Drop for StartGuard<'_> {
+    fn drop(&mut self) {
+        if self.armed {
+            self.owner.lock().phase = Phase::Idle;
+        }
+    }
+}
+
+impl StreamOwner {
+    /// No stream yet; capture files go into `capture_dir`.
+    pub fn new(capture_dir: PathBuf) -> Self {
+        Self {
+            inner: Mutex::new(Inner {
+                phase: Phase::Idle,
+                next_id: 0,
+                current: None,
+            }),
+            capture_dir,
+        }
+    }
+
+    /// Where capture files go.
+    pub fn capture_dir(&self) -> &Path {
+        &self.capture_dir
+    }
+
     fn lock(&self) -> MutexGuard<'_, Inner> {
         self.inner.lock().unwrap_or_else(|e| e.into_inner())
     }
 
+    /// A stream that ended by itself leaves the phase "streaming": back to idle.
+    fn reap(inner: &mut Inner) {
+        if inner.phase == Phase::Streaming
+            && let Some(r) = inner.current.as_mut()
+            && r.handle.as_ref().is_none_or(|h| h.is_finished())
+        {
+            if let Some(h) = r.handle.take() {
+                let _ = h.join();
+            }
+            inner.phase = Phase::Idle;
+        }
+    }
+
     /// The current (or last) stream's state.
     pub fn status(&self) -> serde_json::Value {
-        status_json(self.lock().current.as_ref())
+        let mut inner = self.lock();
+        Self::reap(&mut inner);
+        status_json(inner.phase, inner.current.as_ref())
     }
 
     /// Stops the stream (if any), waits for the safe pose and the port to close, and returns
@@ -212,24 +294,26 @@ impl Streamer {
     pub fn stop_and_wait(&self) -> serde_json::Value {
         let handle = {
             let mut inner = self.lock();
+            Self::reap(&mut inner);
+            if inner.phase != Phase::Streaming {
+                return status_json(inner.phase, inner.current.as_ref());
+            }
             let Some(r) = inner.current.as_mut() else {
-                return status_json(None);
+                inner.phase = Phase::Idle;
+                return status_json(Phase::Idle, None);
             };
             r.shared.stop.store(true, Ordering::SeqCst);
-            {
-                let mut p = r.shared.progress();
-                if p.state == "streaming" {
-                    p.state = "stopping";
-                }
-            }
-            if let Some(h) = &r.handle {
+            let handle = r.handle.take();
+            if let Some(h) = &handle {
                 h.thread().unpark();
             }
-            r.handle.take()
+            inner.phase = Phase::Stopping;
+            handle
         };
         if let Some(h) = handle
             && h.join().is_err()
         {
+            // The thread catches panics of the stream itself; this is a panic of the catch.
             let inner = self.lock();
             if let Some(r) = inner.current.as_ref() {
                 let mut p = r.shared.progress();
@@ -237,134 +321,59 @@ impl Streamer {
                 p.errors.push("the stream thread panicked".into());
             }
         }
-        self.status()
+        let mut inner = self.lock();
+        inner.phase = Phase::Idle;
+        status_json(Phase::Idle, inner.current.as_ref())
     }
 
     fn start(&self, req: StartRequest) -> Result<serde_json::Value, ApiError> {
-        // Validate everything before touching the port.
-        let s = super::sim::checked_scenario(&req.scenario)?;
-        let links = s.robot.links;
-        let gait = s
-            .gait
-            .gait(links)
-            .map_err(|e| ApiError::bad(format!("scenario: {e}")))?;
-        let joints = gait.joint_count();
-        let protocol = protocol(&req.protocol, req.device).map_err(ApiError::bad)?;
-        let (cal, policy) = calibration(&req.calibration, joints).map_err(ApiError::bad)?;
-        let encoder = FrameEncoder::new(cal, protocol, policy)
-            .map_err(|e| ApiError::bad(format!("protocol = {:?}: {e}", req.protocol)))?;
-        if !(req.rate_hz.is_finite() && req.rate_hz > 0.0 && req.rate_hz <= 1000.0) {
-            return Err(ApiError::bad(format!(
-                "rate_hz = {}: expected frames per second from 0 to 1000",
-                req.rate_hz
-            )));
-        }
-        if let Some(sec) = req.seconds
-            && !(sec.is_finite() && sec > 0.0 && sec <= 1e6)
         {
-            return Err(ApiError::bad(format!(
-                "seconds = {sec}: expected a number from 0 to 1000000 (or leave it out: until \
-                 stopped)"
-            )));
-        }
-        if !(1_200..=2_000_000).contains(&req.baud) {
-            return Err(ApiError::bad(format!(
-                "baud = {}: expected 1200 to 2000000",
-                req.baud
-            )));
-        }
-        let safe: Vec<f64> = match &req.safe_pose_deg {
-            None => vec![0.0; joints],
-            Some(v) if v.len() != joints => {
-                return Err(ApiError::bad(format!(
-                    "safe_pose_deg: {} angles for {joints} joints",
-                    v.len()
-                )));
+            let mut inner = self.lock();
+            Self::reap(&mut inner);
+            if inner.phase != Phase::Idle {
+                let what = inner
+                    .current
+                    .as_ref()
+                    .and_then(|r| r.info["target"].as_str().map(str::to_owned))
+                    .unwrap_or_else(|| "?".into());
+                return Err(ApiError::new(
+                    StatusCode::CONFLICT,
+                    format!(
+                        "a stream is already running (state {}, to {what}); stop it first",
+                        inner.phase.name()
+                    ),
+                ));
             }
-            Some(v) => {
-                if let Some(x) = v.iter().find(|x| !x.is_finite()) {
-                    return Err(ApiError::bad(format!(
-                        "safe_pose_deg: {x} is not a finite angle"
-                    )));
-                }
-                v.iter().map(|d| d.to_radians()).collect()
-            }
+            inner.phase = Phase::Starting;
+        }
+        let mut guard = StartGuard {
+            owner: self,
+            armed: true,
         };
-        let mut safe_frame = Vec::new();
-        encoder
-            .encode_frame_vec(&safe, &mut safe_frame)
-            .map_err(|e| ApiError::bad(format!("safe_pose_deg: {e}")))?;
-        // One cycle of the gait must encode (joint limits with limit = "reject").
-        let period = gait.period().unwrap_or(1.0);
-        let mut angles = vec![0.0; joints];
-        let mut buf = vec![0u8; encoder.frame_len()];
-        for k in 0..200 {
-            let t = period * k as f64 / 200.0;
-            gait.angles(t, &mut angles)
-                .map_err(|e| ApiError::bad(format!("gait: {e}")))?;
-            encoder.encode_frame(&angles, &mut buf).map_err(|e| {
-                ApiError::bad(format!(
-                    "the gait does not fit the calibration at t = {t:.3} s: {e} (lower the \
-                     amplitude, widen the limits or set calibration.limit = \"saturate\")"
-                ))
-            })?;
-        }
-
+        let prepared = prepare(&req)?;
+        let (transport, description) = open_with_timeout(&req, &self.capture_dir, &prepared)?;
         let mut inner = self.lock();
-        if let Some(r) = &inner.current
-            && r.handle.as_ref().is_some_and(|h| !h.is_finished())
-        {
-            return Err(ApiError::new(
-                StatusCode::CONFLICT,
-                format!(
-                    "a stream is already running (to {}); stop it first",
-                    r.info["target"].as_str().unwrap_or("?")
-                ),
-            ));
-        }
-        if let Some(mut old) = inner.current.take()
-            && let Some(h) = old.handle.take()
-        {
-            let _ = h.join();
-        }
-        let writer = open(&req.target, req.baud, &encoder)?;
         inner.next_id += 1;
         let id = inner.next_id;
         let shared = Arc::new(Shared {
-            stop: AtomicBool::new(false),
+            stop: Arc::new(AtomicBool::new(false)),
             progress: Mutex::new(Progress {
                 state: "streaming",
                 started: Some(Instant::now()),
                 ..Progress::default()
             }),
         });
-        let info = serde_json::json!({
-            "target": req.target.describe(),
-            "protocol": req.protocol,
-            "rate_hz": req.rate_hz,
-            "seconds": req.seconds,
-            "joints": joints,
-            "frame_bytes": encoder.frame_len(),
-            "safe_pose_deg": safe.iter().map(|a| a.to_degrees()).collect::<Vec<_>>(),
-            "gait": format!(
-                "{} gait, {links} links, A = {} deg, f = {} Hz",
-                nereis::metrics::gait_kind_name(s.gait.kind),
-                s.gait.amplitude_deg,
-                s.gait.frequency_hz
-            ),
-        });
-        let job = Job {
-            gait,
-            encoder,
-            writer,
-            rate_hz: req.rate_hz,
-            seconds: req.seconds,
-            safe_frame,
-            shared: shared.clone(),
-        };
+        let mut info = prepared.info.clone();
+        info["target"] = description.into();
+        let thread_shared = shared.clone();
+        let mut streamer = prepared.streamer;
+        if matches!(req.target, Target::Port(_)) {
+            // A Maestro on a port is asked for its errors (captures hold the frames only).
+            streamer = streamer.poll_errors_every(ERROR_POLL);
+        }
         let handle = std::thread::Builder::new()
             .name("nereis-stream".into())
-            .spawn(move || job.run())
+            .spawn(move || stream_thread(streamer, transport, &thread_shared))
             .map_err(|e| {
                 ApiError::new(
                     StatusCode::INTERNAL_SERVER_ERROR,
@@ -377,269 +386,354 @@ impl Streamer {
             handle: Some(handle),
             info,
         });
-        Ok(status_json(inner.current.as_ref()))
+        inner.phase = Phase::Streaming;
+        guard.armed = false;
+        Ok(status_json(inner.phase, inner.current.as_ref()))
+    }
+
+    #[cfg(test)]
+    fn force_phase(&self, phase: Phase) {
+        self.lock().phase = phase;
     }
 }
 
-/// Where frames go: bytes out, and (for a Maestro on a serial port) its error register in.
-pub trait Link: Write + Send {
-    /// Reads and clears the controller's error flags (`None`: this target cannot answer).
-    fn controller_errors(&mut self) -> Option<Result<Vec<String>, String>> {
-        None
-    }
+/// The angles of the gait (a boxed closure is an `AngleSource`).
+type Source = Box<dyn FnMut(f64, &mut [f64]) -> Result<(), nereis::gaits::GaitError> + Send>;
+type Link = Box<dyn Transport + Send>;
+
+/// A checked request: the streamer, ready to run.
+struct Prepared {
+    streamer: Streamer<Source>,
+    info: serde_json::Value,
 }
 
-impl Link for std::fs::File {}
-
-type Writer = Box<dyn Link>;
-
-/// Seconds between two Get Errors queries of a Maestro.
-const ERROR_POLL_S: f64 = 1.0;
-
-fn open(target: &Target, baud: u32, encoder: &FrameEncoder) -> Result<Writer, ApiError> {
-    // A capture file takes the exact bytes; baud and protocol matter for ports only.
-    match target {
-        Target::Capture(path) => {
-            if path.trim().is_empty() {
-                return Err(ApiError::bad("target.capture: expected a file name"));
-            }
-            let path = std::path::Path::new(path);
-            if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-                std::fs::create_dir_all(dir).map_err(|e| {
-                    ApiError::bad(format!("target.capture: {}: {e}", dir.display()))
-                })?;
-            }
-            let file = std::fs::File::create(path)
-                .map_err(|e| ApiError::bad(format!("target.capture: {}: {e}", path.display())))?;
-            Ok(Box::new(file))
+/// Validates everything before the target is touched.
+fn prepare(req: &StartRequest) -> Result<Prepared, ApiError> {
+    let s = super::sim::checked_scenario(&req.scenario)?;
+    let links = s.robot.links;
+    let gait = s
+        .gait
+        .gait(links)
+        .map_err(|e| ApiError::bad(format!("scenario: {e}")))?;
+    let joints = gait.joint_count();
+    let protocol: FrameProtocol = req
+        .protocol
+        .parse()
+        .map_err(|e| ApiError::bad(format!("protocol: {e}")))?;
+    let protocol = protocol.with_device_number(req.device);
+    let (cal, policy) = calibration(&req.calibration, joints).map_err(ApiError::bad)?;
+    let encoder = FrameEncoder::new(cal, protocol, policy)
+        .map_err(|e| ApiError::bad(format!("protocol = {:?}: {e}", req.protocol)))?;
+    if !(req.rate_hz.is_finite() && (MIN_RATE_HZ..=MAX_RATE_HZ).contains(&req.rate_hz)) {
+        return Err(ApiError::bad(format!(
+            "rate_hz = {}: expected frames per second from {MIN_RATE_HZ} to {MAX_RATE_HZ}",
+            req.rate_hz
+        )));
+    }
+    let config = match req.seconds {
+        Some(sec) if !(sec.is_finite() && sec > 0.0 && sec <= MAX_SECONDS) => {
+            return Err(ApiError::bad(format!(
+                "seconds = {sec}: expected a number above 0 and at most {MAX_SECONDS} (or \
+                 leave it out: until stopped)"
+            )));
         }
-        Target::Port(path) => open_port(path, baud, encoder),
+        Some(sec) => StreamConfig::new(req.rate_hz, sec),
+        None => StreamConfig::until_cancelled(req.rate_hz),
+    }
+    .map_err(|e| ApiError::bad(format!("rate_hz/seconds: {e}")))?;
+    if !(1_200..=2_000_000).contains(&req.baud) {
+        return Err(ApiError::bad(format!(
+            "baud = {}: expected 1200 to 2000000",
+            req.baud
+        )));
+    }
+    let safe: Vec<f64> = match &req.safe_pose_deg {
+        None => vec![0.0; joints],
+        Some(v) if v.len() != joints => {
+            return Err(ApiError::bad(format!(
+                "safe_pose_deg: {} angles for {joints} joints",
+                v.len()
+            )));
+        }
+        Some(v) => {
+            if let Some(x) = v.iter().find(|x| !x.is_finite()) {
+                return Err(ApiError::bad(format!(
+                    "safe_pose_deg: {x} is not a finite angle"
+                )));
+            }
+            v.iter().map(|d| d.to_radians()).collect()
+        }
+    };
+    // One cycle of the gait must encode (joint limits with limit = "reject"); a later frame
+    // that does not still ends the stream at the safe pose.
+    let period = gait.period().unwrap_or(1.0);
+    let mut angles = vec![0.0; joints];
+    let mut buf = vec![0u8; encoder.frame_len()];
+    for k in 0..200 {
+        let t = period * k as f64 / 200.0;
+        gait.angles(t, &mut angles)
+            .map_err(|e| ApiError::bad(format!("gait: {e}")))?;
+        encoder.encode_frame(&angles, &mut buf).map_err(|e| {
+            ApiError::bad(format!(
+                "the gait does not fit the calibration at t = {t:.3} s: {e} (lower the \
+                 amplitude, widen the limits or set calibration.limit = \"saturate\")"
+            ))
+        })?;
+    }
+    let info = serde_json::json!({
+        "protocol": protocol.to_string(),
+        "rate_hz": req.rate_hz,
+        "seconds": req.seconds,
+        "joints": joints,
+        "frame_bytes": encoder.frame_len(),
+        "safe_pose_deg": safe.iter().map(|a| a.to_degrees()).collect::<Vec<_>>(),
+        "gait": format!(
+            "{} gait, {links} links, A = {} deg, f = {} Hz",
+            nereis::metrics::gait_kind_name(s.gait.kind),
+            s.gait.amplitude_deg,
+            s.gait.frequency_hz
+        ),
+    });
+    let source: Source = Box::new(gait_source(gait));
+    let streamer = Streamer::new(source, encoder, config, SafePose::Angles(safe))
+        .map_err(|e| ApiError::bad(format!("safe_pose_deg: {e}")))?;
+    Ok(Prepared { streamer, info })
+}
+
+/// Whether `name` is a plain file name for the capture directory.
+fn capture_name(name: &str) -> Result<&str, ApiError> {
+    let ok = !name.is_empty()
+        && name.len() <= MAX_NAME
+        && !name.starts_with('.')
+        && name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-'));
+    if ok {
+        Ok(name)
+    } else {
+        let shown: String = name.chars().take(40).collect();
+        Err(ApiError::bad(format!(
+            "target.capture = {shown:?}: expected a file name (1 to {MAX_NAME} letters, digits, \
+             '.', '_' or '-', not starting with '.'; no path separators): captures are written \
+             only into the console's capture directory"
+        )))
+    }
+}
+
+/// Opens the capture file `name` in `dir`: a new file, or (with `overwrite`) an existing
+/// regular file truncated.
+fn open_capture(dir: &Path, name: &str, overwrite: bool) -> Result<std::fs::File, ApiError> {
+    std::fs::create_dir_all(dir)
+        .map_err(|e| ApiError::bad(format!("capture directory {}: {e}", dir.display())))?;
+    let path = dir.join(name);
+    let mut options = std::fs::OpenOptions::new();
+    options.write(true);
+    match std::fs::symlink_metadata(&path) {
+        Ok(meta) if !overwrite => {
+            let _ = meta;
+            return Err(ApiError::new(
+                StatusCode::CONFLICT,
+                format!(
+                    "target.capture = {name:?}: the file exists in the capture directory; send \
+                     \"overwrite\": true to replace it, or choose another name"
+                ),
+            ));
+        }
+        Ok(meta) if !meta.file_type().is_file() => {
+            return Err(ApiError::bad(format!(
+                "target.capture = {name:?}: not a regular file (a link, a FIFO or a device), \
+                 not replaced"
+            )));
+        }
+        Ok(_) => {
+            options.truncate(true);
+        }
+        Err(_) => {
+            options.create_new(true);
+        }
+    }
+    #[cfg(unix)]
+    {
+        // Never block on a FIFO put there between the check and the open.
+        use std::os::unix::fs::OpenOptionsExt;
+        options.custom_flags(NONBLOCK);
+    }
+    options
+        .open(&path)
+        .map_err(|e| ApiError::bad(format!("target.capture = {name:?}: {e}")))
+}
+
+/// `O_NONBLOCK` on Linux (every architecture Rust supports there but alpha/mips/sparc/parisc,
+/// where the console is not built) and the BSDs/macOS.
+#[cfg(unix)]
+const NONBLOCK: i32 = if cfg!(any(target_os = "linux", target_os = "android")) {
+    0o4000
+} else {
+    0x0004
+};
+
+/// Opens the target on a helper thread, waiting at most [`OPEN_TIMEOUT`].
+fn open_with_timeout(
+    req: &StartRequest,
+    capture_dir: &Path,
+    prepared: &Prepared,
+) -> Result<(Link, String), ApiError> {
+    let target = req.target.clone();
+    let dir = capture_dir.to_path_buf();
+    let overwrite = req.overwrite;
+    let baud = req.baud;
+    let protocol = prepared.streamer.encoder().protocol();
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::Builder::new()
+        .name("nereis-open".into())
+        .spawn(move || {
+            let opened = match &target {
+                Target::Capture(name) => capture_name(name).and_then(|name| {
+                    let file = open_capture(&dir, name, overwrite)?;
+                    let link: Link = Box::new(WriteOnly(file));
+                    Ok((link, format!("capture file {}", dir.join(name).display())))
+                }),
+                Target::Port(path) => open_port(path, baud, protocol)
+                    .map(|link| (link, format!("serial port {path}"))),
+            };
+            let _ = tx.send(opened);
+        })
+        .map_err(|e| {
+            ApiError::new(
+                StatusCode::INTERNAL_SERVER_ERROR,
+                format!("cannot open the target: {e}"),
+            )
+        })?;
+    match rx.recv_timeout(OPEN_TIMEOUT) {
+        Ok(opened) => opened,
+        Err(_) => Err(ApiError::new(
+            StatusCode::GATEWAY_TIMEOUT,
+            format!(
+                "the target did not open within {} s (a FIFO without a reader, or a port that \
+                 does not answer)",
+                OPEN_TIMEOUT.as_secs_f64()
+            ),
+        )),
     }
 }
 
 #[cfg(feature = "serialport")]
-fn open_port(path: &str, baud: u32, encoder: &FrameEncoder) -> Result<Writer, ApiError> {
-    let mut port = nereis::pololu::stream::open_serial_port(path, baud)
+fn open_port(path: &str, baud: u32, _protocol: FrameProtocol) -> Result<Link, ApiError> {
+    let port = nereis::pololu::stream::open_serial_port(path, baud)
         .map_err(|e| ApiError::bad(format!("target.port: {path}: {e}")))?;
-    if !matches!(encoder.protocol(), FrameProtocol::SscAbsolute) {
-        // Baud-rate indication for a Maestro in "UART, detect baud rate" mode.
-        port.write_all(&[nereis::pololu::maestro::POLOLU_START])
-            .map_err(|e| ApiError::bad(format!("target.port: {path}: {e}")))?;
-    }
-    let query = get_errors_query(encoder).map_err(ApiError::bad)?;
-    // A Get Errors reply comes within a few ms; never stall the frames for long waiting.
-    port.set_timeout(Duration::from_millis(100))
-        .map_err(|e| ApiError::bad(format!("target.port: {path}: {e}")))?;
-    Ok(Box::new(SerialLink { port, query }))
-}
-
-/// The Get Errors command in the protocol's framing (`None` for the SSC, which cannot answer).
-#[cfg_attr(not(feature = "serialport"), allow(dead_code))]
-fn get_errors_query(encoder: &FrameEncoder) -> Result<Option<Vec<u8>>, String> {
-    match encoder.protocol() {
-        FrameProtocol::MaestroMultipleTargets(framing)
-        | FrameProtocol::MaestroSetTarget(framing) => {
-            let command = nereis::pololu::maestro::MaestroCommand::GetErrors;
-            let mut buf = vec![0u8; command.encoded_len(framing)];
-            command
-                .encode(framing, &mut buf)
-                .map_err(|e| format!("protocol: {e}"))?;
-            Ok(Some(buf))
-        }
-        _ => Ok(None),
-    }
-}
-
-/// A serial port; for a Maestro, Get Errors is sent now and then and its reply read.
-#[cfg_attr(not(feature = "serialport"), allow(dead_code))]
-struct SerialLink<P> {
-    port: P,
-    query: Option<Vec<u8>>,
-}
-
-impl<P: Write> Write for SerialLink<P> {
-    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
-        self.port.write(buf)
-    }
-    fn flush(&mut self) -> std::io::Result<()> {
-        self.port.flush()
-    }
-}
-
-impl<P: std::io::Read + Write + Send> Link for SerialLink<P> {
-    fn controller_errors(&mut self) -> Option<Result<Vec<String>, String>> {
-        use nereis::pololu::reply::{Reply, ReplyKind};
-        let query = self.query.as_ref()?;
-        let mut ask = || {
-            self.port.write_all(query).map_err(|e| e.to_string())?;
-            self.port.flush().map_err(|e| e.to_string())?;
-            let mut reply = [0u8; 2];
-            self.port
-                .read_exact(&mut reply)
-                .map_err(|e| format!("no answer to Get Errors: {e}"))?;
-            match ReplyKind::Errors.decode(&reply) {
-                Ok((Reply::Errors(set), _)) => Ok(set.iter().map(|e| e.to_string()).collect()),
-                Ok(_) => Ok(Vec::new()),
-                Err(e) => Err(e.to_string()),
-            }
-        };
-        let answer = ask();
-        if answer.is_err() {
-            // A controller that does not answer is not asked again (each wait delays frames).
-            self.query = None;
-        }
-        Some(answer)
-    }
+    Ok(Box::new(nereis::pololu::stream::Duplex(port)))
 }
 
 #[cfg(not(feature = "serialport"))]
-fn open_port(path: &str, _baud: u32, _encoder: &FrameEncoder) -> Result<Writer, ApiError> {
+fn open_port(path: &str, _baud: u32, _protocol: FrameProtocol) -> Result<Link, ApiError> {
     Err(ApiError::bad(format!(
         "target.port {path:?}: this nereis was built without serial ports; rebuild with \
          `--features serialport`, or stream to a capture file"
     )))
 }
 
-struct Job {
-    gait: PaperGait,
-    encoder: FrameEncoder,
-    writer: Writer,
-    rate_hz: f64,
-    seconds: Option<f64>,
-    safe_frame: Vec<u8>,
-    shared: Arc<Shared>,
+/// Time between two Get Errors queries of a Maestro on a port (no effect on the old
+/// controllers, which never answer).
+const ERROR_POLL: Duration = Duration::from_secs(1);
+
+/// Progress into the shared status, cancellation from the stop flag.
+struct Report<'a> {
+    shared: &'a Shared,
+    flag: Flag<'a>,
+    last_frames: u64,
 }
 
-impl Job {
-    fn stopped(&self) -> bool {
-        self.shared.stop.load(Ordering::SeqCst)
+impl Control for Report<'_> {
+    fn cancelled(&mut self) -> bool {
+        self.flag.cancelled()
     }
 
-    /// Sleeps until `deadline` or a stop (the stop request unparks this thread).
-    fn wait_until(&self, deadline: Instant) {
-        loop {
-            if self.stopped() {
-                return;
-            }
-            let now = Instant::now();
-            if now >= deadline {
-                return;
-            }
-            std::thread::park_timeout(deadline - now);
-        }
-    }
-
-    /// Asks the controller for its errors and records new ones (each change once).
-    fn poll_controller(&mut self, last: &mut Vec<String>) {
-        let Some(answer) = self.writer.controller_errors() else {
-            return;
-        };
-        let now = match answer {
-            Ok(errors) => errors
-                .into_iter()
-                .map(|e| format!("controller: {e}"))
-                .collect(),
-            Err(e) => vec![format!("controller: {e}")],
-        };
-        if !now.is_empty() && now != *last {
-            let mut p = self.shared.progress();
-            p.errors.extend(now.iter().cloned());
-            p.controller_errors += now.len() as u64;
-        }
-        *last = now;
-    }
-
-    fn run(mut self) {
-        let period = 1.0 / self.rate_hz;
-        let frames = self
-            .seconds
-            .map(|s| (s * self.rate_hz).round().max(1.0) as u64);
-        let joints = self.encoder.calibration().joint_count();
-        let mut angles = vec![0.0; joints];
-        let mut buf = vec![0u8; self.encoder.frame_len()];
-        let origin = Instant::now();
-        let mut failure: Option<String> = None;
-        let mut k: u64 = 0;
-        let mut next_poll = origin;
-        let mut last_errors: Vec<String> = Vec::new();
-        while frames.is_none_or(|n| k < n) {
-            let deadline = origin + Duration::from_secs_f64(k as f64 * period);
-            self.wait_until(deadline);
-            if self.stopped() {
-                break;
-            }
-            let t = k as f64 * period;
-            if let Err(e) = self.gait.angles(t, &mut angles) {
-                failure = Some(format!("gait at t = {t:.3} s: {e}"));
-                break;
-            }
-            let out = match self.encoder.encode_frame(&angles, &mut buf) {
-                Ok(out) => out,
-                Err(e) => {
-                    failure = Some(format!("frame {k} at t = {t:.3} s: {e}"));
-                    break;
-                }
-            };
-            let start = Instant::now();
-            if let Err(e) = self
-                .writer
-                .write_all(&buf[..out.len])
-                .and_then(|()| self.writer.flush())
-            {
-                failure = Some(format!("write of frame {k}: {e}"));
-                break;
-            }
-            let end = Instant::now();
-            {
-                let mut p = self.shared.progress();
-                p.frames += 1;
-                p.bytes += out.len as u64;
-                if start.saturating_duration_since(deadline).as_secs_f64() > period {
-                    p.overruns += 1;
-                }
-                if !out.saturation.is_empty() {
-                    p.saturated_frames += 1;
-                }
-                p.first_write.get_or_insert(end);
-                p.last_write = Some(end);
-            }
-            k += 1;
-            if now_due(&mut next_poll, end) {
-                self.poll_controller(&mut last_errors);
-            }
-        }
-        if failure.is_none() {
-            self.poll_controller(&mut last_errors);
-        }
-        // The safe pose, whatever ended the stream (unless the port itself failed).
-        let safe = self
-            .writer
-            .write_all(&self.safe_frame)
-            .and_then(|()| self.writer.flush());
+    fn progress(&mut self, stats: &StreamStats) {
+        let now = Instant::now();
         let mut p = self.shared.progress();
-        match safe {
-            Ok(()) => {
-                p.safe_pose_sent = true;
-                p.bytes += self.safe_frame.len() as u64;
-            }
-            Err(e) => p.errors.push(format!("safe pose not sent: {e}")),
+        if stats.frames > self.last_frames {
+            p.first_write.get_or_insert(now);
+            p.last_write = Some(now);
+            self.last_frames = stats.frames;
         }
-        p.state = match failure {
-            Some(m) => {
-                p.errors.push(m);
-                "failed"
-            }
-            None if self.stopped() => "stopped",
-            None => "finished",
-        };
-        drop(p);
-        drop(self.writer);
+        record(&mut p, stats);
     }
+}
+
+fn record(p: &mut Progress, stats: &StreamStats) {
+    p.frames = stats.frames;
+    p.bytes = stats.bytes;
+    p.overruns = stats.overruns;
+    p.saturated_frames = stats.saturated_frames;
+    p.safe_pose_sent = stats.safe_pose_sent;
+    let bits = stats.controller_errors.bits();
+    if bits != p.controller_bits {
+        let new = nereis::pololu::reply::ErrorSet::from_bits(bits & !p.controller_bits);
+        for e in new.iter() {
+            p.errors.push(format!("controller: {e}"));
+            p.controller_errors += 1;
+        }
+        p.controller_bits = bits;
+    }
+}
+
+/// The stream thread: runs the streamer; catches a panic and still writes the safe pose.
+fn stream_thread(mut streamer: Streamer<Source>, mut link: Link, shared: &Shared) {
+    let safe_frame = streamer.safe_frame().to_vec();
+    let mut clock = CancellableClock::new(shared.stop.clone());
+    let result = std::panic::catch_unwind(AssertUnwindSafe(|| {
+        let mut report = Report {
+            shared,
+            flag: Flag(&shared.stop),
+            last_frames: 0,
+        };
+        run(&mut streamer, &mut link, &mut clock, &mut report)
+    }));
+    let mut p = shared.progress();
+    match result {
+        Ok(Ok(stats)) => {
+            record(&mut p, &stats);
+            p.state = match stats.end {
+                Some(StreamEnd::Cancelled) => "stopped",
+                _ => "finished",
+            };
+        }
+        Ok(Err(failure)) => {
+            record(&mut p, &failure.stats);
+            p.errors.push(failure.error.to_string().replace('\n', " "));
+            if !failure.stats.safe_pose_sent {
+                p.errors.push("the safe pose was not sent".into());
+            }
+            p.state = "failed";
+        }
+        Err(panic) => {
+            let why = panic
+                .downcast_ref::<&str>()
+                .map(|s| (*s).to_owned())
+                .or_else(|| panic.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "unknown".into());
+            p.errors.push(format!("the stream panicked: {why}"));
+            match link.send(&safe_frame) {
+                Ok(()) => {
+                    p.safe_pose_sent = true;
+                    p.bytes += safe_frame.len() as u64;
+                }
+                Err(e) => p.errors.push(format!("the safe pose was not sent: {e}")),
+            }
+            p.state = "failed";
+        }
+    }
+    drop(p);
+    drop(link);
 }
 
 /// `GET /api/stream`.
 pub async fn status(State(state): State<Arc<AppState>>) -> Json<serde_json::Value> {
-    Json(state.stream.status())
+    let s = state.clone();
+    match tokio::task::spawn_blocking(move || s.stream.status()).await {
+        Ok(v) => Json(v),
+        Err(e) => Json(serde_json::json!({ "state": "unknown", "errors": [e.to_string()] })),
+    }
 }
 
 /// `POST /api/stream/start`.
@@ -682,34 +776,68 @@ pub async fn stop(
 
 #[cfg(test)]
 mod tests {
-    use std::collections::VecDeque;
-    use std::io::Read;
+    use std::io::Write;
 
     use super::*;
 
-    /// A controller on a fake port: records what is written, answers from a queue.
-    #[derive(Default)]
-    struct FakePort {
-        written: Arc<Mutex<Vec<u8>>>,
-        replies: VecDeque<u8>,
+    fn request(name: &str) -> StartRequest {
+        serde_json::from_value(serde_json::json!({
+            "scenario": {
+                "robot": { "links": 11 },
+                "substrate": { "preset": "fine-sand-single-blade-transverse" },
+                "gait": { "kind": "forward", "amplitude_deg": 20.0, "frequency_hz": 1.0 },
+            },
+            "target": { "capture": name },
+            "rate_hz": 200.0,
+        }))
+        .unwrap()
     }
 
-    impl Read for FakePort {
-        fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
-            let n = buf.len().min(self.replies.len());
-            if n == 0 {
-                return Err(std::io::ErrorKind::TimedOut.into());
-            }
-            for b in buf.iter_mut().take(n) {
-                *b = self.replies.pop_front().unwrap_or_default();
-            }
-            Ok(n)
+    fn scratch(name: &str) -> PathBuf {
+        let dir =
+            std::env::temp_dir().join(format!("nereis-console-unit-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        dir
+    }
+
+    #[test]
+    fn a_start_while_starting_or_stopping_is_refused() {
+        let dir = scratch("phases");
+        let owner = StreamOwner::new(dir.clone());
+        for phase in [Phase::Starting, Phase::Stopping] {
+            owner.force_phase(phase);
+            let e = owner.start(request("x.bin")).unwrap_err();
+            assert_eq!(e.status, StatusCode::CONFLICT, "{}", e.message);
+            assert!(e.message.contains(phase.name()), "{}", e.message);
         }
+        assert!(!dir.join("x.bin").exists());
+        owner.force_phase(Phase::Idle);
+        owner.start(request("x.bin")).unwrap();
+        assert_eq!(owner.status()["state"], "streaming");
+        let e = owner.start(request("y.bin")).unwrap_err();
+        assert_eq!(e.status, StatusCode::CONFLICT);
+        let v = owner.stop_and_wait();
+        assert_eq!(v["state"], "stopped", "{v}");
+        assert_eq!(v["safe_pose_sent"], true);
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
-    impl Write for FakePort {
+    /// A source that panics at t = 0.05 s.
+    fn panicking() -> Source {
+        Box::new(|t: f64, out: &mut [f64]| {
+            assert!(t < 0.05, "the source broke");
+            out.fill(0.0);
+            Ok(())
+        })
+    }
+
+    /// Records everything written.
+    #[derive(Clone, Default)]
+    struct Recorder(Arc<Mutex<Vec<u8>>>);
+
+    impl Write for Recorder {
         fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
-            self.written.lock().unwrap().extend_from_slice(buf);
+            self.0.lock().unwrap().extend_from_slice(buf);
             Ok(buf.len())
         }
         fn flush(&mut self) -> std::io::Result<()> {
@@ -717,86 +845,53 @@ mod tests {
         }
     }
 
-    fn encoder() -> FrameEncoder {
-        let (cal, policy) = CalibrationSpec::default().build(10).unwrap();
-        FrameEncoder::new(
-            cal,
-            FrameProtocol::MaestroMultipleTargets(nereis::pololu::maestro::Framing::COMPACT),
-            policy,
-        )
-        .unwrap()
-    }
-
     #[test]
-    fn get_errors_is_asked_and_decoded_and_a_silent_controller_is_left_alone() {
-        let enc = encoder();
-        let query = get_errors_query(&enc).unwrap();
-        assert_eq!(query.as_deref(), Some(&[0xA1][..]));
-        let port = FakePort {
-            replies: VecDeque::from([0x02, 0x00]),
-            ..FakePort::default()
-        };
-        let written = port.written.clone();
-        let mut link = SerialLink { port, query };
-        let errors = link.controller_errors().unwrap().unwrap();
-        assert_eq!(errors.len(), 1, "{errors:?}");
-        assert_eq!(*written.lock().unwrap(), vec![0xA1]);
-        // No reply: an error once, then no more questions.
-        assert!(link.controller_errors().unwrap().is_err());
-        assert!(link.controller_errors().is_none());
-        let ssc = FrameEncoder::new(
-            enc.calibration().clone(),
-            FrameProtocol::SscAbsolute,
-            LimitPolicy::Reject,
-        )
-        .unwrap();
-        assert_eq!(get_errors_query(&ssc).unwrap(), None);
-    }
-
-    #[test]
-    fn the_stream_shows_controller_errors_and_ends_at_the_safe_pose() {
-        let enc = encoder();
-        let port = FakePort {
-            replies: VecDeque::from([0x00, 0x00, 0x10, 0x00]),
-            ..FakePort::default()
-        };
-        let written = port.written.clone();
-        let query = get_errors_query(&enc).unwrap();
+    fn a_panic_in_the_stream_is_caught_and_still_ends_at_the_safe_pose() {
+        let (cal, policy) = CalibrationSpec::default().build(4).unwrap();
+        let enc = FrameEncoder::new(cal, FrameProtocol::SscAbsolute, policy).unwrap();
+        let safe = vec![0.2, -0.2, 0.1, 0.0];
         let mut safe_frame = Vec::new();
-        enc.encode_frame_vec(&[0.0; 10], &mut safe_frame).unwrap();
-        let shared = Arc::new(Shared {
-            stop: AtomicBool::new(false),
-            progress: Mutex::new(Progress {
-                state: "streaming",
-                ..Progress::default()
-            }),
-        });
-        let frame_len = enc.frame_len();
-        let job = Job {
-            gait: PaperGait::forward_deg(
-                11,
-                30.0,
-                1.0,
-                nereis::gaits::one_wavelength_phase_lag(11),
-            )
-            .unwrap(),
-            encoder: enc,
-            writer: Box::new(SerialLink { port, query }),
-            rate_hz: 100.0,
-            seconds: Some(0.05),
-            safe_frame: safe_frame.clone(),
-            shared: shared.clone(),
+        enc.encode_frame_vec(&safe, &mut safe_frame).unwrap();
+        let config = StreamConfig::until_cancelled(100.0).unwrap();
+        let streamer =
+            Streamer::new(panicking(), enc.clone(), config, SafePose::Angles(safe)).unwrap();
+        let rec = Recorder::default();
+        let shared = Shared {
+            stop: Arc::new(AtomicBool::new(false)),
+            progress: Mutex::new(Progress::default()),
         };
-        job.run();
+        stream_thread(streamer, Box::new(WriteOnly(rec.clone())), &shared);
         let p = shared.progress().clone();
-        assert_eq!(p.state, "finished");
-        assert_eq!(p.frames, 5);
+        assert_eq!(p.state, "failed");
         assert!(p.safe_pose_sent);
-        // The first query (no errors) after frame 1, the last one before the safe pose.
-        assert_eq!(p.controller_errors, 1, "{:?}", p.errors);
-        assert!(p.errors[0].starts_with("controller: "), "{:?}", p.errors);
-        let bytes = written.lock().unwrap().clone();
-        assert_eq!(bytes.len(), 5 * frame_len + 2 + frame_len);
+        assert!(
+            p.errors.iter().any(|e| e.contains("the source broke")),
+            "{:?}",
+            p.errors
+        );
+        let bytes = rec.0.lock().unwrap().clone();
+        assert_eq!(p.frames, 5, "t = 0 .. 0.04 s");
+        assert_eq!(bytes.len(), 6 * enc.frame_len());
         assert!(bytes.ends_with(&safe_frame));
+    }
+
+    #[test]
+    fn capture_names_are_plain_file_names() {
+        for bad in [
+            "../x.bin",
+            "a/b.bin",
+            "/etc/passwd",
+            ".hidden",
+            "",
+            "a\\b",
+            "x\0y",
+            "..",
+        ] {
+            assert!(capture_name(bad).is_err(), "{bad:?}");
+        }
+        assert!(capture_name(&"a".repeat(MAX_NAME + 1)).is_err());
+        for good in ["gait.bin", "run-2_b.cap", "x"] {
+            assert_eq!(capture_name(good).unwrap(), good);
+        }
     }
 }

@@ -241,6 +241,7 @@ function streamRequest() {
   const req = {
     scenario: scenario(),
     target: { [kind]: $("target-path").value },
+    overwrite: $("overwrite").checked,
     protocol: $("protocol").value,
     device: num("device"),
     baud: num("baud"),
@@ -309,9 +310,10 @@ async function init() {
   const info = await (await fetch("/api/info")).json();
   for (const p of info.presets) $("preset").add(new Option(p, p));
   for (const p of info.protocols) $("protocol").add(new Option(p, p));
-  $("port-note").textContent = info.serialport
+  $("port-note").textContent = (info.serialport
     ? "Serial ports are built in."
-    : "This build has no serial ports (rebuild with --features serialport); capture files work.";
+    : "This build has no serial ports (rebuild with --features serialport); capture files work.")
+    + ` Capture files are written into ${info.capture_dir} (a plain file name).`;
   if (info.port) { $("target-kind").value = "port"; $("target-path").value = info.port; }
   const s = info.scenario || {};
   const r = s.robot || {}, g = s.gait || {}, sub = s.substrate || {}, sim = s.simulation || {};
