@@ -78,13 +78,17 @@ pub struct AppState {
     pub port: Option<String>,
     /// Wall-clock cap on one simulation.
     pub sim_timeout: std::time::Duration,
-    /// Simulations running at once (at most two, for the two cores of a small machine).
+    /// Simulations running at once: the operating system shares the cores between them, so a
+    /// light request is not queued behind two heavy ones; more wait in arrival order.
     pub sim_slots: Arc<tokio::sync::Semaphore>,
     /// The one stream.
     pub stream: streaming::StreamOwner,
     /// The request guards: allowed hosts, the token, the body time-out.
     pub access: http::Access,
 }
+
+/// Simulations run at once (each checks its time cap before every step).
+const SIM_SLOTS: usize = 8;
 
 /// Most connections open at once; more are closed at once.
 const MAX_CONNECTIONS: usize = 256;
@@ -200,7 +204,7 @@ pub fn run(a: &ConsoleArgs) -> Result<(), CliError> {
         initial,
         port: a.port.clone(),
         sim_timeout: std::time::Duration::from_secs_f64(a.sim_timeout),
-        sim_slots: Arc::new(tokio::sync::Semaphore::new(2)),
+        sim_slots: Arc::new(tokio::sync::Semaphore::new(SIM_SLOTS)),
         stream: streaming::StreamOwner::new(a.capture_dir.clone()),
         access: http::Access {
             hosts,

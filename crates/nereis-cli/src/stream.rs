@@ -389,8 +389,7 @@ pub fn run(a: &StreamArgs) -> Result<(), CliError> {
         streamer
             .check_all()
             .map_err(|e| CliError::user(format!("{}: {e}", a.scenario.display())))?;
-        eprintln!("{prelude}");
-        return to_port(port, a.baud, streamer);
+        return to_port(port, a.baud, streamer, &prelude);
     }
     eprintln!("{prelude}");
     let Some(capture) = &a.capture else {
@@ -467,7 +466,12 @@ fn to_port<S: AngleSource>(
 }
 
 #[cfg(not(feature = "serialport"))]
-fn to_port<S: AngleSource>(port: &str, _baud: u32, _streamer: Streamer<S>) -> Result<(), CliError> {
+fn to_port<S: AngleSource>(
+    port: &str,
+    _baud: u32,
+    _streamer: Streamer<S>,
+    _prelude: &str,
+) -> Result<(), CliError> {
     Err(CliError::user(format!(
         "--port {port}: this nereis was built without serial ports; rebuild with \
          `--features serialport` (e.g. cargo install --path crates/nereis-cli --features \

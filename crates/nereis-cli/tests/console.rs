@@ -436,9 +436,44 @@ fn simulate_has_a_time_cap_and_the_server_stays_responsive() {
     assert_eq!(r.status, 422, "{}", r.body);
     assert!(r.error().contains("longer than"), "{}", r.error());
     assert!(started.elapsed() < Duration::from_secs(30));
+    // Issue 15: the cap is checked inside cycles, so it is overrun by at most 10 %.
+    let stopped: f64 = r
+        .error()
+        .split("stopped after ")
+        .nth(1)
+        .and_then(|t| t.split(' ').next())
+        .and_then(|t| t.parse().ok())
+        .unwrap_or_else(|| panic!("no time in {}", r.error()));
+    assert!(stopped <= 0.2 * 1.1, "stopped after {stopped} s");
     v["robot"]["links"] = json!(11);
     assert_eq!(get(&s, "/api/info").status, 200);
     assert_eq!(simulate(&s, viscous(20.0)).status, 200);
+}
+
+#[test]
+fn a_light_simulation_is_not_queued_behind_two_heavy_ones() {
+    let s = start(&["--sim-timeout", "3"]);
+    let heavy = json!({
+        "robot": { "links": 65 },
+        "substrate": { "preset": "fine-sand-single-blade-transverse" },
+        "gait": { "amplitude_deg": 30.0 },
+        "simulation": { "max_cycles": 200, "min_cycles": 200, "steps_per_cycle": 20000 },
+    });
+    let order = std::sync::Mutex::new(Vec::new());
+    std::thread::scope(|scope| {
+        for name in ["heavy 1", "heavy 2"] {
+            let (s, heavy, order) = (&s, heavy.clone(), &order);
+            scope.spawn(move || {
+                assert_eq!(simulate(s, heavy).status, 422);
+                order.lock().unwrap().push(name);
+            });
+        }
+        std::thread::sleep(Duration::from_millis(300));
+        assert_eq!(simulate(&s, viscous(20.0)).status, 200);
+        order.lock().unwrap().push("light");
+    });
+    // On main the light request waited for a heavy one's slot (the whole cap).
+    assert_eq!(order.into_inner().unwrap()[0], "light");
 }
 
 #[test]
@@ -878,14 +913,32 @@ fn idle_and_slow_connections_are_closed_after_the_read_timeout() {
     for (k, c) in idle.iter_mut().enumerate() {
         c.set_read_timeout(Some(Duration::from_secs(3))).unwrap();
         let mut buf = Vec::new();
-        // Closed by the server: EOF (possibly after a 408 answer), never a time-out here.
+        // Closed by the server: EOF (possibly after a 408 answer) or a reset, never a
+        // time-out here.
         let r = c.read_to_end(&mut buf);
-        assert!(r.is_ok(), "connection {k} still open: {r:?}");
-        if k % 3 == 2 {
-            let text = String::from_utf8_lossy(&buf);
-            assert!(text.starts_with("HTTP/1.1 408"), "connection {k}: {text}");
-        }
+        assert!(
+            r.as_ref().map_or_else(
+                |e| e.kind() == std::io::ErrorKind::ConnectionReset,
+                |_| true
+            ),
+            "connection {k} still open: {r:?}"
+        );
     }
     // The server still answers.
     assert_eq!(get(&s, "/api/info").status, 200);
+    // A body that stops coming is answered 408 after the time-out.
+    let mut c = TcpStream::connect(&s.addr).unwrap();
+    c.write_all(
+        format!(
+            "POST /api/stream/stop HTTP/1.1\r\nHost: {}\r\nContent-Type: \
+             application/json\r\nContent-Length: 100\r\n\r\n{{",
+            s.addr
+        )
+        .as_bytes(),
+    )
+    .unwrap();
+    c.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+    let mut head = [0u8; 12];
+    c.read_exact(&mut head).unwrap();
+    assert_eq!(&head, b"HTTP/1.1 408");
 }

@@ -956,7 +956,8 @@ pub trait Control {
     fn cancelled(&mut self) -> bool {
         false
     }
-    /// Called after every write with the statistics so far.
+    /// Called after every write, before every sleep and at the end with the statistics so
+    /// far (a write is counted at the poll after it).
     fn progress(&mut self, stats: &StreamStats) {
         let _ = stats;
     }
@@ -1047,10 +1048,15 @@ where
                     }
                 }
             }
-            Action::SleepUntil(deadline) => clock.sleep_until(deadline),
+            Action::SleepUntil(deadline) => {
+                // The last write is accounted now (at this poll): report it before waiting.
+                control.progress(streamer.stats());
+                clock.sleep_until(deadline);
+            }
             Action::Done => break,
         }
     }
+    control.progress(streamer.stats());
     let stats = *streamer.stats();
     match streamer.take_error() {
         Some(error) => Err(StreamFailure {

@@ -8,8 +8,11 @@ use axum::Json;
 use axum::body::Bytes;
 use axum::extract::State;
 use axum::http::{HeaderMap, StatusCode};
+use nereis::dynamics::{Chain, ChainData, ChainError, Locomotor};
 use nereis::gaits::ShapeTrajectory;
 use nereis::metrics::{CycleMeter, CycleMetrics, Scenario, gait_kind_name};
+use nereis::nalgebra::Vector2;
+use nereis::se2::Pose;
 use serde::Deserialize;
 
 use super::AppState;
@@ -106,6 +109,98 @@ enum Stop {
     Failed(String),
 }
 
+/// A model whose every step first checks the cancel flag and the deadline, so that the time
+/// cap is overrun by at most one time step and a dropped request stops within one step
+/// (not only between cycles). A tripped check is reported as
+/// [`ChainError::InvalidOption`] `console time cap` and remembered in `tripped`.
+struct Capped<'a> {
+    inner: &'a mut dyn Locomotor,
+    cancel: &'a AtomicBool,
+    deadline: Instant,
+    /// `Some(true)`: cancelled; `Some(false)`: the deadline passed.
+    tripped: Option<bool>,
+}
+
+impl Capped<'_> {
+    fn check(&mut self) -> Result<(), ChainError> {
+        if self.cancel.load(Ordering::Relaxed) {
+            self.tripped = Some(true);
+        } else if Instant::now() > self.deadline {
+            self.tripped = Some(false);
+        }
+        match self.tripped {
+            None => Ok(()),
+            Some(_) => Err(ChainError::InvalidOption {
+                name: "console time cap",
+                value: 0.0,
+            }),
+        }
+    }
+
+    /// The stop a failed call means: the cap or the cancellation when tripped.
+    fn stop(&self, cycles: usize, e: &dyn std::fmt::Display) -> Stop {
+        match self.tripped {
+            Some(true) => Stop::Cancelled,
+            Some(false) => Stop::TimedOut { cycles },
+            None => Stop::Failed(e.to_string().replace('\n', " ")),
+        }
+    }
+}
+
+impl Locomotor for Capped<'_> {
+    fn step(&mut self) -> Result<(), ChainError> {
+        self.check()?;
+        self.inner.step()
+    }
+    fn advance_to(&mut self, t_end: f64) -> Result<(), ChainError> {
+        // One nominal step at a time, each checked.
+        let h = self.inner.nominal_step();
+        while self.inner.time() + h < t_end {
+            self.check()?;
+            let t = self.inner.time() + h;
+            self.inner.advance_to(t)?;
+        }
+        self.check()?;
+        self.inner.advance_to(t_end)
+    }
+    fn time(&self) -> f64 {
+        self.inner.time()
+    }
+    fn nominal_step(&self) -> f64 {
+        self.inner.nominal_step()
+    }
+    fn period(&self) -> Option<f64> {
+        self.inner.period()
+    }
+    fn chain(&self) -> &Chain {
+        self.inner.chain()
+    }
+    fn data(&self) -> &ChainData {
+        self.inner.data()
+    }
+    fn pose(&self) -> Pose {
+        self.inner.pose()
+    }
+    fn heading(&self) -> f64 {
+        self.inner.heading()
+    }
+    fn centre_of_mass(&self) -> Vector2<f64> {
+        self.inner.centre_of_mass()
+    }
+    fn link_pose(&self, i: usize) -> Option<Pose> {
+        self.inner.link_pose(i)
+    }
+    fn link_force(&self, i: usize) -> Option<Vector2<f64>> {
+        self.inner.link_force(i)
+    }
+    fn link_velocity(&self, i: usize) -> Option<Vector2<f64>> {
+        self.inner.link_velocity(i)
+    }
+    fn joint_torques(&self, torques: &mut [f64]) -> Result<(), ChainError> {
+        self.inner.joint_torques(torques)
+    }
+}
+
 fn metrics_json(m: &CycleMetrics) -> serde_json::Value {
     serde_json::json!({
         "stride_m": m.stride_m,
@@ -133,8 +228,14 @@ fn run(
 ) -> Result<serde_json::Value, Stop> {
     let started = Instant::now();
     let fail = |e: &dyn std::fmt::Display| Stop::Failed(e.to_string().replace('\n', " "));
-    let (mut model, wave) = s.build().map_err(|e| fail(&e))?;
-    let mut meter = CycleMeter::new(model.as_ref(), wave).map_err(|e| fail(&e))?;
+    let (mut inner, wave) = s.build().map_err(|e| fail(&e))?;
+    let mut model = Capped {
+        inner: inner.as_mut(),
+        cancel,
+        deadline,
+        tripped: None,
+    };
+    let mut meter = CycleMeter::new(&model, wave).map_err(|e| fail(&e))?;
     let body_length = model.chain().body_length();
     let options = &s.steady;
     let mut last: Option<CycleMetrics> = None;
@@ -151,7 +252,9 @@ fn run(
     };
     for k in 0..options.max_cycles {
         check(cycles)?;
-        let m = meter.cycle(model.as_mut(), k).map_err(|e| fail(&e))?;
+        let m = meter
+            .cycle(&mut model, k)
+            .map_err(|e| model.stop(cycles, &e))?;
         cycles += 1;
         if let Some(prev) = &last {
             last_change = options.change(prev, &m, body_length);
@@ -178,7 +281,9 @@ fn run(
     for k in 0..=frames {
         if k > 0 {
             check(cycles)?;
-            model.advance_to(t0 + k as f64 * h).map_err(|e| fail(&e))?;
+            model
+                .advance_to(t0 + k as f64 * h)
+                .map_err(|e| model.stop(cycles, &e))?;
         }
         let mut frame = Vec::with_capacity(3 * n);
         for i in 0..n {
@@ -246,14 +351,17 @@ pub async fn simulate(
         let _permit = permit;
         run(&scenario, view, &cancel, deadline)
     });
-    // The blocking run stops itself at the deadline; the extra second covers one long cycle.
+    // The blocking run stops itself at the deadline (checked before every step).
+    let began = Instant::now();
     let too_long = |cycles: String| {
         ApiError::new(
             StatusCode::UNPROCESSABLE_ENTITY,
             format!(
-                "the simulation took longer than the console's cap of {:.1} s ({cycles} cycles \
-                 run); lower simulation.max_cycles, simulation.steps_per_cycle or robot.links",
-                timeout.as_secs_f64()
+                "the simulation took longer than the console's cap of {:.1} s (stopped after \
+                 {:.3} s, {cycles} cycles run); lower simulation.max_cycles, \
+                 simulation.steps_per_cycle or robot.links",
+                timeout.as_secs_f64(),
+                began.elapsed().as_secs_f64()
             ),
         )
     };

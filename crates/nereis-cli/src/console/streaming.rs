@@ -712,6 +712,8 @@ fn stream_thread(mut streamer: Streamer<Source>, mut link: Link, shared: &Shared
                 .map(|s| (*s).to_owned())
                 .or_else(|| panic.downcast_ref::<String>().cloned())
                 .unwrap_or_else(|| "unknown".into());
+            // The statistics up to the poll that panicked.
+            record(&mut p, streamer.stats());
             p.errors.push(format!("the stream panicked: {why}"));
             match link.send(&safe_frame) {
                 Ok(()) => {
