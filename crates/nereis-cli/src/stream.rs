@@ -417,8 +417,10 @@ fn to_port<S: AngleSource>(
     port: &str,
     baud: u32,
     mut streamer: Streamer<S>,
+    prelude: &str,
 ) -> Result<(), CliError> {
     use nereis::pololu::stream::{Duplex, StreamEnd, run};
+    eprintln!("{prelude}");
     let serial = nereis::pololu::stream::open_serial_port(port, baud)
         .map_err(|e| CliError::user(format!("{port}: {e}")))?;
     if !matches!(streamer.encoder().protocol(), FrameProtocol::SscAbsolute) {
