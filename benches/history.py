@@ -126,11 +126,13 @@ def esc(s):
 
 def plot(rows, path):
     """One panel per suite: median / first median of each benchmark, over the points."""
-    points = []  # (version, commit) in the order recorded
+    points, dates = [], {}  # (version, commit), by commit date, then in the order recorded
     for r in rows:
         key = (r["version"], r["commit"])
         if key not in points:
             points.append(key)
+            dates[key] = r["date"]
+    points.sort(key=lambda k: dates[k])
     suites = [s for s in SUITES if any(r["suite"] == s for r in rows)]
     suites += sorted({r["suite"] for r in rows} - set(suites))
     series = {}  # suite -> bench -> {point index: ratio}
