@@ -143,7 +143,7 @@ def plot(rows, path):
                 by_bench.setdefault(r["benchmark"], {})[points.index(
                     (r["version"], r["commit"]))] = float(r["median_ns"])
         series[s] = by_bench
-    pw, ph, legend_w, margin = 300, 200, 270, 50
+    pw, ph, legend_w, margin = 300, 200, 390, 50
     cols = 2
     rows_n = (len(suites) + cols - 1) // cols
     cell_w, cell_h = pw + legend_w + margin, ph + 2 * margin
@@ -171,7 +171,8 @@ def plot(rows, path):
         svg.append(f'<text x="{x0}" y="{y0 - 8}" font-size="13">{esc(s)}</text>')
         svg.append(f'<rect x="{x0}" y="{y0}" width="{pw}" height="{ph}" fill="none" '
                    f'stroke="#444"/>')
-        for tick in (0.8, 0.9, 1.0, 1.1, 1.2, 1.5, 2.0):
+        ticks = (0.8, 0.9, 1.0, 1.1, 1.2) if hi - lo < 1 else (0.5, 1.0, 1.5, 2.0, 3.0, 4.0)
+        for tick in ticks:
             if lo <= tick <= hi:
                 _, y = xy(0, tick)
                 dash = "" if tick == 1.0 else ' stroke-dasharray="3,3"'
