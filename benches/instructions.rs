@@ -82,7 +82,7 @@ fn sand_links() -> ([LinkEnvironment; 11], [Vector2<f64>; 11]) {
         let phase = 2.0 * std::f64::consts::PI * i as f64 / 10.0;
         Vector2::new(3e-3 * (1.0 + phase.cos()) + 3e-4, 5e-3 * phase.sin())
     });
-    ([link; 11], v)
+    (core::array::from_fn(|_| link.clone()), v)
 }
 
 #[library_benchmark]
