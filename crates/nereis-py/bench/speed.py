@@ -1,0 +1,88 @@
+"""Speed of the bindings against the `nereis` binary on the same work (the issue's figures).
+
+    python crates/nereis-py/bench/speed.py [--repeat 5]
+
+1. simulate() of the fine-sand scenario vs `nereis simulate scenarios/forward-fine-sand.toml --json`.
+2. a 441-point viscous sweep (c_T 0.055..0.88 kg/s x A 10..50 deg, c_N = 0.22 kg/s, 21 x 21,
+   11 links, dynamic, 2 threads) vs `nereis sweep` of the same grid.
+3. the fine-sand friction law on 10^6 velocities.
+
+Each time is the minimum over the repeats (wall clock, this machine's load included).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+import nereis
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parents[2]
+TWINS = HERE.parent / "tests" / "scenarios"
+BIN = Path(os.environ.get("NEREIS_BIN", ROOT / "target" / "release" / "nereis"))
+
+CLI_VISCOUS = """
+[robot]
+links = 11
+[substrate]
+tangential = { law = "viscous", c = 0.22 }
+normal     = { law = "viscous", c = 0.22 }
+[gait]
+amplitude_deg = 30.0
+"""
+
+
+def best(f: Callable[[], object], repeat: int) -> float:
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        f()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def main() -> int:
+    p = argparse.ArgumentParser()
+    p.add_argument("--repeat", type=int, default=5)
+    args = p.parse_args()
+    if not BIN.is_file():
+        print(f"build the binary first: cargo build --release -p nereis-cli ({BIN})", file=sys.stderr)
+        return 2
+
+    cli_file = ROOT / "scenarios" / "forward-fine-sand.toml"
+    twin = nereis.Scenario.from_file(TWINS / "forward-fine-sand.toml")
+    t_cli = best(lambda: subprocess.run([str(BIN), "simulate", str(cli_file), "--json"], check=True, capture_output=True), args.repeat)
+    t_py = best(twin.simulate, args.repeat)
+    print(f"fine-sand simulate: binary {t_cli * 1e3:.1f} ms, python {t_py * 1e3:.1f} ms, ratio {t_py / t_cli:.3f}")
+
+    with tempfile.TemporaryDirectory() as tmp:
+        f = Path(tmp) / "viscous.toml"
+        f.write_text(CLI_VISCOUS)
+        out = Path(tmp) / "out.csv"
+        cmd = [str(BIN), "sweep", str(f), "--vary", "substrate.tangential.c=0.055:0.88:21",
+               "--vary", "gait.amplitude_deg=10:50:21", "--out", str(out), "--threads", "2"]
+        t_cli = best(lambda: subprocess.run(cmd, check=True, capture_output=True), max(1, args.repeat // 2))
+    base = nereis.Scenario.from_dict({"law": {"kind": "viscous", "c_t": 0.22, "c_n": 0.22}, "gait": {"amplitude_deg": 30.0}})
+    axes = {"law.c_t": np.linspace(0.055, 0.88, 21), "gait.amplitude_deg": np.linspace(10, 50, 21)}
+    t_py = best(lambda: nereis.sweep(base, axes, threads=2), max(1, args.repeat // 2))
+    print(f"441-point viscous sweep: binary {t_cli:.2f} s, python {t_py:.2f} s, ratio {t_py / t_cli:.3f}")
+
+    law = nereis.FrictionLaw.preset("fine-sand-single-blade-transverse")
+    rng = np.random.default_rng(1)
+    v_t, v_n = rng.normal(0, 0.01, 10**6), rng.normal(0, 0.01, 10**6)
+    t_f = best(lambda: law.forces(v_t, v_n), 10)
+    print(f"fine-sand law on 10^6 velocities: {t_f * 1e3:.1f} ms")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,320 @@
+//! `nereis.Simulation`: a run advanced step by step, whose gait can be changed between steps.
+
+use nereis::dynamics::{
+    Accuracy, ChainError, Environment, InitialVelocity, Locomotor, QuasiStatic, Simulation,
+};
+use nereis::gaits::GaitKind;
+use nereis::metrics::{MetricsError, ModelKind, Scenario};
+use nereis::se2::Pose;
+use numpy::ndarray::Array2;
+use numpy::{IntoPyArray, PyArray1, PyArray2};
+use pyo3::prelude::*;
+
+use crate::commanded::{Command, CommandedGait};
+use crate::convert::value_error;
+use crate::scenario::PyScenario;
+
+enum Model {
+    Dynamic(Box<Simulation<CommandedGait>>),
+    QuasiStatic(Box<QuasiStatic<CommandedGait>>),
+}
+
+impl Model {
+    /// The scenario's model at `t = 0` (central link at the origin, at rest) under a commanded
+    /// gait that starts as the scenario's gait.
+    fn build(s: &Scenario) -> PyResult<Self> {
+        let err = |e: MetricsError| value_error(format!("invalid scenario: {e}"));
+        let chain = s.robot.chain().map_err(err)?;
+        let env = Environment::uniform(&chain, s.law.contact_law().map_err(err)?)
+            .map_err(|e| err(e.into()))?;
+        let gait = CommandedGait::new(s.gait.gait(s.robot.links).map_err(err)?)
+            .map_err(|e| value_error(format!("invalid scenario: {e}")))?;
+        let accuracy = Accuracy {
+            steps_per_cycle: s.steps_per_cycle,
+            ..Accuracy::default()
+        };
+        Ok(match s.model {
+            ModelKind::Dynamic => Model::Dynamic(Box::new(
+                Simulation::new(
+                    chain,
+                    env,
+                    gait,
+                    accuracy,
+                    Pose::identity(),
+                    InitialVelocity::Rest,
+                )
+                .map_err(|e| err(e.into()))?,
+            )),
+            ModelKind::QuasiStatic => Model::QuasiStatic(Box::new(
+                QuasiStatic::new(chain, env, gait, accuracy, Pose::identity())
+                    .map_err(|e| err(e.into()))?,
+            )),
+        })
+    }
+
+    fn loco(&self) -> &dyn Locomotor {
+        match self {
+            Model::Dynamic(m) => m.as_ref(),
+            Model::QuasiStatic(m) => m.as_ref(),
+        }
+    }
+
+    fn gait(&self) -> &CommandedGait {
+        match self {
+            Model::Dynamic(m) => m.gait(),
+            Model::QuasiStatic(m) => m.gait(),
+        }
+    }
+
+    fn step_by(&mut self, h: f64) -> Result<(), ChainError> {
+        match self {
+            Model::Dynamic(m) => m.step_by(h),
+            Model::QuasiStatic(m) => m.step_by(h),
+        }
+    }
+}
+
+/// A simulation of a scenario's robot, advanced by the caller in chunks of any length, whose
+/// gait commands can be changed between chunks (a Python controller or an RL loop at its own
+/// rate, with no Python callback inside the integrator).
+///
+/// `Simulation(scenario)` starts at t = 0 s from rest with the central link at the origin.
+/// `set_amplitude(deg)`, `set_frequency(hz)`, `set_phase_lag(rad)`, `set_offset(deg)`,
+/// `set_kind(name)` take effect at the next `advance`: the new gait starts in phase with the old
+/// one and is blended in over `blend_s` seconds (default: half the new period; 0 switches at
+/// once) so that the joint angles, velocities and accelerations stay continuous.
+///
+/// The time step is the scenario's period divided by its steps per cycle, scaled with the
+/// current frequency. Units: time s, positions m, angles rad, forces N, torques N m, power W.
+#[pyclass(name = "Simulation", module = "nereis")]
+pub struct PySimulation {
+    model: Model,
+    /// Steps per cycle of the gait.
+    steps_per_cycle: f64,
+    pending: Command,
+    blend_s: Option<f64>,
+    torques: Vec<f64>,
+}
+
+impl PySimulation {
+    fn apply_pending(&mut self) -> PyResult<()> {
+        if self.pending.is_empty() {
+            return Ok(());
+        }
+        let gait = self.model.gait();
+        let f_new = self
+            .pending
+            .frequency_hz
+            .unwrap_or(gait.current().frequency_hz());
+        let blend = self.blend_s.unwrap_or(0.5 / f_new);
+        let t = self.model.loco().time();
+        gait.command(t, &self.pending, blend)
+            .map_err(|e| value_error(format!("gait command: {e}")))?;
+        self.pending = Command::default();
+        Ok(())
+    }
+
+    fn link_rows(&self, f: impl Fn(usize) -> Option<[f64; 2]>) -> PyResult<Array2<f64>> {
+        let n = self.model.loco().chain().link_count();
+        let mut out = Array2::<f64>::zeros((n, 2));
+        for i in 0..n {
+            let v = f(i).ok_or_else(|| value_error(format!("no link {i}")))?;
+            out[[i, 0]] = v[0];
+            out[[i, 1]] = v[1];
+        }
+        Ok(out)
+    }
+}
+
+#[pymethods]
+impl PySimulation {
+    #[new]
+    fn new(scenario: &PyScenario) -> PyResult<Self> {
+        let model = Model::build(&scenario.inner)?;
+        let loco = model.loco();
+        let period = loco.period().unwrap_or(f64::NAN);
+        let steps_per_cycle = (period / loco.nominal_step()).round();
+        let torques = vec![0.0; loco.chain().joint_count()];
+        Ok(Self {
+            model,
+            steps_per_cycle,
+            pending: Command::default(),
+            blend_s: None,
+            torques,
+        })
+    }
+
+    /// Advances by `duration_s` seconds (>= 0) in equal steps no longer than the nominal step,
+    /// landing exactly on the end, with the GIL released. Pending gait commands start first.
+    fn advance(&mut self, py: Python<'_>, duration_s: f64) -> PyResult<()> {
+        if !(duration_s.is_finite() && duration_s >= 0.0) {
+            return Err(value_error(format!(
+                "duration_s = {duration_s}: expected a finite number >= 0"
+            )));
+        }
+        self.apply_pending()?;
+        if duration_s == 0.0 {
+            return Ok(());
+        }
+        let f = self.model.gait().current().frequency_hz();
+        let h_max = 1.0 / (f * self.steps_per_cycle);
+        let n = (duration_s / h_max - 1e-9).ceil().max(1.0);
+        let h = duration_s / n;
+        let model = &mut self.model;
+        py.detach(|| -> Result<(), ChainError> {
+            for _ in 0..n as u64 {
+                model.step_by(h)?;
+            }
+            Ok(())
+        })
+        .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(format!("simulation: {e}")))
+    }
+
+    /// Sets the amplitude A (deg, >= 0) from the next `advance`.
+    fn set_amplitude(&mut self, amplitude_deg: f64) {
+        self.pending.amplitude_rad = Some(amplitude_deg.to_radians());
+    }
+
+    /// Sets the frequency f (Hz, > 0) from the next `advance`.
+    fn set_frequency(&mut self, frequency_hz: f64) {
+        self.pending.frequency_hz = Some(frequency_hz);
+    }
+
+    /// Sets the phase lag (rad) from the next `advance`.
+    fn set_phase_lag(&mut self, phase_lag_rad: f64) {
+        self.pending.phase_lag_rad = Some(phase_lag_rad);
+    }
+
+    /// Sets the offset psi (deg; the forward gait needs 0: use kind "turning") from the next
+    /// `advance`.
+    fn set_offset(&mut self, offset_deg: f64) {
+        self.pending.offset_rad = Some(offset_deg.to_radians());
+    }
+
+    /// Sets the gait kind (`forward`, `turning`, `in-place-rotation`, `parallel-parking`) from
+    /// the next `advance`.
+    fn set_kind(&mut self, kind: &str) -> PyResult<()> {
+        self.pending.kind = Some(match kind {
+            "forward" => GaitKind::Forward,
+            "turning" => GaitKind::Turning,
+            "in-place-rotation" | "rotation" => GaitKind::InPlaceRotation,
+            "parallel-parking" | "parking" => GaitKind::ParallelParking,
+            _ => {
+                return Err(value_error(format!(
+                    "kind = {kind:?}: expected forward, turning, in-place-rotation or \
+                     parallel-parking"
+                )));
+            }
+        });
+        Ok(())
+    }
+
+    /// The blend window of later commands (s, >= 0; None: half the new gait's period).
+    #[getter]
+    fn get_blend_s(&self) -> Option<f64> {
+        self.blend_s
+    }
+
+    #[setter]
+    fn set_blend_s(&mut self, blend_s: Option<f64>) -> PyResult<()> {
+        if let Some(b) = blend_s
+            && !(b.is_finite() && b >= 0.0)
+        {
+            return Err(value_error(format!(
+                "blend_s = {b}: expected a finite number >= 0 or None"
+            )));
+        }
+        self.blend_s = blend_s;
+        Ok(())
+    }
+
+    /// Current time (s).
+    #[getter]
+    fn time_s(&self) -> f64 {
+        self.model.loco().time()
+    }
+
+    /// The current gait's parameters (after the last applied command) as a dict: `kind`,
+    /// `amplitude_deg`, `frequency_hz`, `phase_lag_rad`, `offset_deg`.
+    fn gait<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+        let g = self.model.gait().current();
+        let d = pyo3::types::PyDict::new(py);
+        d.set_item("kind", nereis::metrics::gait_kind_name(g.kind()))?;
+        d.set_item("amplitude_deg", g.amplitude_rad().to_degrees())?;
+        d.set_item("frequency_hz", g.frequency_hz())?;
+        d.set_item("phase_lag_rad", g.phase_lag_rad())?;
+        d.set_item("offset_deg", g.offset_rad().to_degrees())?;
+        Ok(d)
+    }
+
+    /// The central link's pose `[x_m, y_m, theta_rad]` (heading unwrapped), shape (3,).
+    fn pose<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        let l = self.model.loco();
+        let p = l.pose();
+        PyArray1::from_vec(py, vec![p.x(), p.y(), l.heading()])
+    }
+
+    /// The centre of mass `[x_m, y_m]`, shape (2,).
+    fn centre_of_mass<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        let c = self.model.loco().centre_of_mass();
+        PyArray1::from_vec(py, vec![c.x, c.y])
+    }
+
+    /// Each link's centre (m, world frame), tail first, shape (N, 2).
+    fn link_centres<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let l = self.model.loco();
+        let rows = self.link_rows(|i| {
+            l.link_pose(i).map(|p| {
+                let c = p.translation();
+                [c.x, c.y]
+            })
+        })?;
+        Ok(rows.into_pyarray(py))
+    }
+
+    /// Each link's centre velocity (m/s, world frame), shape (N, 2).
+    fn link_velocities<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let l = self.model.loco();
+        let rows = self.link_rows(|i| l.link_velocity(i).map(|v| [v.x, v.y]))?;
+        Ok(rows.into_pyarray(py))
+    }
+
+    /// The environment force on each link (N, world frame), shape (N, 2).
+    fn link_forces<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let l = self.model.loco();
+        let rows = self.link_rows(|i| l.link_force(i).map(|v| [v.x, v.y]))?;
+        Ok(rows.into_pyarray(py))
+    }
+
+    /// Joint angles (rad), shape (N - 1,), joint 1 (at the tail) first.
+    fn joint_angles<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, self.model.loco().data().joint_angles())
+    }
+
+    /// Joint angular velocities (rad/s), shape (N - 1,).
+    fn joint_rates<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, self.model.loco().data().joint_rates())
+    }
+
+    /// Joint torques (N m) the shape motion needs now, shape (N - 1,).
+    fn joint_torques<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        self.model
+            .loco()
+            .joint_torques(&mut self.torques)
+            .map_err(value_error)?;
+        Ok(PyArray1::from_slice(py, &self.torques))
+    }
+
+    /// Instantaneous mechanical power `sum_i |tau_i phi_i'|` (W), the integrand of the
+    /// metrics' average power.
+    fn power_w(&mut self) -> PyResult<f64> {
+        let l = self.model.loco();
+        l.joint_torques(&mut self.torques).map_err(value_error)?;
+        Ok(self
+            .torques
+            .iter()
+            .zip(l.data().joint_rates())
+            .map(|(t, w)| (t * w).abs())
+            .sum())
+    }
+}
