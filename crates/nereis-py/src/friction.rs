@@ -3,11 +3,16 @@
 use nereis::friction::{LinkEnvironment, Preset, Regularization};
 use nereis::metrics::Law;
 use nereis::nalgebra::Vector2;
-use numpy::ndarray::ArrayD;
+use numpy::ndarray::{ArrayD, IxDyn};
 use numpy::{IntoPyArray, PyArrayDyn, PyReadonlyArrayDyn};
 use pyo3::prelude::*;
 
+use rayon::prelude::*;
+
 use crate::convert::{from_py, to_py, value_error};
+
+/// Velocities per parallel work item.
+const CHUNK: usize = 1 << 15;
 
 /// The names of the substrate presets (Table I of the paper, fine sand), for
 /// `FrictionLaw.preset(name)` and a scenario's `law = {"kind": "preset", "name": ...}`.
@@ -117,13 +122,33 @@ impl FrictionLaw {
                 vn.shape()
             )));
         }
-        let mut ft = ArrayD::<f64>::zeros(vt.shape());
-        let mut fnn = ArrayD::<f64>::zeros(vt.shape());
-        for (((t, n), ot), on) in vt.iter().zip(vn.iter()).zip(&mut ft).zip(&mut fnn) {
-            let f = self.link.force(&Vector2::new(*t, *n), &self.reg);
-            *ot = f.x;
-            *on = f.y;
-        }
+        let shape = IxDyn(vt.shape());
+        // Contiguous inputs (the usual case) are read in place; others are copied once.
+        let (ct, cn);
+        let (ts, ns) = match (v_t.as_slice(), v_n.as_slice()) {
+            (Ok(a), Ok(b)) => (a, b),
+            _ => {
+                ct = vt.iter().copied().collect::<Vec<f64>>();
+                cn = vn.iter().copied().collect::<Vec<f64>>();
+                (ct.as_slice(), cn.as_slice())
+            }
+        };
+        let mut ft = vec![0.0; ts.len()];
+        let mut fnn = vec![0.0; ts.len()];
+        // Chunks on rayon's workers. The GIL stays held (the inputs are numpy's memory, which
+        // Python code on another thread could otherwise write while it is read).
+        ft.par_chunks_mut(CHUNK)
+            .zip(fnn.par_chunks_mut(CHUNK))
+            .zip(ts.par_chunks(CHUNK).zip(ns.par_chunks(CHUNK)))
+            .for_each(|((ft, fnn), (ts, ns))| {
+                for (((t, n), ot), on) in ts.iter().zip(ns).zip(ft).zip(fnn) {
+                    let f = self.link.force(&Vector2::new(*t, *n), &self.reg);
+                    *ot = f.x;
+                    *on = f.y;
+                }
+            });
+        let ft = ArrayD::from_shape_vec(shape.clone(), ft).map_err(value_error)?;
+        let fnn = ArrayD::from_shape_vec(shape, fnn).map_err(value_error)?;
         Ok((ft.into_pyarray(py), fnn.into_pyarray(py)))
     }
 

@@ -32,7 +32,7 @@ mod servo;
 mod simulation;
 mod sweep;
 
-pub use commanded::{Command, CommandedGait, MAX_OVERLAPPING_BLENDS};
+pub use commanded::{Command, CommandError, CommandedGait, MAX_OVERLAPPING_BLENDS};
 
 /// The compiled part of the `nereis` Python package.
 #[pymodule]

@@ -54,6 +54,15 @@ def test_fine_sand_is_the_general_law_of_table_i() -> None:
     assert "fine-sand-single-blade-transverse" in nereis.presets()
 
 
+def test_strided_and_contiguous_inputs_agree() -> None:
+    law = nereis.FrictionLaw.preset("fine-sand-single-blade-transverse")
+    v = np.linspace(-0.02, 0.02, 40).reshape(8, 5)
+    f_t, f_n = law.forces(v[::2, ::-1], v.T[::-1, ::2].T)  # two non-contiguous layouts
+    g_t, g_n = law.forces(np.ascontiguousarray(v[::2, ::-1]), np.ascontiguousarray(v[::2, ::-1]))
+    assert f_t.shape == (4, 5)
+    assert np.array_equal(f_t, g_t) and np.array_equal(f_n, g_n)
+
+
 def test_friction_errors() -> None:
     law = nereis.FrictionLaw.viscous(0.1, 0.1)
     with pytest.raises(ValueError, match="same shape"):
