@@ -7,7 +7,8 @@
    11 links, dynamic, 2 threads) vs `nereis sweep` of the same grid.
 3. the fine-sand friction law on 10^6 velocities.
 
-Each time is the minimum over the repeats (wall clock, this machine's load included).
+Each time is the minimum over the repeats, the two sides run alternately (wall clock, this
+machine's load included).
 """
 
 from __future__ import annotations
@@ -50,6 +51,15 @@ def best(f: Callable[[], object], repeat: int) -> float:
     return min(times)
 
 
+def paired(a: Callable[[], object], b: Callable[[], object], repeat: int) -> tuple[float, float]:
+    """Minimum times of `a` and `b`, run alternately so that a change of load hits both."""
+    ta, tb = [], []
+    for _ in range(repeat):
+        ta.append(best(a, 1))
+        tb.append(best(b, 1))
+    return min(ta), min(tb)
+
+
 def main() -> int:
     p = argparse.ArgumentParser()
     p.add_argument("--repeat", type=int, default=5)
@@ -60,8 +70,11 @@ def main() -> int:
 
     cli_file = ROOT / "scenarios" / "forward-fine-sand.toml"
     twin = nereis.Scenario.from_file(TWINS / "forward-fine-sand.toml")
-    t_cli = best(lambda: subprocess.run([str(BIN), "simulate", str(cli_file), "--json"], check=True, capture_output=True), args.repeat)
-    t_py = best(twin.simulate, args.repeat)
+    t_cli, t_py = paired(
+        lambda: subprocess.run([str(BIN), "simulate", str(cli_file), "--json"], check=True, capture_output=True),
+        twin.simulate,
+        args.repeat,
+    )
     print(f"fine-sand simulate: binary {t_cli * 1e3:.1f} ms, python {t_py * 1e3:.1f} ms, ratio {t_py / t_cli:.3f}")
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -70,17 +83,23 @@ def main() -> int:
         out = Path(tmp) / "out.csv"
         cmd = [str(BIN), "sweep", str(f), "--vary", "substrate.tangential.c=0.055:0.88:21",
                "--vary", "gait.amplitude_deg=10:50:21", "--out", str(out), "--threads", "2"]
-        t_cli = best(lambda: subprocess.run(cmd, check=True, capture_output=True), max(1, args.repeat // 2))
-    base = nereis.Scenario.from_dict({"law": {"kind": "viscous", "c_t": 0.22, "c_n": 0.22}, "gait": {"amplitude_deg": 30.0}})
-    axes = {"law.c_t": np.linspace(0.055, 0.88, 21), "gait.amplitude_deg": np.linspace(10, 50, 21)}
-    t_py = best(lambda: nereis.sweep(base, axes, threads=2), max(1, args.repeat // 2))
+        base = nereis.Scenario.from_dict({"law": {"kind": "viscous", "c_t": 0.22, "c_n": 0.22}, "gait": {"amplitude_deg": 30.0}})
+        axes = {"law.c_t": np.linspace(0.055, 0.88, 21), "gait.amplitude_deg": np.linspace(10, 50, 21)}
+        t_cli, t_py = paired(
+            lambda: subprocess.run(cmd, check=True, capture_output=True),
+            lambda: nereis.sweep(base, axes, threads=2),
+            args.repeat,
+        )
     print(f"441-point viscous sweep: binary {t_cli:.2f} s, python {t_py:.2f} s, ratio {t_py / t_cli:.3f}")
 
     law = nereis.FrictionLaw.preset("fine-sand-single-blade-transverse")
     rng = np.random.default_rng(1)
     v_t, v_n = rng.normal(0, 0.01, 10**6), rng.normal(0, 0.01, 10**6)
     t_f = best(lambda: law.forces(v_t, v_n), 10)
-    print(f"fine-sand law on 10^6 velocities: {t_f * 1e3:.1f} ms")
+    t_exp = best(lambda: np.exp(v_t), 10)
+    print(f"fine-sand law on 10^6 velocities: {t_f * 1e3:.1f} ms (numpy's exp of 10^6 here: {t_exp * 1e3:.1f} ms)")
+    t_v = best(lambda: nereis.FrictionLaw.viscous(0.44, 0.22).forces(v_t, v_n), 10)
+    print(f"viscous law on 10^6 velocities: {t_v * 1e3:.1f} ms")
     return 0
 
 

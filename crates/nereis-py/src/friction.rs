@@ -3,8 +3,7 @@
 use nereis::friction::{LinkEnvironment, Preset, Regularization};
 use nereis::metrics::Law;
 use nereis::nalgebra::Vector2;
-use numpy::ndarray::{ArrayD, IxDyn};
-use numpy::{IntoPyArray, PyArrayDyn, PyReadonlyArrayDyn};
+use numpy::{PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn};
 use pyo3::prelude::*;
 
 use rayon::prelude::*;
@@ -122,7 +121,6 @@ impl FrictionLaw {
                 vn.shape()
             )));
         }
-        let shape = IxDyn(vt.shape());
         // Contiguous inputs (the usual case) are read in place; others are copied once.
         let (ct, cn);
         let (ts, ns) = match (v_t.as_slice(), v_n.as_slice()) {
@@ -133,23 +131,30 @@ impl FrictionLaw {
                 (ct.as_slice(), cn.as_slice())
             }
         };
-        let mut ft = vec![0.0; ts.len()];
-        let mut fnn = vec![0.0; ts.len()];
-        // Chunks on rayon's workers. The GIL stays held (the inputs are numpy's memory, which
-        // Python code on another thread could otherwise write while it is read).
-        ft.par_chunks_mut(CHUNK)
-            .zip(fnn.par_chunks_mut(CHUNK))
-            .zip(ts.par_chunks(CHUNK).zip(ns.par_chunks(CHUNK)))
-            .for_each(|((ft, fnn), (ts, ns))| {
-                for (((t, n), ot), on) in ts.iter().zip(ns).zip(ft).zip(fnn) {
-                    let f = self.link.force(&Vector2::new(*t, *n), &self.reg);
-                    *ot = f.x;
-                    *on = f.y;
-                }
-            });
-        let ft = ArrayD::from_shape_vec(shape.clone(), ft).map_err(value_error)?;
-        let fnn = ArrayD::from_shape_vec(shape, fnn).map_err(value_error)?;
-        Ok((ft.into_pyarray(py), fnn.into_pyarray(py)))
+        // The outputs are numpy's own allocations: numpy backs large arrays with huge pages,
+        // and faulting in 4 KiB pages for two fresh 8 MB vectors cost more than the laws
+        // themselves (measured at 10^6 velocities).
+        let ft = PyArrayDyn::<f64>::zeros(py, vt.shape(), false);
+        let fnn = PyArrayDyn::<f64>::zeros(py, vt.shape(), false);
+        {
+            let (mut a, mut b) = (ft.readwrite(), fnn.readwrite());
+            let (Ok(sa), Ok(sb)) = (a.as_slice_mut(), b.as_slice_mut()) else {
+                return Err(value_error("internal: a new array is not contiguous"));
+            };
+            // Chunks on rayon's workers; the GIL stays held, so no Python code can write the
+            // inputs meanwhile.
+            sa.par_chunks_mut(CHUNK)
+                .zip(sb.par_chunks_mut(CHUNK))
+                .zip(ts.par_chunks(CHUNK).zip(ns.par_chunks(CHUNK)))
+                .for_each(|((sa, sb), (ts, ns))| {
+                    for (((t, n), ot), on) in ts.iter().zip(ns).zip(sa).zip(sb) {
+                        let f = self.link.force(&Vector2::new(*t, *n), &self.reg);
+                        *ot = f.x;
+                        *on = f.y;
+                    }
+                });
+        }
+        Ok((ft, fnn))
     }
 
     fn __repr__(&self) -> String {
