@@ -11,15 +11,24 @@ use pyo3::types::PyDict;
 
 use crate::convert::{from_py, from_value, to_py, value_error};
 
-/// Checks a scenario the way a run would (robot, law, gait, model, steady-state options), so
-/// bad input fails when the scenario is made, not when it runs.
+/// Checks a scenario the way a run would (robot, law, gait, steady-state options, then the
+/// whole model), with the library's own checks, so bad input fails when the scenario is made;
+/// the message names the table at fault.
 fn validated(scenario: Scenario, what: &str) -> PyResult<Scenario> {
-    let check = || -> Result<(), MetricsError> {
-        scenario.steady.validate()?;
-        scenario.build()?;
-        Ok(())
-    };
-    check().map_err(|e| value_error(format!("{what}: invalid scenario: {e}")))?;
+    let fail = |key: &str, e: MetricsError| value_error(format!("{what}: key {key}: {e}"));
+    scenario.robot.chain().map_err(|e| fail("robot", e))?;
+    scenario.law.contact_law().map_err(|e| fail("law", e))?;
+    scenario
+        .gait
+        .gait(scenario.robot.links)
+        .map_err(|e| fail("gait", e))?;
+    scenario.steady.validate().map_err(|e| match e {
+        MetricsError::InvalidOption { name, .. } => fail(&format!("steady.{name}"), e),
+        e => fail("steady", e),
+    })?;
+    // What is left fails only in combination (e.g. the quasi-static model with a law it does
+    // not take).
+    scenario.build().map_err(|e| fail("model", e))?;
     Ok(scenario)
 }
 
