@@ -3,7 +3,11 @@
 //! fine-sand law (5) full dynamics <= 0.5 ms; viscous (3) full dynamics <= 50 us;
 //! quasi-static viscous <= 50 us; quasi-static Coulomb box <= 200 us.
 //!
-//! `cargo bench --bench dynamics`
+//! The `cycle/error_controlled/*` benches run the full dynamics at
+//! `Accuracy::error_controlled()` (tolerance 1e-5); each prints its work per cycle (accepted and
+//! rejected steps, Newton iterations, whole-chain force evaluations) before timing.
+//!
+//! `cargo bench --bench dynamics -- --measurement-time 5 cycle/error_controlled`
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -20,6 +24,17 @@ fn gait() -> PaperGait {
 
 fn bench_cycle<L: Locomotor>(c: &mut Criterion, name: &str, mut model: L) {
     model.advance_to(2.0).expect("warm-up");
+    if let Some(before) = model.run_stats() {
+        model.advance_to(3.0).expect("cycle");
+        let after = model.run_stats().expect("stats");
+        println!(
+            "{name}: per cycle {} accepted, {} rejected steps, {} Newton iterations, {} force evaluations",
+            after.steps_accepted - before.steps_accepted,
+            after.steps_rejected - before.steps_rejected,
+            after.newton_iterations - before.newton_iterations,
+            after.force_evaluations - before.force_evaluations
+        );
+    }
     c.bench_function(name, |b| {
         b.iter(|| {
             let t = model.time();
@@ -40,6 +55,18 @@ fn dynamics(c: &mut Criterion) {
         .expect("env");
     let start = Pose::identity();
     let rest = InitialVelocity::Rest;
+    let ec = Accuracy::error_controlled();
+    for (name, env) in [
+        ("cycle/error_controlled/fine_sand", &sand),
+        ("cycle/error_controlled/coulomb", &coulomb),
+        ("cycle/error_controlled/viscous", &viscous),
+    ] {
+        bench_cycle(
+            c,
+            name,
+            Simulation::new(chain.clone(), env.clone(), gait(), ec, start, rest).expect("sim"),
+        );
+    }
     bench_cycle(
         c,
         "cycle/dynamic/fine_sand",

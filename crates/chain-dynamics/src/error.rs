@@ -76,6 +76,16 @@ pub enum ChainError {
         /// Residual norm left.
         residual: f64,
     },
+    /// The adaptive step size fell below the smallest step allowed without meeting the tolerance.
+    #[error(
+        "the step size fell to {step:e} s at t = {time} s without meeting the tolerance; loosen Accuracy::tolerance or check the law"
+    )]
+    StepTooSmall {
+        /// Time (s) at the start of the failed step.
+        time: f64,
+        /// The last step tried (s).
+        step: f64,
+    },
     /// The quasi-static force balance has no unique solution for this law and shape.
     #[error("the quasi-static model does not apply: {reason}")]
     QuasiStaticUnsupported {

@@ -40,8 +40,19 @@
 //! [`Simulation`] integrates the full dynamics with an implicit momentum step (BDF2 in the world
 //! frame, Newton on the three group velocities, pose reconstruction on the group) that handles
 //! Coulomb-type laws soundly; see its docs for the scheme and [`Accuracy`] for the one set of
-//! knobs. [`QuasiStatic`] is the inertia-free fast path (MODEL.md §7): the viscous resistive
-//! connection, and the Coulomb box law by convex dissipation minimisation.
+//! knobs: fixed steps chosen from the laws (the default), or error control to a relative
+//! tolerance ([`Accuracy::error_controlled`], 1e-6: every metric within 0.3 % or its absolute
+//! floor of a 100x tighter run on the sampled validation grid of `nereis-metrics`'
+//! `accuracy_grid` test). [`Simulation::run_stats`] reports the work (accepted and rejected
+//! steps, Newton iterations, force evaluations) and flags a user-set fixed step coarser than the
+//! laws' choice. [`QuasiStatic`] is the inertia-free fast path (MODEL.md §7): the viscous
+//! resistive connection, and the Coulomb box law by convex dissipation minimisation.
+//!
+//! ## Friction laws
+//! The environment holds any [`resistive_friction::FrictionLaw`] per link
+//! ([`Environment::from_laws`], [`Environment::uniform_law`]); the dynamics uses only the trait
+//! (force, Jacobian, the lagged form of a velocity-weakening part, `stiction()`,
+//! `quasi_static_form()`), so a user's law runs as a shipped one does.
 //!
 //! ## Example: the 11-link robot on fine sand for two cycles
 //! ```
@@ -90,4 +101,4 @@ pub use error::ChainError;
 pub use kinematics::ChainData;
 pub use locomotor::Locomotor;
 pub use quasi_static::QuasiStatic;
-pub use sim::{Accuracy, InitialVelocity, Sample, Simulation};
+pub use sim::{Accuracy, InitialVelocity, RunStats, Sample, Simulation};

@@ -4,7 +4,7 @@ use gaits::ShapeTrajectory;
 use lie_se2::Pose;
 use nalgebra::Vector2;
 
-use crate::{Chain, ChainData, ChainError, QuasiStatic, Simulation};
+use crate::{Chain, ChainData, ChainError, QuasiStatic, RunStats, Simulation};
 
 /// A time-stepping model of a chain's locomotion: [`Simulation`] (full dynamics) or
 /// [`QuasiStatic`] (inertia-free). Metrics and sweeps are written against this trait.
@@ -13,6 +13,17 @@ pub trait Locomotor {
     fn step(&mut self) -> Result<(), ChainError>;
     /// Advance to `t_end` (s), landing on it exactly.
     fn advance_to(&mut self, t_end: f64) -> Result<(), ChainError>;
+    /// Advance by one step that does not pass `t_end` (s) (nothing if `t_end <= time()`): the
+    /// steps a caller samples at to integrate along the run. Default: one nominal step, cut at
+    /// `t_end`.
+    fn step_towards(&mut self, t_end: f64) -> Result<(), ChainError> {
+        let t = (self.time() + self.nominal_step()).min(t_end);
+        self.advance_to(t)
+    }
+    /// The run's work and accuracy record, if the model keeps one (default: `None`).
+    fn run_stats(&self) -> Option<RunStats> {
+        None
+    }
     /// Current time (s).
     fn time(&self) -> f64;
     /// The nominal step (s).
@@ -41,7 +52,7 @@ pub trait Locomotor {
 }
 
 macro_rules! forward_locomotor {
-    ($ty:ident) => {
+    ($ty:ident $(, $extra:item)*) => {
         impl<G: ShapeTrajectory> Locomotor for $ty<G> {
             fn step(&mut self) -> Result<(), ChainError> {
                 $ty::step(self)
@@ -85,9 +96,18 @@ macro_rules! forward_locomotor {
             fn joint_torques(&self, torques: &mut [f64]) -> Result<(), ChainError> {
                 $ty::joint_torques(self, torques)
             }
+            $($extra)*
         }
     };
 }
 
-forward_locomotor!(Simulation);
+forward_locomotor!(
+    Simulation,
+    fn step_towards(&mut self, t_end: f64) -> Result<(), ChainError> {
+        Simulation::step_towards(self, t_end)
+    },
+    fn run_stats(&self) -> Option<RunStats> {
+        Some(Simulation::run_stats(self))
+    }
+);
 forward_locomotor!(QuasiStatic);

@@ -73,9 +73,11 @@ struct Term {
 }
 
 impl<G: ShapeTrajectory> QuasiStatic<G> {
-    /// The quasi-static model at `t = 0` with the central link at `initial_pose`. The step is the
-    /// gait's period over `accuracy.steps_per_cycle` (or `accuracy.time_step` for an aperiodic
-    /// gait); the other accuracy settings do not apply.
+    /// The quasi-static model at `t = 0` with the central link at `initial_pose`. It steps with a
+    /// fixed step: the gait's period over `accuracy.steps_per_cycle` (default
+    /// [`Accuracy::steps_per_cycle_for`]), or for an aperiodic gait `accuracy.time_step` (default:
+    /// the shape's time scale at `t = 0` over the same count); the other accuracy settings do not
+    /// apply.
     ///
     /// # Errors
     /// [`ChainError::QuasiStaticUnsupported`] unless every link has the viscous law or every link
@@ -134,9 +136,22 @@ impl<G: ShapeTrajectory> QuasiStatic<G> {
                 reason: "only the viscous law (3) or the Coulomb box law (4) on every link; use Simulation for others",
             });
         };
+        let steps = accuracy
+            .steps_per_cycle
+            .unwrap_or_else(|| accuracy.steps_per_cycle_for(&env));
         let nominal_step = match gait.period() {
-            Some(t) if t.is_finite() && t > 0.0 => t / accuracy.steps_per_cycle_for(&env) as f64,
-            _ => accuracy.time_step,
+            Some(t) if t.is_finite() && t > 0.0 => t / steps as f64,
+            _ => match accuracy.time_step {
+                Some(h) => h,
+                None => {
+                    let mut probe = ChainData::new(&chain);
+                    {
+                        let (r, rd, rdd) = probe.shape_buffers();
+                        gait.evaluate(0.0, r, rd, rdd)?;
+                    }
+                    crate::sim::gait_time_scale(None, &probe) / steps as f64
+                }
+            },
         };
         let n = chain.link_count();
         let data = ChainData::new(&chain);

@@ -14,38 +14,78 @@ use crate::{Chain, ChainError, Environment};
 
 /// The accuracy knobs of [`Simulation`], in one place.
 ///
-/// The defaults give stride lengths within 0.5 % of the converged value for the paper's cases
-/// (11-link robot, f = 1 Hz, A = 10-50 deg, viscous, Coulomb and fine-sand laws); the crate's
-/// convergence test checks this against runs with 8x more steps and a 10x smaller regularisation.
+/// # Error-controlled (`tolerance = Some(tol)`)
+/// The full dynamics are integrated with adaptive step-size control to the relative tolerance
+/// `tol`: every step's local error in the body velocity is estimated (BDF2 corrector against a
+/// quadratic-extrapolation predictor), a step whose error exceeds the tolerance is rejected and
+/// retried shorter, and the next step is sized from the error (see [`Simulation`]). The absolute
+/// floor of the velocity error is `tol L / T` (`L` the body length, `T` the gait's period, or
+/// for an aperiodic gait the time scale of its shape rates at `t = 0`), and the sign
+/// regularisation band is brought under the same control: unless set, its half-width is
+/// `1e-2 tol L / T`, so a tighter tolerance also narrows the band.
+///
+/// A step ends just past any switch of a link velocity component (a sign change from outside
+/// the band to outside it), so no step integrates across a Coulomb force's jump, and the cycle
+/// means of `nereis-metrics` (trapezoidal rule over the steps) inherit the control.
+///
+/// Measured at [`DEFAULT_TOLERANCE`] (1e-6) on the sampled validation grid of issue 13
+/// (`nereis-metrics`' `accuracy_grid` test: the paper's robot on fine sand; 5 links of 1 kg on
+/// multi-blade sand at A 60 deg, f 2 Hz; the light 15-link robot of issue 13 on Coulomb
+/// 0.12/0.49 at f 0.2 Hz; 21 links on Coulomb 0.8/0.2; 41 links of 1 g on viscous c 0.01;
+/// viscous c 10 at A 5 deg, f 0.2 Hz; the turning gait at psi 20 deg; per-link laws with
+/// parallel parking): stride, power, head-link force, heading change and lateral displacement of
+/// cycle 4 within 0.3 % (or 1e-5 body lengths, 1e-4 rad, 1e-6 W, 1e-6 N) of the run at a 100x
+/// tighter tolerance. At 1e-5 the stride and power still hold there, but the head-link force
+/// (up to 4x the allowance) and heading change (1.5x) do not. Consecutive cycles of a periodic
+/// steady state differ by noise of the size of the error (on fine sand at 1e-5: about 1e-4 rad
+/// of heading and 1e-5 m laterally per cycle), since the stick-slip switches make the steps
+/// differ from cycle to cycle.
+///
+/// # Fixed step (the default)
+/// With `tolerance = None`, or with `steps_per_cycle` or `time_step` set, the step is fixed
+/// (real-time and deterministic loops; exactly periodic steady states): `steps_per_cycle` per
+/// period, else `time_step`, else the laws' automatic count
+/// ([`steps_per_cycle_for`](Self::steps_per_cycle_for)) per period, or per time scale of an
+/// aperiodic gait (never a constant). [`Simulation::run_stats`] flags a user-set step coarser
+/// than the automatic one. The automatic counts give strides within 0.5 % of the converged value
+/// for the paper's cases (11-link robot, f = 1 Hz, A = 10-50 deg, viscous, Coulomb and fine-sand
+/// laws; the crate's convergence test); elsewhere (other frequencies, light robots) they can be
+/// off by several per cent: use error control there.
+///
+/// [`DEFAULT_TOLERANCE`]: Self::DEFAULT_TOLERANCE
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Accuracy {
-    /// Time steps per period of a periodic gait; `None` (the default) chooses by the laws:
-    /// 32 when every link is viscous, 256 for Coulomb-type laws without stiction, 6400 when a
-    /// law has stiction (`sigma > mu`). With stiction the stride converges only to first order in
-    /// the step (stick and slip switch within steps): on fine sand at 1600 steps it is 0.8 % off at
-    /// A = 10 deg and 3 % off at A = 40 deg (where the stride is small, near its change of sign),
-    /// at 6400 within 0.2 %. The defaults are set for strides (and power); quantities that are a
-    /// small mean of a large oscillation need finer steps: the head-link force of a viscous run
-    /// is 1.6 % off at 32 steps and 0.3 % at 128.
+    /// Error control: the relative tolerance of the local error per step (-, finite, in
+    /// `[1e-10, 0.1]`; default `None`, fixed steps). [`Accuracy::DEFAULT_TOLERANCE`] is the
+    /// recommended value. Ignored when `steps_per_cycle` or `time_step` is set.
+    pub tolerance: Option<f64>,
+    /// Fixed-step mode: time steps per period of a periodic gait (>= 4; default `None`, error
+    /// control). With stiction the fixed-step stride converges only to first order in the step
+    /// (stick and slip switch within steps); the automatic count is
+    /// [`steps_per_cycle_for`](Self::steps_per_cycle_for).
     pub steps_per_cycle: Option<usize>,
-    /// Time step for gaits without a period (s; default 2.5e-3 s).
-    pub time_step: f64,
+    /// Fixed-step mode: the time step (s, finite, > 0; default `None`). Used for gaits without a
+    /// period, or for any gait when `steps_per_cycle` is `None`.
+    pub time_step: Option<f64>,
     /// Regularisation of the Coulomb-type laws at zero velocity: the sign is replaced by a linear
-    /// ramp of this half-width (default [`Regularization::default`]; see `resistive-friction`).
-    pub regularization: Regularization,
+    /// ramp of this half-width (default `None`: `1e-2 tolerance L / T` in error-controlled mode,
+    /// [`Regularization::default`] (1e-5 m/s) in fixed-step mode).
+    pub regularization: Option<Regularization>,
     /// The implicit step's Newton iteration stops when its update is below this velocity (m/s;
-    /// the angular part is scaled by the body length; default 1e-9 m/s).
+    /// the angular part is scaled by the body length; default 1e-9 m/s). In error-controlled
+    /// mode the iteration also stops below 1e-3 of the velocity error floor, if that is smaller.
     pub newton_tolerance: f64,
-    /// Newton iterations allowed per step before [`ChainError::NewtonDidNotConverge`] (default 60).
+    /// Newton iterations allowed per step before the step is retried shorter (default 60).
     pub max_newton_iterations: usize,
 }
 
 impl Default for Accuracy {
     fn default() -> Self {
         Self {
+            tolerance: None,
             steps_per_cycle: None,
-            time_step: 2.5e-3,
-            regularization: Regularization::default(),
+            time_step: None,
+            regularization: None,
             newton_tolerance: 1e-9,
             max_newton_iterations: 60,
         }
@@ -53,51 +93,140 @@ impl Default for Accuracy {
 }
 
 impl Accuracy {
-    /// The steps per cycle used for `env`: the explicit setting, or the automatic choice.
+    /// The recommended relative tolerance of error control, 1e-6
+    /// ([`Accuracy::error_controlled`]): the loosest of 1e-5, 2e-6 and 1e-6 at which the sampled
+    /// validation grid (`nereis-metrics`' `accuracy_grid` test) holds.
+    pub const DEFAULT_TOLERANCE: f64 = 1e-6;
+
+    /// Error control at [`Accuracy::DEFAULT_TOLERANCE`].
+    pub fn error_controlled() -> Self {
+        Self::with_tolerance(Self::DEFAULT_TOLERANCE)
+    }
+
+    /// Error control at relative tolerance `tolerance` (other settings default).
+    pub fn with_tolerance(tolerance: f64) -> Self {
+        Self {
+            tolerance: Some(tolerance),
+            ..Self::default()
+        }
+    }
+
+    /// Fixed-step mode with `steps` steps per period.
+    pub fn fixed_steps_per_cycle(steps: usize) -> Self {
+        Self {
+            steps_per_cycle: Some(steps),
+            ..Self::default()
+        }
+    }
+
+    /// The same settings with the tolerance divided by `factor` (> 1 tightens), and an explicit
+    /// regularisation band narrowed by the same factor (an automatic band follows the tolerance
+    /// by itself): the reference of a `verify` run (factor 10) or of a converged run (100).
+    /// Fixed-step settings get `factor` times the steps (or a step `factor` times shorter).
+    pub fn tightened(&self, factor: f64) -> Self {
+        let f = if factor.is_finite() && factor > 0.0 {
+            factor
+        } else {
+            1.0
+        };
+        Self {
+            tolerance: self.tolerance.map(|t| (t / f).max(1e-10)),
+            steps_per_cycle: self
+                .steps_per_cycle
+                .map(|n| ((n as f64) * f).ceil() as usize),
+            time_step: self.time_step.map(|h| h / f),
+            regularization: self
+                .regularization
+                .and_then(|r| Regularization::new(r.velocity_scale() / f).ok()),
+            ..*self
+        }
+    }
+
+    /// Whether this is fixed-step mode (no tolerance, or `steps_per_cycle` or `time_step` set).
+    pub fn is_fixed_step(&self) -> bool {
+        self.tolerance.is_none() || self.steps_per_cycle.is_some() || self.time_step.is_some()
+    }
+
+    /// The automatic steps per cycle of fixed-step mode for `env`: 32 when every link is viscous,
+    /// 256 for Coulomb-type laws without stiction, 6400 when a law has stiction (`sigma > mu`).
+    /// On the paper's 11-link robot at 1 Hz these give strides within 0.5 % of the converged
+    /// value (the crate's convergence test); elsewhere use error control.
     pub fn steps_per_cycle_for(&self, env: &Environment) -> usize {
-        self.steps_per_cycle.unwrap_or_else(|| {
-            if env.links().iter().all(|l| {
-                matches!(
-                    l.law().quasi_static_form(),
-                    Some(QuasiStaticForm::Viscous { .. })
-                )
-            }) {
-                32
-            } else if env.links().iter().any(|l| l.law().stiction().is_some()) {
-                6400
-            } else {
-                256
-            }
-        })
+        if env.links().iter().all(|l| {
+            matches!(
+                l.law().quasi_static_form(),
+                Some(QuasiStaticForm::Viscous { .. })
+            )
+        }) {
+            32
+        } else if env.links().iter().any(|l| l.law().stiction().is_some()) {
+            6400
+        } else {
+            256
+        }
     }
 
     pub(crate) fn validate(&self) -> Result<(), ChainError> {
+        if let Some(t) = self
+            .tolerance
+            .filter(|t| !(t.is_finite() && (1e-10..=0.1).contains(t)))
+        {
+            return Err(ChainError::InvalidOption {
+                name: "tolerance (allowed: 1e-10 to 0.1)",
+                value: t,
+            });
+        }
         if let Some(n) = self.steps_per_cycle.filter(|&n| n < 4) {
             return Err(ChainError::InvalidOption {
-                name: "steps_per_cycle",
+                name: "steps_per_cycle (allowed: 4 or more)",
                 value: n as f64,
             });
         }
-        if !(self.time_step.is_finite() && self.time_step > 0.0) {
+        if let Some(h) = self.time_step.filter(|h| !(h.is_finite() && *h > 0.0)) {
             return Err(ChainError::InvalidOption {
-                name: "time_step",
-                value: self.time_step,
+                name: "time_step (allowed: finite, > 0 s)",
+                value: h,
             });
         }
         if !(self.newton_tolerance.is_finite() && self.newton_tolerance > 0.0) {
             return Err(ChainError::InvalidOption {
-                name: "newton_tolerance",
+                name: "newton_tolerance (allowed: finite, > 0 m/s)",
                 value: self.newton_tolerance,
             });
         }
         if self.max_newton_iterations == 0 {
             return Err(ChainError::InvalidOption {
-                name: "max_newton_iterations",
+                name: "max_newton_iterations (allowed: 1 or more)",
                 value: 0.0,
             });
         }
         Ok(())
     }
+}
+
+/// The work and accuracy record of a run (since the model was made), for callers that report
+/// how a result was obtained (a CLI's `accuracy` object).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[non_exhaustive]
+pub struct RunStats {
+    /// The relative tolerance of error-controlled mode (`None` in fixed-step mode).
+    pub tolerance: Option<f64>,
+    /// The fixed step (s) of fixed-step mode (`None` in error-controlled mode).
+    pub fixed_step: Option<f64>,
+    /// The regularisation half-width used (m/s).
+    pub regularization: f64,
+    /// Steps accepted.
+    pub steps_accepted: u64,
+    /// Steps rejected (error above the tolerance, or Newton failed) and retried shorter.
+    pub steps_rejected: u64,
+    /// Newton iterations over all steps tried.
+    pub newton_iterations: u64,
+    /// Force-law evaluations of the whole chain (each evaluates every link's law).
+    pub force_evaluations: u64,
+    /// Fixed-step mode only: the step is coarser than the laws' automatic choice
+    /// ([`Accuracy::steps_per_cycle_for`]), so results can be off by more than the stated
+    /// accuracy. Never set in error-controlled mode.
+    pub coarse_fixed_step: bool,
 }
 
 /// How the body moves at the start of a simulation.
@@ -133,11 +262,23 @@ pub enum InitialVelocity {
 ///   ramp of half-width `eps` in place of the sign), and the 3 x 3 nonlinear system is solved by
 ///   Newton's method with the analytic Jacobian of the laws and a backtracking line search;
 /// * the velocity-weakening (Stribeck) factor of the general law (5),
-///   `mu + (sigma - mu) exp(-|3v/(2 v_b)|^3)`, is evaluated at the previous step's velocity
-///   while the sign (and the viscous term) stay implicit. The law is non-monotone in `v`, so its
-///   fully implicit step can have several solutions or none near the last one; with the factor
-///   lagged every step is a monotone problem with a unique solution, and the lag vanishes with
-///   the step (the convergence test measures what it costs).
+///   `mu + (sigma - mu) exp(-|3v/(2 v_b)|^3)` (any law's part behind
+///   [`FrictionLaw::force_and_jacobian_lagged`](resistive_friction::FrictionLaw::force_and_jacobian_lagged)),
+///   is evaluated at a lagged velocity while the sign (and the viscous term) stay implicit. The
+///   law is non-monotone in `v`, so its fully implicit step can have several solutions or none
+///   near the last one; with the factor lagged every step is a monotone problem with a unique
+///   solution. In fixed-step mode the lag is the previous step's velocity (first order in the
+///   step; the convergence test measures what it costs). Under error control the step is solved
+///   twice, first with the factor at the predictor's velocity, then at the first solution's, and
+///   the change between the two enters the error estimate, so the factor is implicit to within
+///   the tolerance;
+/// * error control (see [`Accuracy`]): the local error is estimated from the difference between
+///   the BDF2 corrector and a quadratic extrapolation of the last three body velocities (the
+///   predictor, also Newton's first guess), scaled by `(2/9)/(1 + 2/9)`; a step above the
+///   tolerance is rejected, and the next step is `0.9 err^(-1/3)` times the last (at most 4x,
+///   at least 0.2x). A step is also cut to end just past the first link velocity component that
+///   changes sign inside it. On a periodic gait the steps never cross a period boundary and each
+///   cycle first proposes the previous cycle's accepted steps.
 ///
 /// Why this and not an explicit or general-purpose stiff solver: inside the regularisation band
 /// the Coulomb-type laws have slopes `m g mu / eps` (about 3e4 N s/m for 33 g links at
@@ -154,24 +295,182 @@ pub struct Simulation<G> {
     env: Environment,
     gait: G,
     accuracy: Accuracy,
-    nominal_step: f64,
+    /// The regularisation in use (resolved from `accuracy`).
+    regularization: Regularization,
+    /// Fixed step (s), or `None` for error control.
+    fixed_step: Option<f64>,
+    /// Error control: the velocity error floor (m/s).
+    velocity_floor: f64,
+    /// Error control: the step to try next (s).
+    next_step: f64,
+    /// Error control: the smallest step allowed (s).
+    min_step: f64,
+    /// Error control of a periodic gait: the step schedule (see [`Schedule`]).
+    schedule: Schedule,
+    /// Whether a law has a velocity-weakening part (two passes per step under error control).
+    has_stiction: bool,
     data: ChainData,
     forces: Vec<Vector2<f64>>,
     scratch_forces: Vec<Vector2<f64>>,
+    saved_forces: Vec<Vector2<f64>>,
     lag: Vec<Vector2<f64>>,
+    /// Error control: the links' local velocities at the start of the step being tried.
+    start_velocities: Vec<Vector2<f64>>,
+    state: State,
+    stats: RunStats,
+}
+
+/// The integrator's state at the current time, and the history that the multistep formula and
+/// its predictor use.
+#[derive(Clone, Copy, Debug)]
+struct State {
     time: f64,
     pose: Pose,
     heading: f64,
     com: Vector2<f64>,
     xi: Vector3<f64>,
+    /// Body velocity one and two accepted steps back.
     xi_prev: Vector3<f64>,
+    xi_prev2: Vector3<f64>,
+    /// Body acceleration at the start (for the first step's error estimate).
+    xi_dot0: Vector3<f64>,
+    /// The last two accepted steps (s).
     step_prev: f64,
+    step_prev2: f64,
     momentum_world: Vector3<f64>,
     momentum_world_prev: Vector3<f64>,
     wrench: Vector3<f64>,
     steps: u64,
-    newton_iterations: u64,
 }
+
+/// Where a step evaluates the laws' velocity-weakening (Stribeck) part.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Lag {
+    /// At the previous step's velocities (fixed-step mode: first order in the step).
+    Previous,
+    /// At the predictor's velocities at the end of the step (error control, first pass).
+    Predictor,
+    /// At the velocities already in `lag` (error control, second pass: the first pass's
+    /// solution, so that the level is implicit to within the change between the passes).
+    Given,
+}
+
+/// The step schedule of error control on a periodic gait.
+///
+/// A step-size controller feeds the state's own error back into the step sizes, so a run whose
+/// state is periodic does not repeat its steps from cycle to cycle, and its cycles differ by
+/// noise of the size of the tolerance (which a steady-state search, or a symmetry, would see).
+/// So each cycle proposes the accepted steps of the previous one (their end phases in the
+/// period), every step still checked against the tolerance: a rejected step is shortened by the
+/// controller as usual and the new steps are recorded for the next cycle, a step accepted with an
+/// error below [`MERGE_ERROR`] may take two of the old steps at once, and steps never cross a
+/// period boundary. Once the state is periodic the steps repeat exactly, and so do the cycles.
+#[derive(Clone, Debug)]
+struct Schedule {
+    /// The period (s); `None`: no schedule.
+    period: Option<f64>,
+    /// End phases (s, in `(0, T]`) of the previous cycle's accepted steps, increasing.
+    previous: Vec<f64>,
+    /// End phases recorded in the current cycle.
+    current: Vec<f64>,
+    /// The last accepted step's error was below [`MERGE_ERROR`].
+    may_merge: bool,
+}
+
+/// A step accepted with an error below this may be followed by a step spanning two of the
+/// schedule's (`2^-3`: twice the step, with the third-order error, would still be within 1).
+const MERGE_ERROR: f64 = 0.125;
+
+/// The largest number of steps per cycle a schedule records (beyond it the controller alone
+/// chooses; the buffers are allocated once).
+const MAX_SCHEDULE: usize = 1 << 15;
+
+impl Schedule {
+    fn new(period: Option<f64>) -> Self {
+        let capacity = if period.is_some() { MAX_SCHEDULE } else { 0 };
+        Self {
+            period,
+            previous: Vec::with_capacity(capacity),
+            current: Vec::with_capacity(capacity),
+            may_merge: false,
+        }
+    }
+
+    /// Cycle index and phase (s) of `time`.
+    fn phase(t: f64, period: f64) -> (f64, f64) {
+        let k = ((t + 1e-9 * period) / period).floor();
+        (k, (t - k * period).max(0.0))
+    }
+
+    /// The step to take at `time` given the controller's proposal `h`: up to the next point of
+    /// the previous cycle's steps (or the one after, if merging), never across the period's end.
+    fn proposal(&self, time: f64, h: f64) -> Option<f64> {
+        let period = self.period?;
+        let (k, phase) = Self::phase(time, period);
+        let to_boundary = (k + 1.0) * period - time;
+        let slack = 1e-9 * period;
+        let mut next = self.previous.iter().copied().filter(|&p| p > phase + slack);
+        let scheduled = match (next.next(), self.may_merge) {
+            (Some(p), true) => next.next().or(Some(p)),
+            (p, _) => p,
+        };
+        let step = match scheduled {
+            // The schedule's step, unless a rejection put the run just short of its point: then
+            // the controller's step up to the following one.
+            Some(p) if p - phase > 0.2 * h.min(to_boundary) => (p - phase).min(to_boundary),
+            _ => h.min(to_boundary),
+        };
+        // No sliver before the boundary.
+        Some(if to_boundary - step < 0.2 * step {
+            to_boundary
+        } else {
+            step
+        })
+    }
+
+    /// Records an accepted step from `t0` to `t1` with error `err`.
+    fn accepted(&mut self, t0: f64, t1: f64, err: f64) {
+        let Some(period) = self.period else {
+            return;
+        };
+        self.may_merge = err < MERGE_ERROR;
+        let (k0, _) = Self::phase(t0, period);
+        let (k1, phase1) = Self::phase(t1, period);
+        if k1 > k0 {
+            // The step ended the cycle: its steps become the schedule.
+            if self.current.len() < self.current.capacity() {
+                self.current.push(period);
+            }
+            std::mem::swap(&mut self.previous, &mut self.current);
+            self.current.clear();
+            if phase1 > 1e-9 * period {
+                self.current.push(phase1);
+            }
+        } else if self.current.len() < self.current.capacity() {
+            self.current.push(phase1);
+        }
+    }
+}
+
+/// A switch (a link velocity component changing sign) later than this fraction of a step is
+/// taken as located; an earlier one cuts the step to just past it.
+const SWITCH_LATE: f64 = 0.95;
+/// The cut step ends this factor past the interpolated switch.
+const SWITCH_OVERSHOOT: f64 = 1.02;
+/// Cuts at switches per step at most (then the error control alone decides).
+const MAX_SWITCH_CUTS: u32 = 4;
+
+/// The regularisation half-width of error-controlled mode over `tolerance L / T`.
+const BAND_FACTOR: f64 = 1e-2;
+
+/// Safety factor and bounds of the step-size controller.
+const SAFETY: f64 = 0.9;
+const MAX_GROWTH: f64 = 4.0;
+const MIN_SHRINK: f64 = 0.2;
+/// The local error of variable-step BDF2 over the difference between the corrector and the
+/// quadratic-extrapolation predictor: `(2/9) / (1 + 2/9)` at constant steps (the BDF2 error
+/// constant is `-(2/9) h^3 x'''`, the predictor's `h^3 x'''`).
+const BDF2_ESTIMATE: f64 = 2.0 / 11.0;
 
 impl<G: ShapeTrajectory> Simulation<G> {
     /// A simulation starting at `t = 0` with the central link at `initial_pose` and the given
@@ -203,10 +502,6 @@ impl<G: ShapeTrajectory> Simulation<G> {
                 laws: env.link_count(),
             });
         }
-        let nominal_step = match gait.period() {
-            Some(t) if t.is_finite() && t > 0.0 => t / accuracy.steps_per_cycle_for(&env) as f64,
-            _ => accuracy.time_step,
-        };
         let mut data = ChainData::new(&chain);
         {
             let (r, rd, rdd) = data.shape_buffers();
@@ -214,6 +509,16 @@ impl<G: ShapeTrajectory> Simulation<G> {
         }
         data.check_finite(0.0)?;
         data.update(&chain);
+        let time_scale = gait_time_scale(gait.period(), &data);
+        let auto_steps = accuracy.steps_per_cycle_for(&env);
+        let (fixed_step, coarse) = fixed_step_for(&accuracy, gait.period(), time_scale, auto_steps);
+        let velocity_scale = chain.body_length() / time_scale;
+        let tolerance = accuracy.tolerance.unwrap_or(Accuracy::DEFAULT_TOLERANCE);
+        let regularization = match (accuracy.regularization, fixed_step) {
+            (Some(r), _) => r,
+            (None, Some(_)) => Regularization::default(),
+            (None, None) => Regularization::new(BAND_FACTOR * tolerance * velocity_scale)?,
+        };
         let xi = match initial_velocity {
             InitialVelocity::Rest => Vector3::zeros(),
             InitialVelocity::Body(tw) => twist_vec(&tw),
@@ -227,56 +532,113 @@ impl<G: ShapeTrajectory> Simulation<G> {
         }
         let n = chain.link_count();
         let mut forces = vec![Vector2::zeros(); n];
-        let (wrench, _) =
-            wrench_and_jacobian(&env, &accuracy.regularization, &data, &xi, &mut forces);
+        let (wrench, _) = wrench_and_jacobian(&env, &regularization, &data, &xi, &mut forces);
+        let xi_dot0 = forward_dynamics_vec(&chain, &data, &xi, &wrench);
         let p = data.inertia * xi + data.shape_momentum;
         let mu = wrench_vec(&initial_pose.transform_wrench(&vec_wrench(&p)));
         let com = initial_pose.act_point(data.com);
         let mut lag = vec![Vector2::zeros(); n];
         local_velocities(&data, &xi, &mut lag);
+        let has_stiction = env.links().iter().any(|l| l.law().stiction().is_some());
+        let schedule = Schedule::new(
+            gait.period()
+                .filter(|t| t.is_finite() && *t > 0.0 && fixed_step.is_none()),
+        );
         Ok(Self {
             chain,
             env,
             gait,
             accuracy,
-            nominal_step,
+            regularization,
+            fixed_step,
+            velocity_floor: tolerance * velocity_scale,
+            next_step: 1e-3 * time_scale * tolerance.sqrt(),
+            min_step: 1e-12 * time_scale,
+            has_stiction,
+            schedule,
             data,
             forces,
             scratch_forces: vec![Vector2::zeros(); n],
+            saved_forces: vec![Vector2::zeros(); n],
             lag,
-            time: 0.0,
-            pose: initial_pose,
-            heading: initial_pose.theta(),
-            com,
-            xi,
-            xi_prev: xi,
-            step_prev: 0.0,
-            momentum_world: mu,
-            momentum_world_prev: mu,
-            wrench,
-            steps: 0,
-            newton_iterations: 0,
+            start_velocities: vec![Vector2::zeros(); n],
+            state: State {
+                time: 0.0,
+                pose: initial_pose,
+                heading: initial_pose.theta(),
+                com,
+                xi,
+                xi_prev: xi,
+                xi_prev2: xi,
+                xi_dot0,
+                step_prev: 0.0,
+                step_prev2: 0.0,
+                momentum_world: mu,
+                momentum_world_prev: mu,
+                wrench,
+                steps: 0,
+            },
+            stats: RunStats {
+                tolerance: fixed_step.is_none().then_some(tolerance),
+                fixed_step,
+                regularization: regularization.velocity_scale(),
+                coarse_fixed_step: coarse,
+                ..RunStats::default()
+            },
         })
     }
 
-    /// Advance by one nominal step (period / `steps_per_cycle`, or `time_step`).
+    /// Advance by one step: in error-controlled mode one accepted adaptive step, in fixed-step
+    /// mode one fixed step.
     pub fn step(&mut self) -> Result<(), ChainError> {
-        self.step_by(self.nominal_step)
+        match self.fixed_step {
+            Some(h) => self.step_by(h),
+            None => {
+                let h = self.proposal();
+                self.adaptive_step(h).map(|_| ())
+            }
+        }
     }
 
-    /// Advance to time `t_end` (s) with nominal steps, shortening the last one or two so that the
-    /// simulation lands exactly on `t_end`. Does nothing if `t_end <= time()`.
-    pub fn advance_to(&mut self, t_end: f64) -> Result<(), ChainError> {
-        while let Some((step, last)) = next_step(self.time, t_end, self.nominal_step)? {
-            self.step_by(step)?;
-            if last {
-                self.time = t_end;
+    /// Advance by one step (as [`step`](Self::step)) that does not pass `t_end` (s); does nothing
+    /// if `t_end <= time()`. Callers that integrate along the run (cycle means) step with this
+    /// and sample after every step.
+    pub fn step_towards(&mut self, t_end: f64) -> Result<(), ChainError> {
+        let h = match self.fixed_step {
+            Some(h) => h,
+            None => self.proposal(),
+        };
+        if let Some((step, last)) = next_step(self.state.time, t_end, h)? {
+            let taken = match self.fixed_step {
+                Some(_) => {
+                    self.step_with_retries(step, 0)?;
+                    step
+                }
+                None => self.adaptive_step(step)?,
+            };
+            // The error control may have shortened the step: land on `t_end` (removing the
+            // rounding of the sum of steps) only if the step taken was the last one.
+            if last && taken == step {
+                self.state.time = t_end;
             }
         }
         Ok(())
     }
 
-    /// Advance by a step of `h` seconds (positive and finite).
+    /// Advance to time `t_end` (s), landing exactly on it: adaptive steps (error control) or
+    /// fixed steps, with the last one or two shortened. Does nothing if `t_end <= time()`.
+    pub fn advance_to(&mut self, t_end: f64) -> Result<(), ChainError> {
+        while self.state.time < t_end {
+            let before = self.state.time;
+            self.step_towards(t_end)?;
+            if self.state.time == before {
+                break;
+            }
+        }
+        Ok(())
+    }
+
+    /// Advance by a step of `h` seconds (positive and finite), without error control.
     ///
     /// If the implicit step's Newton iteration fails (it can, with velocity-weakening Stribeck
     /// laws, whose implicit step need not have a unique solution at large steps), the step is
@@ -293,54 +655,217 @@ impl<G: ShapeTrajectory> Simulation<G> {
     }
 
     fn step_with_retries(&mut self, h: f64, depth: u32) -> Result<(), ChainError> {
-        match self.try_step(h) {
+        let guess = self.linear_guess(h);
+        match self.try_step(h, Lag::Previous, guess) {
             Err(ChainError::NewtonDidNotConverge { .. }) if depth < 6 => {
+                self.stats.steps_rejected += 1;
                 self.step_with_retries(0.5 * h, depth + 1)?;
                 self.step_with_retries(0.5 * h, depth + 1)
+            }
+            Ok(()) => {
+                self.stats.steps_accepted += 1;
+                Ok(())
             }
             other => other,
         }
     }
 
-    /// One implicit step; leaves the state untouched if it fails.
-    fn try_step(&mut self, h: f64) -> Result<(), ChainError> {
-        let t1 = self.time + h;
+    /// Newton's first guess in fixed-step mode: linear extrapolation of the last two velocities.
+    fn linear_guess(&self, h: f64) -> Vector3<f64> {
+        let s = &self.state;
+        if s.steps == 0 {
+            s.xi
+        } else {
+            s.xi + (s.xi - s.xi_prev) * (h / s.step_prev)
+        }
+    }
+
+    /// The predictor: extrapolation of the body velocity to `time + h` through the last three
+    /// accepted values (quadratic), the last two (linear) after one step, or with the initial
+    /// acceleration (Euler) at the start.
+    fn extrapolate(&self, h: f64) -> Vector3<f64> {
+        let s = &self.state;
+        match s.steps {
+            0 => s.xi + s.xi_dot0 * h,
+            1 => s.xi + (s.xi - s.xi_prev) * (h / s.step_prev),
+            _ => {
+                let (h1, h2) = (s.step_prev, s.step_prev2);
+                let l0 = (h + h1) * (h + h1 + h2) / (h1 * (h1 + h2));
+                let l1 = -h * (h + h1 + h2) / (h1 * h2);
+                let l2 = h * (h + h1) / ((h1 + h2) * h2);
+                s.xi * l0 + s.xi_prev * l1 + s.xi_prev2 * l2
+            }
+        }
+    }
+
+    /// The step to try next under error control: the controller's proposal, or for a periodic
+    /// gait the schedule's (see [`Schedule`]).
+    fn proposal(&self) -> f64 {
+        self.schedule
+            .proposal(self.state.time, self.next_step)
+            .unwrap_or(self.next_step)
+    }
+
+    /// One accepted step of error-controlled integration, trying `h` first; returns the step
+    /// taken (s).
+    fn adaptive_step(&mut self, mut h: f64) -> Result<f64, ChainError> {
+        let scale_z = self.chain.body_length();
+        let tol = self
+            .accuracy
+            .tolerance
+            .unwrap_or(Accuracy::DEFAULT_TOLERANCE);
+        let floor = self.velocity_floor;
+        let mut rejected_before = false;
+        let mut switch_cuts = 0;
+        local_velocities(&self.data, &self.state.xi, &mut self.start_velocities);
+        loop {
+            if h < self.min_step {
+                return Err(ChainError::StepTooSmall {
+                    time: self.state.time,
+                    step: h,
+                });
+            }
+            let guess = self.extrapolate(h);
+            let saved = self.state;
+            self.saved_forces.copy_from_slice(&self.forces);
+            let mut outcome = self.try_step(h, Lag::Predictor, guess);
+            let mut first_pass = None;
+            if outcome.is_ok() && self.has_stiction {
+                // Second pass with the Stribeck level at the first pass's velocities.
+                let first = self.state.xi;
+                first_pass = Some(first);
+                self.restore(saved);
+                local_velocities(&self.data, &first, &mut self.lag);
+                self.saved_forces.copy_from_slice(&self.forces);
+                outcome = self.try_step(h, Lag::Given, first);
+            }
+            match outcome {
+                Ok(()) => {}
+                Err(ChainError::NewtonDidNotConverge { .. }) => {
+                    self.restore(saved);
+                    self.stats.steps_rejected += 1;
+                    rejected_before = true;
+                    h *= 0.25;
+                    continue;
+                }
+                Err(e) => {
+                    self.restore(saved);
+                    return Err(e);
+                }
+            }
+            // The local error, from the corrector - predictor difference.
+            let coefficient = match saved.steps {
+                0 => 0.5,
+                1 => 1.0,
+                _ => BDF2_ESTIMATE,
+            };
+            let x = self.state.xi;
+            let mut err: f64 = 0.0;
+            for k in 0..3 {
+                let w = if k == 2 { scale_z } else { 1.0 };
+                let d = (x[k] - guess[k]).abs() * w * coefficient;
+                // The change between the two passes: what lagging the Stribeck level leaves.
+                let lagging = first_pass.map_or(0.0, |f: Vector3<f64>| (x[k] - f[k]).abs() * w);
+                let size = x[k].abs().max(saved.xi[k].abs()) * w;
+                err = err.max(d.max(lagging) / (floor + tol * size));
+            }
+            let order_exponent = if saved.steps == 0 { 0.5 } else { 1.0 / 3.0 };
+            let factor = if err > 0.0 {
+                SAFETY * err.powf(-order_exponent)
+            } else {
+                MAX_GROWTH
+            };
+            if err <= 1.0 && switch_cuts < MAX_SWITCH_CUTS {
+                // A link's velocity component that changes sign within the step (from outside the
+                // regularisation band to outside it) switches its Coulomb-type force there: end
+                // the step just past the first switch, so that no step integrates across one.
+                if let Some(theta) = self.first_switch() {
+                    self.restore(saved);
+                    self.stats.steps_rejected += 1;
+                    switch_cuts += 1;
+                    h *= (theta * SWITCH_OVERSHOOT).min(1.0);
+                    continue;
+                }
+            }
+            if err <= 1.0 {
+                self.stats.steps_accepted += 1;
+                let growth = if rejected_before { 1.0 } else { MAX_GROWTH };
+                self.next_step = h * factor.clamp(MIN_SHRINK, growth);
+                self.schedule.accepted(saved.time, self.state.time, err);
+                return Ok(h);
+            }
+            self.restore(saved);
+            self.stats.steps_rejected += 1;
+            rejected_before = true;
+            h *= factor.clamp(MIN_SHRINK, SAFETY);
+        }
+    }
+
+    /// The fraction of the step tried at which the first link velocity component changes sign
+    /// (linear interpolation between the start and the end of the step), if one does so at a
+    /// fraction below [`SWITCH_LATE`]; `self.lag` holds the end velocities.
+    fn first_switch(&self) -> Option<f64> {
+        let eps = self.regularization.velocity_scale();
+        let mut first: Option<f64> = None;
+        for (a, b) in self.start_velocities.iter().zip(&self.lag) {
+            for (va, vb) in [(a.x, b.x), (a.y, b.y)] {
+                if va * vb < 0.0 && va.abs() > eps && vb.abs() > eps {
+                    let theta = va.abs() / (va.abs() + vb.abs());
+                    if theta < SWITCH_LATE {
+                        first = Some(first.map_or(theta, |f: f64| f.min(theta)));
+                    }
+                }
+            }
+        }
+        first
+    }
+
+    fn restore(&mut self, saved: State) {
+        self.state = saved;
+        std::mem::swap(&mut self.forces, &mut self.saved_forces);
+        local_velocities(&self.data, &self.state.xi, &mut self.lag);
+    }
+
+    /// One implicit step from Newton's guess `guess` (the predictor); leaves the state untouched
+    /// if it fails. `lag`: where the laws' velocity-weakening part is evaluated.
+    fn try_step(&mut self, h: f64, lag: Lag, guess: Vector3<f64>) -> Result<(), ChainError> {
+        let st = self.state;
+        let t1 = st.time + h;
         {
             let (r, rd, rdd) = self.data.shape_buffers();
             self.gait.evaluate(t1, r, rd, rdd)?;
         }
         self.data.check_finite(t1)?;
         self.data.update(&self.chain);
+        if lag == Lag::Predictor {
+            local_velocities(&self.data, &guess, &mut self.lag);
+        }
 
         // Variable-step BDF2 on the world momentum (backward Euler on the first step).
-        let (a1, a0, beta, guess) = if self.steps == 0 {
-            (1.0, 0.0, 1.0, self.xi)
+        let (a1, a0, beta) = if st.steps == 0 {
+            (1.0, 0.0, 1.0)
         } else {
-            let w = h / self.step_prev;
+            let w = h / st.step_prev;
             let d = 1.0 + 2.0 * w;
-            (
-                (1.0 + w) * (1.0 + w) / d,
-                -w * w / d,
-                (1.0 + w) / d,
-                self.xi + (self.xi - self.xi_prev) * w,
-            )
+            ((1.0 + w) * (1.0 + w) / d, -w * w / d, (1.0 + w) / d)
         };
-        let mu_hat = self.momentum_world * a1 + self.momentum_world_prev * a0;
+        let mu_hat = st.momentum_world * a1 + st.momentum_world_prev * a0;
         let bh = beta * h;
         let scale = Vector3::new(1.0, 1.0, self.chain.body_length());
         let inertia = self.data.inertia;
         let b = self.data.shape_momentum;
 
-        let reg = self.accuracy.regularization;
-        let xi0 = self.xi;
-        let heading0 = self.heading;
-        let com0 = self.com;
-        let linear0 = self.momentum_world.xy();
+        let reg = self.regularization;
+        let xi0 = st.xi;
+        let heading0 = st.heading;
+        let com0 = st.com;
+        let linear0 = st.momentum_world.xy();
         let half_step_per_mass = 0.5 * h / self.chain.total_mass();
         let com_body = self.data.com;
         let env = &self.env;
         let data = &self.data;
         let lag = Some(&self.lag[..]);
+        let evaluations = std::cell::Cell::new(0u64);
         // The pose at the end of the step for end velocity x: heading by the trapezoidal rule on
         // omega, centre of mass by the trapezoidal rule on the world linear momentum, and the
         // central link placed so that the chain's centre of mass is there.
@@ -358,6 +883,7 @@ impl<G: ShapeTrajectory> Simulation<G> {
         };
         // Residual of the implicit step and its (approximate) Jacobian at body velocity x.
         let eval = |x: &Vector3<f64>, forces: &mut [Vector2<f64>]| {
+            evaluations.set(evaluations.get() + 1);
             let p_body = inertia * x + b;
             let (g1, _, _) = end_pose(x, &p_body);
             let target = wrench_vec(&g1.inverse().transform_wrench(&vec_wrench(&mu_hat)));
@@ -375,6 +901,14 @@ impl<G: ShapeTrajectory> Simulation<G> {
             (residual, jac, f, g1)
         };
         let norm = |r: &Vector3<f64>| Vector3::new(r.x, r.y, r.z / scale.z).norm();
+        let newton_tolerance = if self.fixed_step.is_some() {
+            self.accuracy.newton_tolerance
+        } else {
+            self.accuracy
+                .newton_tolerance
+                .min(1e-3 * self.velocity_floor)
+                .min(1e-2 * self.regularization.velocity_scale())
+        };
 
         let mut x = guess;
         let (mut res, mut jac, mut f, _) = eval(&x, &mut self.forces);
@@ -386,7 +920,7 @@ impl<G: ShapeTrajectory> Simulation<G> {
                 break;
             };
             let dx = -(jinv * res);
-            if dx.component_mul(&scale).norm() <= self.accuracy.newton_tolerance {
+            if dx.component_mul(&scale).norm() <= newton_tolerance {
                 // The remaining correction is below the tolerance: take it without another
                 // evaluation (the forces stay those at x, off by less than the tolerance).
                 x += dx;
@@ -407,7 +941,8 @@ impl<G: ShapeTrajectory> Simulation<G> {
                 s *= 0.5;
             }
         }
-        self.newton_iterations += iterations;
+        self.stats.newton_iterations += iterations;
+        self.stats.force_evaluations += evaluations.get();
         if !x.iter().all(|v| v.is_finite()) {
             return Err(ChainError::Diverged { time: t1 });
         }
@@ -419,36 +954,50 @@ impl<G: ShapeTrajectory> Simulation<G> {
         }
         let p1 = inertia * x + b;
         let (g1, heading1, com1) = end_pose(&x, &p1);
-        self.xi_prev = self.xi;
-        self.xi = x;
-        self.step_prev = h;
-        self.pose = g1;
-        self.heading = heading1;
-        self.com = com1;
-        self.momentum_world_prev = self.momentum_world;
-        self.momentum_world = wrench_vec(&self.pose.transform_wrench(&vec_wrench(&p1)));
-        self.wrench = f;
-        local_velocities(&self.data, &self.xi, &mut self.lag);
-        self.time = t1;
-        self.steps += 1;
+        let s = &mut self.state;
+        s.xi_prev2 = s.xi_prev;
+        s.xi_prev = s.xi;
+        s.xi = x;
+        s.step_prev2 = s.step_prev;
+        s.step_prev = h;
+        s.pose = g1;
+        s.heading = heading1;
+        s.com = com1;
+        s.momentum_world_prev = s.momentum_world;
+        s.momentum_world = wrench_vec(&g1.transform_wrench(&vec_wrench(&p1)));
+        s.wrench = f;
+        s.time = t1;
+        s.steps += 1;
+        local_velocities(&self.data, &x, &mut self.lag);
         Ok(())
+    }
+
+    /// The work and accuracy record of the run so far.
+    pub fn run_stats(&self) -> RunStats {
+        self.stats
+    }
+
+    /// The regularisation in use (resolved from [`Accuracy::regularization`]).
+    pub fn regularization(&self) -> &Regularization {
+        &self.regularization
     }
 
     /// Current time (s).
     pub fn time(&self) -> f64 {
-        self.time
+        self.state.time
     }
-    /// The nominal time step (s).
+    /// The step (s) the next [`step`](Self::step) tries: the fixed step, or in error-controlled
+    /// mode the controller's proposal.
     pub fn nominal_step(&self) -> f64 {
-        self.nominal_step
+        self.fixed_step.unwrap_or(self.next_step)
     }
     /// Steps taken so far.
     pub fn steps(&self) -> u64 {
-        self.steps
+        self.state.steps
     }
     /// Newton iterations taken so far (over all steps).
     pub fn newton_iterations(&self) -> u64 {
-        self.newton_iterations
+        self.stats.newton_iterations
     }
     /// The chain.
     pub fn chain(&self) -> &Chain {
@@ -472,23 +1021,23 @@ impl<G: ShapeTrajectory> Simulation<G> {
     }
     /// Pose `g` of the central link (`world_from_body`).
     pub fn pose(&self) -> Pose {
-        self.pose
+        self.state.pose
     }
     /// Body velocity `xi = g^-1 g'` of the central link.
     pub fn body_velocity(&self) -> Twist {
-        vec_twist(&self.xi)
+        vec_twist(&self.state.xi)
     }
     /// Body momentum `p = I(r) xi + B(r) r'` (body frame).
     pub fn body_momentum(&self) -> Wrench {
-        vec_wrench(&(self.data.inertia * self.xi + self.data.shape_momentum))
+        vec_wrench(&(self.data.inertia * self.state.xi + self.data.shape_momentum))
     }
     /// Total linear and angular momentum in the world frame (angular about the world origin).
     pub fn world_momentum(&self) -> Wrench {
-        vec_wrench(&self.momentum_world)
+        vec_wrench(&self.state.momentum_world)
     }
     /// The environment's wrench on the body (body frame, about the central link's centre).
     pub fn environment_wrench(&self) -> Wrench {
-        vec_wrench(&self.wrench)
+        vec_wrench(&self.state.wrench)
     }
     /// Environment forces on every link in the body frame (N), tail first.
     pub fn link_forces_body(&self) -> &[Vector2<f64>] {
@@ -496,36 +1045,42 @@ impl<G: ShapeTrajectory> Simulation<G> {
     }
     /// Environment force on link `i` in the world frame (N).
     pub fn link_force(&self, i: usize) -> Option<Vector2<f64>> {
-        self.forces.get(i).map(|f| self.pose.act_vector(*f))
+        self.forces.get(i).map(|f| self.state.pose.act_vector(*f))
     }
     /// World pose of link `i` (its centre and its tangent's angle).
     pub fn link_pose(&self, i: usize) -> Option<Pose> {
-        self.data.world_link_pose(&self.pose, i)
+        self.data.world_link_pose(&self.state.pose, i)
     }
     /// World velocity of link `i`'s centre (m/s).
     pub fn link_velocity(&self, i: usize) -> Option<Vector2<f64>> {
-        self.data.world_link_velocity(&self.pose, &self.xi, i)
+        self.data
+            .world_link_velocity(&self.state.pose, &self.state.xi, i)
     }
     /// World position of joint `k` (the front end of link `k`, m).
     pub fn joint_position(&self, k: usize) -> Option<Vector2<f64>> {
         let link = self.chain.links().get(k)?;
         let p = self.data.pos[k] + self.data.tangent[k] * (0.5 * link.length());
-        Some(self.pose.act_point(p))
+        Some(self.state.pose.act_point(p))
     }
     /// World position of the centre of mass of the whole chain (m).
     pub fn centre_of_mass(&self) -> Vector2<f64> {
-        self.com
+        self.state.com
     }
     /// Heading of the central link (rad), unwrapped: it counts whole turns instead of wrapping
     /// to (-pi, pi].
     pub fn heading(&self) -> f64 {
-        self.heading
+        self.state.heading
     }
     /// Body acceleration `xi'` at the current state (from the Newton-Euler forward dynamics with
     /// the current environment forces).
     pub fn body_acceleration(&self) -> Twist {
-        let f = self.wrench;
-        vec_twist(&forward_dynamics_vec(&self.chain, &self.data, &self.xi, &f))
+        let f = self.state.wrench;
+        vec_twist(&forward_dynamics_vec(
+            &self.chain,
+            &self.data,
+            &self.state.xi,
+            &f,
+        ))
     }
     /// Joint torques (N m) that realise the shape motion at the current state, written into
     /// `torques` (length `N - 1`); see [`inverse_dynamics`](crate::inverse_dynamics).
@@ -536,11 +1091,11 @@ impl<G: ShapeTrajectory> Simulation<G> {
                 other: torques.len(),
             });
         }
-        let xd = forward_dynamics_vec(&self.chain, &self.data, &self.xi, &self.wrench);
+        let xd = forward_dynamics_vec(&self.chain, &self.data, &self.state.xi, &self.state.wrench);
         inverse_dynamics_vec(
             &self.chain,
             &self.data,
-            &self.xi,
+            &self.state.xi,
             &xd,
             &self.forces,
             torques,
@@ -569,8 +1124,8 @@ impl<G: ShapeTrajectory> Simulation<G> {
         let mut torques = vec![0.0; n - 1];
         self.joint_torques(&mut torques)?;
         Ok(Sample {
-            time: self.time,
-            pose: self.pose,
+            time: self.state.time,
+            pose: self.state.pose,
             body_velocity: self.body_velocity(),
             link_poses: (0..n).filter_map(|i| self.link_pose(i)).collect(),
             link_forces: (0..n).filter_map(|i| self.link_force(i)).collect(),
@@ -600,6 +1155,51 @@ pub(crate) fn next_step(time: f64, t_end: f64, h: f64) -> Result<Option<(f64, bo
     } else {
         (h, false)
     }))
+}
+
+/// The gait's time scale (s): its period, or for an aperiodic gait `2 pi` over the shape's
+/// angular rate at `t = 0`, `sqrt(sum r''^2 / sum r'^2)` (exact for a harmonic wave whose
+/// joints' phases spread over a cycle), or 1 s for a shape at rest.
+pub(crate) fn gait_time_scale(period: Option<f64>, data: &ChainData) -> f64 {
+    if let Some(t) = period.filter(|t| t.is_finite() && *t > 0.0) {
+        return t;
+    }
+    let rate2: f64 = data.rd.iter().map(|v| v * v).sum();
+    let acc2: f64 = data.rdd.iter().map(|v| v * v).sum();
+    let omega = if rate2 > 0.0 && acc2 > 0.0 {
+        (acc2 / rate2).sqrt()
+    } else {
+        0.0
+    };
+    if omega.is_finite() && omega > 0.0 {
+        2.0 * std::f64::consts::PI / omega
+    } else {
+        1.0
+    }
+}
+
+/// The fixed step (s) of fixed-step mode (`None`: error control) and whether it is coarser than
+/// the laws' automatic choice of `auto_steps` per cycle (or per time scale).
+fn fixed_step_for(
+    accuracy: &Accuracy,
+    period: Option<f64>,
+    time_scale: f64,
+    auto_steps: usize,
+) -> (Option<f64>, bool) {
+    let periodic = period.filter(|t| t.is_finite() && *t > 0.0);
+    let auto = time_scale / auto_steps as f64;
+    match (periodic, accuracy.steps_per_cycle, accuracy.time_step) {
+        (Some(t), Some(n), _) => (Some(t / n as f64), n < auto_steps),
+        (_, _, Some(h)) => (Some(h), h > auto * (1.0 + 1e-9)),
+        // Steps per cycle asked of an aperiodic gait: the laws' count over its time scale.
+        (None, Some(_), None) => (Some(auto), false),
+        (_, None, None) => match accuracy.tolerance {
+            Some(_) => (None, false),
+            // The automatic fixed step: the laws' count per period, or per time scale of an
+            // aperiodic gait.
+            None => (Some(auto), false),
+        },
+    }
 }
 
 fn wrench_vec(w: &Wrench) -> Vector3<f64> {

@@ -34,8 +34,9 @@ fn check(law: ContactLaw, amplitude_deg: f64) {
     let steps = default.steps_per_cycle_for(&env);
     let fine = Accuracy {
         steps_per_cycle: Some(8 * steps),
-        regularization: Regularization::new(default.regularization.velocity_scale() / 10.0)
-            .unwrap(),
+        regularization: Some(
+            Regularization::new(Regularization::default().velocity_scale() / 10.0).unwrap(),
+        ),
         ..default
     };
     let s = stride(&law, amplitude_deg, default);

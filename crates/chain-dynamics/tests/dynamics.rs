@@ -191,7 +191,7 @@ fn reconstruction_with_zero_momentum() {
     let chain = random_chain(&mut rng, 9);
     let gait = random_wiggle(&mut rng, 8);
     let acc = Accuracy {
-        time_step: 1e-3,
+        time_step: Some(1e-3),
         ..Accuracy::default()
     };
     let mut sim = Simulation::new(
@@ -283,45 +283,67 @@ fn momentum_is_conserved_without_forces() {
     assert_relative_eq!(l1, l0, epsilon = 1e-12);
 }
 
-/// SE(2) equivariance: starting from h.g0 gives h.g(t).
+/// SE(2) equivariance: starting from h.g0 gives h.g(t). With the same steps (fixed-step mode)
+/// the step map is equivariant to rounding; under error control the accept/reject decisions can
+/// flip by rounding, so the two runs take different steps and agree to their accuracy.
 #[test]
 fn simulation_is_se2_equivariant() {
-    let chain = Chain::prototype_11_link();
-    let env =
-        Environment::uniform(&chain, Preset::FineSandSingleBladeTransverse.contact_law()).unwrap();
-    let gait =
-        gaits::PaperGait::turning_deg(11, 30.0, 1.0, gaits::one_wavelength_phase_lag(11), 5.0)
+    // (accuracy, position bound (m), heading bound (rad)); the error-controlled runs differed by
+    // 8e-6 m and 1.2e-4 rad when measured (turning gait, 1.5 cycles, fine sand).
+    for (accuracy, bound, angle_bound) in [
+        (Accuracy::fixed_steps_per_cycle(6400), 1e-9, 1e-9),
+        (
+            Accuracy::error_controlled(),
+            1e-4 * Chain::prototype_11_link().body_length(),
+            1e-3,
+        ),
+    ] {
+        let chain = Chain::prototype_11_link();
+        let env = Environment::uniform(&chain, Preset::FineSandSingleBladeTransverse.contact_law())
             .unwrap();
-    let g0 = Pose::new(0.01, 0.02, 0.1);
-    let h = Pose::new(-1.5, 2.0, 2.4);
-    let mut a = Simulation::new(
-        chain.clone(),
-        env.clone(),
-        gait.clone(),
-        Accuracy::default(),
-        g0,
-        InitialVelocity::Rest,
-    )
-    .unwrap();
-    let mut b = Simulation::new(
-        chain,
-        env,
-        gait,
-        Accuracy::default(),
-        h.compose(&g0),
-        InitialVelocity::Rest,
-    )
-    .unwrap();
-    a.advance_to(1.5).unwrap();
-    b.advance_to(1.5).unwrap();
-    let expect = h.compose(&a.pose());
-    let got = b.pose();
-    assert!((expect.x() - got.x()).abs() < 1e-9 && (expect.y() - got.y()).abs() < 1e-9);
-    assert!((expect.cos() - got.cos()).abs() < 1e-9 && (expect.sin() - got.sin()).abs() < 1e-9);
-    assert!(
-        a.pose().translation().norm() > 0.01,
-        "the body must have moved"
-    );
+        let gait =
+            gaits::PaperGait::turning_deg(11, 30.0, 1.0, gaits::one_wavelength_phase_lag(11), 5.0)
+                .unwrap();
+        let g0 = Pose::new(0.01, 0.02, 0.1);
+        let h = Pose::new(-1.5, 2.0, 2.4);
+        let mut a = Simulation::new(
+            chain.clone(),
+            env.clone(),
+            gait.clone(),
+            accuracy,
+            g0,
+            InitialVelocity::Rest,
+        )
+        .unwrap();
+        let mut b = Simulation::new(
+            chain,
+            env,
+            gait,
+            accuracy,
+            h.compose(&g0),
+            InitialVelocity::Rest,
+        )
+        .unwrap();
+        a.advance_to(1.5).unwrap();
+        b.advance_to(1.5).unwrap();
+        let expect = h.compose(&a.pose());
+        let got = b.pose();
+        assert!(
+            (expect.x() - got.x()).abs() < bound && (expect.y() - got.y()).abs() < bound,
+            "{accuracy:?}: {expect:?} vs {got:?}"
+        );
+        assert!(
+            (expect.cos() - got.cos()).abs() < angle_bound
+                && (expect.sin() - got.sin()).abs() < angle_bound,
+            "{accuracy:?}: heading {} vs {}",
+            expect.theta(),
+            got.theta()
+        );
+        assert!(
+            a.pose().translation().norm() > 0.01,
+            "the body must have moved"
+        );
+    }
 }
 
 /// Isotropic viscous drag with the same c/m on every link: the world linear momentum decays as

@@ -237,13 +237,17 @@ fn user_general_law_with_stiction_moves_as_the_shipped_one() {
             .collect(),
     )
     .unwrap();
-    // Both are recognised as having stiction, so they get the same steps.
+    // Both are recognised as having stiction, so they get the same fixed steps. (Under error
+    // control the user law's different rounding of exp can flip an accept/reject decision, and
+    // the runs then agree only to their tolerance.)
     let acc = Accuracy::default();
-    assert_eq!(
-        acc.steps_per_cycle_for(&mine),
-        acc.steps_per_cycle_for(&shipped)
+    let steps = acc.steps_per_cycle_for(&shipped);
+    assert_eq!(acc.steps_per_cycle_for(&mine), steps);
+    let fixed = Accuracy::fixed_steps_per_cycle(steps);
+    assert_same(
+        sim_stride_with(mine, fixed),
+        sim_stride_with(shipped, fixed),
     );
-    assert_same(sim_stride(mine), sim_stride(shipped));
 }
 
 #[test]

@@ -1,6 +1,6 @@
 //! Metrics of one gait cycle and the steady-state search.
 
-use chain_dynamics::Locomotor;
+use chain_dynamics::{Accuracy, Locomotor, RunStats};
 use gaits::WaveDirection;
 use nalgebra::Vector2;
 use resistive_friction::STANDARD_GRAVITY;
@@ -70,8 +70,9 @@ impl CycleMetrics {
 /// When successive cycles count as the same (the steady state), and how long to look.
 ///
 /// Two cycles agree when each of `S_L`, `P`, `F_h`, heading change and lateral displacement
-/// differs by at most `atol + rtol |value|` (value of the later cycle), with the absolute
-/// tolerance of that metric. The state is steady when the last `consecutive` comparisons all
+/// differs by at most `atol + cycle_rtol |value|` (value of the later cycle), with the absolute
+/// tolerance of that metric. These say when the *transient* has died out; they are not the
+/// integration error, which `chain-dynamics`' `Accuracy::tolerance` controls. The state is steady when the last `consecutive` comparisons all
 /// agree and at least `min_cycles` cycles have run; the last cycle is then the steady one.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -80,8 +81,10 @@ pub struct SteadyOptions {
     pub max_cycles: usize,
     /// Fewest cycles before steady may be declared (default 3: cycle 0 starts from rest).
     pub min_cycles: usize,
-    /// Relative tolerance (default 1e-3).
-    pub rtol: f64,
+    /// Relative cycle-to-cycle agreement that counts as steady (default 1e-3; not the
+    /// integration tolerance). Serialised as `cycle_rtol`; `rtol` is read too.
+    #[serde(alias = "rtol")]
+    pub cycle_rtol: f64,
     /// Absolute tolerance on `S_L` and the lateral displacement (body lengths; default 1e-6).
     pub atol_stride: f64,
     /// Absolute tolerance on `P` (W; default 1e-9).
@@ -99,7 +102,7 @@ impl Default for SteadyOptions {
         Self {
             max_cycles: 40,
             min_cycles: 3,
-            rtol: 1e-3,
+            cycle_rtol: 1e-3,
             atol_stride: 1e-6,
             atol_power: 1e-9,
             atol_force: 1e-9,
@@ -135,7 +138,7 @@ impl SteadyOptions {
             });
         }
         for (name, value) in [
-            ("rtol", self.rtol),
+            ("cycle_rtol", self.cycle_rtol),
             ("atol_stride", self.atol_stride),
             ("atol_power", self.atol_power),
             ("atol_force", self.atol_force),
@@ -166,7 +169,7 @@ impl SteadyOptions {
         .into_iter()
         .map(|(x, y, atol)| {
             let diff = (y - x).abs();
-            let tol = atol + self.rtol * y.abs();
+            let tol = atol + self.cycle_rtol * y.abs();
             if diff == 0.0 {
                 0.0
             } else if tol > 0.0 {
@@ -194,6 +197,11 @@ pub struct SteadyState {
     /// The largest change between the last two cycles in units of the tolerance (infinite if
     /// only one cycle ran).
     pub last_change: f64,
+    /// The model ran with a user-set fixed step coarser than the laws' automatic choice
+    /// (`chain-dynamics`' `RunStats::coarse_fixed_step`): `steady` may hold while the numbers
+    /// are off by more than the stated accuracy. Use error control (the default) instead.
+    #[serde(default)]
+    pub coarse_fixed_step: bool,
 }
 
 impl SteadyState {
@@ -266,7 +274,8 @@ impl CycleMeter {
         })
     }
 
-    /// Steps per cycle the meter takes (the period over the nominal step).
+    /// Steps per cycle: those of the last cycle measured, or before any, the period over the
+    /// model's nominal step (under error control the steps vary from cycle to cycle).
     pub fn steps_per_cycle(&self) -> usize {
         self.steps
     }
@@ -315,16 +324,30 @@ impl CycleMeter {
         let mut prev = start;
         let (mut power, mut tail, mut head, mut axis) =
             (0.0, Vector2::zeros(), Vector2::zeros(), Vector2::zeros());
-        let h = self.period / self.steps as f64;
-        for j in 1..=self.steps {
-            model.advance_to(t0 + j as f64 * h)?;
+        // Integrals by the trapezoidal rule over the model's own steps: under error control the
+        // steps are those the error control chose (short through stick-slip switches), so the
+        // cycle means are integrated on the grid that resolves the state.
+        let t_end = t0 + self.period;
+        let mut t_prev = t0;
+        let mut steps = 0;
+        while model.time() < t_end {
+            model.step_towards(t_end)?;
+            let t = model.time();
+            if t <= t_prev {
+                // No progress (the model is already at t_end to rounding).
+                break;
+            }
+            let h = t - t_prev;
             let s = self.sample(model)?;
             power += 0.5 * h * (prev.power + s.power);
             tail += (0.5 * h) * (prev.tail_force + s.tail_force);
             head += (0.5 * h) * (prev.head_force + s.head_force);
             axis += (0.5 * h) * (prev.axis + s.axis);
             prev = s;
+            t_prev = t;
+            steps += 1;
         }
+        self.steps = steps.max(1);
         self.last = Some((model.time(), prev));
         let t = self.period;
         let (power, tail, head) = (power / t, tail / t, head / t);
@@ -412,5 +435,169 @@ pub fn run_to_steady<L: Locomotor + ?Sized>(
         series,
         steady,
         last_change,
+        coarse_fixed_step: model.run_stats().is_some_and(|s| s.coarse_fixed_step),
+    })
+}
+
+/// How a run's numbers were obtained: the integration settings and work, for reports (a CLI's
+/// `accuracy` object). Built from `chain-dynamics`' [`RunStats`].
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AccuracyReport {
+    /// Relative tolerance of error-controlled integration (`None` in fixed-step mode).
+    pub tolerance: Option<f64>,
+    /// The fixed step (s) in fixed-step mode.
+    pub fixed_step_s: Option<f64>,
+    /// The sign regularisation half-width used (m/s).
+    pub regularization_m_per_s: f64,
+    /// Steps accepted over the whole run.
+    pub steps_accepted: u64,
+    /// Steps rejected and retried shorter.
+    pub steps_rejected: u64,
+    /// Newton iterations.
+    pub newton_iterations: u64,
+    /// Whole-chain force-law evaluations.
+    pub force_evaluations: u64,
+    /// A user-set fixed step coarser than the laws' automatic choice (a warning).
+    pub coarse_fixed_step: bool,
+}
+
+impl From<RunStats> for AccuracyReport {
+    fn from(s: RunStats) -> Self {
+        Self {
+            tolerance: s.tolerance,
+            fixed_step_s: s.fixed_step,
+            regularization_m_per_s: s.regularization,
+            steps_accepted: s.steps_accepted,
+            steps_rejected: s.steps_rejected,
+            newton_iterations: s.newton_iterations,
+            force_evaluations: s.force_evaluations,
+            coarse_fixed_step: s.coarse_fixed_step,
+        }
+    }
+}
+
+/// The difference of each metric between a run and its re-run at a tighter tolerance.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MetricDifferences {
+    /// `S_L` (m).
+    pub stride_m: f64,
+    /// `P` (W).
+    pub power_w: f64,
+    /// `F_h` (N).
+    pub head_force_n: f64,
+    /// Heading change (rad).
+    pub heading_change_rad: f64,
+    /// Lateral displacement (m).
+    pub lateral_m: f64,
+}
+
+impl MetricDifferences {
+    /// `reference - value` for each metric.
+    pub fn between(value: &CycleMetrics, reference: &CycleMetrics) -> Self {
+        Self {
+            stride_m: reference.stride_m - value.stride_m,
+            power_w: reference.power_w - value.power_w,
+            head_force_n: reference.head_force_n - value.head_force_n,
+            heading_change_rad: reference.heading_change_rad - value.heading_change_rad,
+            lateral_m: reference.lateral_m - value.lateral_m,
+        }
+    }
+
+    /// The largest error in the sense of MODEL.md §8, `|m - m_ref| / max(|m_ref|, floor)` with
+    /// floors 1e-5 body lengths (displacements), 1e-4 rad, 1e-6 W and 1e-6 N.
+    pub fn max_error(&self, reference: &CycleMetrics, body_length: f64) -> f64 {
+        let len = 1e-5 * body_length;
+        [
+            (self.stride_m, reference.stride_m, len),
+            (self.lateral_m, reference.lateral_m, len),
+            (self.power_w, reference.power_w, 1e-6),
+            (self.head_force_n, reference.head_force_n, 1e-6),
+            (self.heading_change_rad, reference.heading_change_rad, 1e-4),
+        ]
+        .into_iter()
+        .map(|(d, r, floor): (f64, f64, f64)| d.abs() / r.abs().max(floor))
+        .fold(0.0, f64::max)
+    }
+}
+
+impl MetricDifferences {
+    /// The largest difference over the metrics in units of what issue 13's validation allows:
+    /// `|d| / max(rtol |m_ref|, floor)` with the floors of [`max_error`](Self::max_error); `<= 1`
+    /// means every metric is within `rtol` relative or within its absolute floor.
+    pub fn worst_ratio(&self, reference: &CycleMetrics, body_length: f64, rtol: f64) -> f64 {
+        let len = 1e-5 * body_length;
+        [
+            (self.stride_m, reference.stride_m, len),
+            (self.lateral_m, reference.lateral_m, len),
+            (self.power_w, reference.power_w, 1e-6),
+            (self.head_force_n, reference.head_force_n, 1e-6),
+            (self.heading_change_rad, reference.heading_change_rad, 1e-4),
+        ]
+        .into_iter()
+        .map(|(d, r, floor): (f64, f64, f64)| d.abs() / (rtol * r.abs()).max(floor))
+        .fold(0.0, f64::max)
+    }
+}
+
+/// A steady-state run and its re-run at a tighter tolerance: what `--verify` reports.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Verification {
+    /// The tightening factor (10 for `verify`).
+    pub factor: f64,
+    /// The steady cycle of the run as asked for.
+    pub metrics: CycleMetrics,
+    /// The steady cycle of the tighter run.
+    pub reference: CycleMetrics,
+    /// `reference - metrics`, per metric.
+    pub differences: MetricDifferences,
+    /// [`MetricDifferences::max_error`] of the run against the reference.
+    pub max_error: f64,
+    /// How the run was integrated.
+    pub accuracy: Option<AccuracyReport>,
+    /// How the reference was integrated.
+    pub reference_accuracy: Option<AccuracyReport>,
+}
+
+/// Runs `build(accuracy)` and `build(accuracy.tightened(factor))` to the steady state and reports
+/// each metric's difference (`factor` 10 for a `verify`; MODEL.md §8's converged reference is
+/// 100). `build` makes a fresh model for the given accuracy (for a [`crate::Scenario`], set its
+/// accuracy and build it).
+///
+/// # Errors
+/// [`MetricsError::NotSteady`] if either run hit its cycle cap; any error of `build` or of the
+/// runs.
+pub fn verify<L, F>(
+    mut build: F,
+    accuracy: Accuracy,
+    factor: f64,
+    wave: Option<WaveDirection>,
+    options: &SteadyOptions,
+) -> Result<Verification, MetricsError>
+where
+    L: Locomotor,
+    F: FnMut(Accuracy) -> Result<L, MetricsError>,
+{
+    let mut run =
+        |acc: Accuracy| -> Result<(CycleMetrics, Option<AccuracyReport>, f64), MetricsError> {
+            let mut model = build(acc)?;
+            let state = run_to_steady(&mut model, wave, options)?;
+            let m = *state.steady_metrics()?;
+            Ok((
+                m,
+                model.run_stats().map(AccuracyReport::from),
+                model.chain().body_length(),
+            ))
+        };
+    let (metrics, accuracy_report, body_length) = run(accuracy)?;
+    let (reference, reference_accuracy, _) = run(accuracy.tightened(factor))?;
+    let differences = MetricDifferences::between(&metrics, &reference);
+    Ok(Verification {
+        factor,
+        metrics,
+        reference,
+        max_error: differences.max_error(&reference, body_length),
+        differences,
+        accuracy: accuracy_report,
+        reference_accuracy,
     })
 }

@@ -31,7 +31,7 @@
 //!
 //! **Steady state** ([`run_to_steady`], [`SteadyOptions`]): whole cycles are simulated from the
 //! model's current time until successive cycles agree in `S_L`, `P`, `F_h`, heading change and
-//! lateral displacement within `atol + rtol |value|` (defaults `rtol = 1e-3`, `atol` 1e-6 body
+//! lateral displacement within `atol + cycle_rtol |value|` (defaults `cycle_rtol = 1e-3`, `atol` 1e-6 body
 //! lengths, 1e-9 W, 1e-9 N, 1e-6 rad) for 2 successive comparisons, after at least 3 cycles and
 //! at most 40. A run that hits the cap says so ([`SteadyState::steady`] is `false` and
 //! [`SteadyState::steady_metrics`] returns [`MetricsError::NotSteady`]); every cycle's metrics
@@ -118,7 +118,8 @@ mod scenario;
 mod sweep;
 
 pub use cycle::{
-    CycleMeter, CycleMetrics, STILL_FRACTION, SteadyOptions, SteadyState, run_to_steady,
+    AccuracyReport, CycleMeter, CycleMetrics, MetricDifferences, STILL_FRACTION, SteadyOptions,
+    SteadyState, Verification, run_to_steady, verify,
 };
 pub use error::MetricsError;
 pub use scenario::{GaitSpec, Law, ModelKind, Outcome, Robot, Scenario};

@@ -7,7 +7,7 @@ use proptest::prelude::*;
 
 fn tight() -> SteadyOptions {
     SteadyOptions {
-        rtol: 1e-7,
+        cycle_rtol: 1e-7,
         atol_stride: 1e-10,
         atol_power: 1e-12,
         atol_force: 1e-12,

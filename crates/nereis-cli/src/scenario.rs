@@ -182,7 +182,7 @@ impl Default for SimulationSection {
             model: ModelKind::Dynamic,
             max_cycles: s.max_cycles,
             min_cycles: s.min_cycles,
-            rtol: s.rtol,
+            rtol: s.cycle_rtol,
             steps_per_cycle: None,
         }
     }
@@ -428,7 +428,7 @@ impl ScenarioFile {
         let steady = SteadyOptions {
             max_cycles: sim.max_cycles,
             min_cycles: sim.min_cycles,
-            rtol: sim.rtol,
+            cycle_rtol: sim.rtol,
             ..SteadyOptions::default()
         };
         Ok(Scenario {
