@@ -316,6 +316,9 @@ pub struct Simulation<G> {
     lag: Vec<Vector2<f64>>,
     /// Error control: the links' local velocities at the start of the step being tried.
     start_velocities: Vec<Vector2<f64>>,
+    /// Per link: whether its law is set-valued at rest (its force jumps where a velocity
+    /// component changes sign, so error control ends a step at such a switch).
+    set_valued: Vec<bool>,
     state: State,
     stats: RunStats,
 }
@@ -540,6 +543,11 @@ impl<G: ShapeTrajectory> Simulation<G> {
         let mut lag = vec![Vector2::zeros(); n];
         local_velocities(&data, &xi, &mut lag);
         let has_stiction = env.links().iter().any(|l| l.law().stiction().is_some());
+        let set_valued = env
+            .links()
+            .iter()
+            .map(|l| l.law().is_set_valued_at_rest())
+            .collect();
         let schedule = Schedule::new(
             gait.period()
                 .filter(|t| t.is_finite() && *t > 0.0 && fixed_step.is_none()),
@@ -562,6 +570,7 @@ impl<G: ShapeTrajectory> Simulation<G> {
             saved_forces: vec![Vector2::zeros(); n],
             lag,
             start_velocities: vec![Vector2::zeros(); n],
+            set_valued,
             state: State {
                 time: 0.0,
                 pose: initial_pose,
@@ -801,13 +810,19 @@ impl<G: ShapeTrajectory> Simulation<G> {
         }
     }
 
-    /// The fraction of the step tried at which the first link velocity component changes sign
+    /// The fraction of the step tried at which the first velocity component of a link with a
+    /// set-valued law changes sign
     /// (linear interpolation between the start and the end of the step), if one does so at a
     /// fraction below [`SWITCH_LATE`]; `self.lag` holds the end velocities.
     fn first_switch(&self) -> Option<f64> {
         let eps = self.regularization.velocity_scale();
         let mut first: Option<f64> = None;
-        for (a, b) in self.start_velocities.iter().zip(&self.lag) {
+        let links = self
+            .start_velocities
+            .iter()
+            .zip(&self.lag)
+            .zip(&self.set_valued);
+        for ((a, b), _) in links.filter(|(_, set_valued)| **set_valued) {
             for (va, vb) in [(a.x, b.x), (a.y, b.y)] {
                 if va * vb < 0.0 && va.abs() > eps && vb.abs() > eps {
                     let theta = va.abs() / (va.abs() + vb.abs());
