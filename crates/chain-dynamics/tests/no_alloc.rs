@@ -53,6 +53,17 @@ fn stepping_does_not_allocate() {
     )
     .unwrap();
     let coulomb = Environment::uniform(&chain, ContactLaw::coulomb_box(0.5, 0.2).unwrap()).unwrap();
+    // Error control, across two period boundaries (where the step schedule is swapped).
+    let mut adaptive = Simulation::new(
+        chain.clone(),
+        coulomb.clone(),
+        gait.clone(),
+        Accuracy::with_tolerance(1e-3),
+        Pose::identity(),
+        InitialVelocity::Rest,
+    )
+    .unwrap();
+    adaptive.step().unwrap();
     let mut qs =
         QuasiStatic::new(chain, coulomb, gait, Accuracy::default(), Pose::identity()).unwrap();
     let mut torques = [0.0; 10];
@@ -67,6 +78,7 @@ fn stepping_does_not_allocate() {
         qs.joint_torques(&mut torques).unwrap();
     }
     sim.advance_to(1.2345).unwrap();
+    adaptive.advance_to(2.5).unwrap();
     let after = ALLOCATIONS.load(Ordering::SeqCst);
     COUNTING.with(|c| c.set(false));
     assert_eq!(
