@@ -412,7 +412,9 @@ impl Schedule {
         let (k, phase) = Self::phase(time, period);
         let to_boundary = (k + 1.0) * period - time;
         let slack = 1e-9 * period;
-        let mut next = self.previous.iter().copied().filter(|&p| p > phase + slack);
+        // The phases are increasing: the first one past `phase` by bisection.
+        let first = self.previous.partition_point(|&p| p <= phase + slack);
+        let mut next = self.previous[first..].iter().copied();
         let scheduled = match (next.next(), self.may_merge) {
             (Some(p), true) => next.next().or(Some(p)),
             (p, _) => p,
