@@ -191,7 +191,7 @@ fn main() -> Result<(), Box<dyn Error>> {
     std::fs::create_dir_all(dir)?;
 
     let mut csv = String::from(
-        "case,max_error,stride_m,stride_err,power_w,power_err,head_force_n,head_err,heading_rad,heading_err,lateral_m,lateral_err,time_per_cycle_s\n",
+        "case,allowance_ratio,max_error,stride_m,stride_err,power_w,power_err,head_force_n,head_err,heading_rad,heading_err,lateral_m,lateral_err,time_per_cycle_s\n",
     );
     let mut points = Vec::new();
     let cases = grid()?;
@@ -205,10 +205,12 @@ fn main() -> Result<(), Box<dyn Error>> {
         let l = c.chain.body_length();
         let rel = |x: f64, r: f64, floor: f64| x.abs() / r.abs().max(floor);
         let err = d.max_error(&r, l);
-        worst = worst.max(err);
+        // <= 1: every metric within 0.3 % or its absolute floor (the test's criterion).
+        let ratio = d.worst_ratio(&r, l, 3e-3);
+        worst = worst.max(ratio);
         writeln!(
             csv,
-            "\"{}\",{err:.3e},{:.6e},{:.3e},{:.6e},{:.3e},{:.6e},{:.3e},{:.6e},{:.3e},{:.6e},{:.3e},{time:.4e}",
+            "\"{}\",{ratio:.3e},{err:.3e},{:.6e},{:.3e},{:.6e},{:.3e},{:.6e},{:.3e},{:.6e},{:.3e},{:.6e},{:.3e},{time:.4e}",
             c.name,
             r.stride_m,
             rel(d.stride_m, r.stride_m, 1e-5 * l),
@@ -221,8 +223,11 @@ fn main() -> Result<(), Box<dyn Error>> {
             r.lateral_m,
             rel(d.lateral_m, r.lateral_m, 1e-5 * l),
         )?;
-        println!("{:<50} max error {err:.2e}", c.name);
-        points.push((i as f64, err.max(1e-9).log10()));
+        println!(
+            "{:<50} allowance ratio {ratio:.2e} (max error {err:.2e})",
+            c.name
+        );
+        points.push((i as f64, ratio.max(1e-9).log10()));
     }
     std::fs::write(dir.join("grid.csv"), &csv)?;
     line_plot(
@@ -249,7 +254,7 @@ fn main() -> Result<(), Box<dyn Error>> {
             ..LineSpec::default()
         },
     )?;
-    println!("worst error on the grid: {worst:.2e}");
+    println!("worst allowance ratio on the grid: {worst:.2e} (<= 1 holds)");
 
     // Speed against accuracy.
     let tolerances: &[f64] = if fast {
@@ -258,7 +263,7 @@ fn main() -> Result<(), Box<dyn Error>> {
         &[1e-2, 1e-3, 1e-4, 1e-5, 1e-6]
     };
     let paper = Chain::prototype_11_link();
-    let mut csv = String::from("law,tolerance,max_error,time_per_cycle_s\n");
+    let mut csv = String::from("law,tolerance,allowance_ratio,time_per_cycle_s\n");
     let mut series = Vec::new();
     for (name, law) in [
         (
@@ -277,10 +282,10 @@ fn main() -> Result<(), Box<dyn Error>> {
         let mut pts = Vec::new();
         for &tol in tolerances {
             let (m, time) = cycle3(&c, Accuracy::with_tolerance(tol))?;
-            let err = MetricDifferences::between(&m, &r).max_error(&r, paper.body_length());
+            let err = MetricDifferences::between(&m, &r).worst_ratio(&r, paper.body_length(), 3e-3);
             writeln!(csv, "{name},{tol:e},{err:.3e},{time:.4e}")?;
             println!(
-                "{name} tol {tol:e}: error {err:.2e}, {:.3} ms per cycle",
+                "{name} tol {tol:e}: error / allowance {err:.2e}, {:.3} ms per cycle",
                 time * 1e3
             );
             pts.push((time * 1e3, err.max(1e-9).log10()));
@@ -297,7 +302,7 @@ fn main() -> Result<(), Box<dyn Error>> {
         &LineSpec {
             title: "Error against time per cycle (11-link robot, A 30 deg, f 1 Hz)".into(),
             x_label: "time per cycle (ms)".into(),
-            y_label: "log10 error of the worst metric (ref: tolerance 1e-8)".into(),
+            y_label: "log10 worst error / allowance (ref: tolerance 1e-8)".into(),
             series,
             log_x: true,
             ..LineSpec::default()

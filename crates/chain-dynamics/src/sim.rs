@@ -36,7 +36,10 @@ use crate::{Chain, ChainError, Environment};
 /// parallel parking): stride, power, head-link force, heading change and lateral displacement of
 /// cycle 4 within 0.3 % (or 1e-5 body lengths, 1e-4 rad, 1e-6 W, 1e-6 N) of the run at a 100x
 /// tighter tolerance. At 1e-5 the stride and power still hold there, but the head-link force
-/// (up to 4x the allowance) and heading change (1.5x) do not. Consecutive cycles of a periodic
+/// (up to 4x the allowance) and heading change (1.5x) do not. It does not hold everywhere: on
+/// the wider grid of `examples/accuracy_grid.rs` (`--fast`, 9 of 35 cases) the head-link force
+/// of fine sand at f 0.2 Hz, at A 5 deg and on 5 links is 0.44-0.51 % off (1.5-1.7x the
+/// allowance); stride, power, heading and lateral displacement held there. Consecutive cycles of a periodic
 /// steady state differ by noise of the size of the error (on fine sand at 1e-5: about 1e-4 rad
 /// of heading and 1e-5 m laterally per cycle), since the stick-slip switches make the steps
 /// differ from cycle to cycle.
