@@ -262,7 +262,7 @@ fn random_chains_match_the_lp() {
         gait.amp.iter_mut().for_each(|a| *a *= scale);
         gait.offset.iter_mut().for_each(|a| *a *= scale);
         let acc = Accuracy {
-            time_step: 0.013,
+            time_step: Some(0.013),
             ..Accuracy::default()
         };
         let mut qs = QuasiStatic::new(chain, env, gait, acc, Pose::identity()).unwrap();
