@@ -21,7 +21,7 @@ fn viscous_study() -> Sweep {
     Sweep::new(
         base,
         Grid::new(vec![
-            Axis::new("law.ratio", ratios),
+            Axis::closure("law.ratio", ratios, |s, r| s.substrate.set_ratio(r)),
             Axis::new("gait.amplitude_deg", amplitudes),
         ]),
     )

@@ -36,7 +36,7 @@
 //! use nereis::metrics::{Law, Scenario};
 //!
 //! let stride = |c_t: f64, c_n: f64| {
-//!     let scenario = Scenario { law: Law::Viscous { c_t, c_n }, ..Scenario::default() };
+//!     let scenario = Scenario { substrate: Law::Viscous { c_t, c_n }.into(), ..Scenario::default() };
 //!     scenario.run().unwrap().steady_metrics().unwrap().stride_m
 //! };
 //! let (polychaete, eel) = (stride(0.44, 0.22), stride(0.22, 0.44));

@@ -39,12 +39,18 @@ pub enum GaitError {
         links: usize,
     },
     /// Gaits (7) and (8) split the body at its central link and need an odd number of links.
-    #[error("the {kind:?} gait needs an odd number of links, got {links}")]
+    #[error("the {kind} gait needs an odd number of links, got {links}")]
     EvenLinks {
         /// The number of links N that was given.
         links: usize,
         /// The gait that needs odd N.
         kind: GaitKind,
+    },
+    /// A gait kind name that is not one of [`GaitKind::name`]'s spellings.
+    #[error("unknown gait kind `{name}`; valid kinds are forward, turning, rotation, parking")]
+    UnknownKind {
+        /// The name given (cut to 64 characters).
+        name: String,
     },
     /// The wave frequency must be strictly positive (Hz).
     #[error("frequency must be > 0 Hz, got {value}")]

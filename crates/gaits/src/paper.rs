@@ -18,23 +18,70 @@ pub fn one_wavelength_phase_lag(links: usize) -> f64 {
 }
 
 /// Which of the paper's gaits (MODEL.md §4).
+///
+/// Spelled one way in text everywhere (serde, [`GaitKind::name`], [`FromStr`](core::str::FromStr),
+/// scenario files, JSON and CSV): `forward`, `turning`, `rotation`, `parking`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "kebab-case"))]
 pub enum GaitKind {
-    /// (6) with `psi = 0`: straight-line locomotion.
+    /// (6) with `psi = 0`: straight-line locomotion (`forward`).
     Forward,
-    /// (6) with `psi != 0`: locomotion along a curved path.
+    /// (6) with `psi != 0`: locomotion along a curved path (`turning`).
     Turning,
-    /// (7): two mirror waves from the centre, offsets `-psi` (front half) and `+psi`; any N odd.
+    /// (7): two mirror waves from the centre, offsets `-psi` (front half) and `+psi`; any N odd
+    /// (`rotation`).
+    #[cfg_attr(feature = "serde", serde(rename = "rotation"))]
     InPlaceRotation,
-    /// (8): two mirror waves from the centre, offset `+psi` on both halves; N odd.
+    /// (8): two mirror waves from the centre, offset `+psi` on both halves; N odd (`parking`).
+    #[cfg_attr(feature = "serde", serde(rename = "parking"))]
     ParallelParking,
 }
 
 impl GaitKind {
+    /// Every kind, in the paper's order.
+    pub const ALL: [GaitKind; 4] = [
+        GaitKind::Forward,
+        GaitKind::Turning,
+        GaitKind::InPlaceRotation,
+        GaitKind::ParallelParking,
+    ];
+
+    /// The one text spelling: `forward`, `turning`, `rotation` or `parking`.
+    pub fn name(self) -> &'static str {
+        match self {
+            GaitKind::Forward => "forward",
+            GaitKind::Turning => "turning",
+            GaitKind::InPlaceRotation => "rotation",
+            GaitKind::ParallelParking => "parking",
+        }
+    }
+
     /// Whether this gait needs an odd number of links ((7) and (8)).
     pub fn needs_odd_links(self) -> bool {
         matches!(self, GaitKind::InPlaceRotation | GaitKind::ParallelParking)
+    }
+}
+
+impl core::fmt::Display for GaitKind {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl core::str::FromStr for GaitKind {
+    type Err = GaitError;
+    /// Parses [`GaitKind::name`] (exactly; no other spelling).
+    ///
+    /// # Errors
+    /// [`GaitError::UnknownKind`] naming the valid spellings.
+    fn from_str(s: &str) -> Result<Self, GaitError> {
+        GaitKind::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| GaitError::UnknownKind {
+                name: s.chars().take(64).collect(),
+            })
     }
 }
 

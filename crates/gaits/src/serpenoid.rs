@@ -28,7 +28,15 @@ use crate::{GaitError, Ramped, ShapeTrajectory};
 /// assert_relative_eq!(phi[1], 0.5 * (theta + 1.0).sin() + 0.1, epsilon = 1e-12);
 /// # Ok::<(), gaits::GaitError>(())
 /// ```
+///
+/// With the `serde` feature it serialises as `{ frequency_hz, amplitudes_rad, phases_rad,
+/// offsets_rad }` and is validated (as by [`Serpenoid::new`]) on deserialisation.
 #[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(
+    feature = "serde",
+    serde(try_from = "SerpenoidSpec", into = "SerpenoidSpec")
+)]
 pub struct Serpenoid {
     frequency_hz: f64,
     amplitudes: Vec<f64>,
@@ -38,7 +46,78 @@ pub struct Serpenoid {
     coefficients: Vec<[f64; 3]>,
 }
 
+/// Serialised form of a [`Serpenoid`].
+#[cfg(feature = "serde")]
+#[derive(serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SerpenoidSpec {
+    frequency_hz: f64,
+    amplitudes_rad: Vec<f64>,
+    phases_rad: Vec<f64>,
+    offsets_rad: Vec<f64>,
+}
+
+#[cfg(feature = "serde")]
+impl TryFrom<SerpenoidSpec> for Serpenoid {
+    type Error = GaitError;
+    fn try_from(s: SerpenoidSpec) -> Result<Self, GaitError> {
+        Serpenoid::new(
+            s.frequency_hz,
+            &s.amplitudes_rad,
+            &s.phases_rad,
+            &s.offsets_rad,
+        )
+    }
+}
+
+#[cfg(feature = "serde")]
+impl From<Serpenoid> for SerpenoidSpec {
+    fn from(w: Serpenoid) -> Self {
+        Self {
+            frequency_hz: w.frequency_hz,
+            amplitudes_rad: w.amplitudes,
+            phases_rad: w.phases,
+            offsets_rad: w.offsets,
+        }
+    }
+}
+
 impl Serpenoid {
+    /// The table gait: joint `i = 1..N-1` (slot `i - 1`) follows
+    /// `phi_i(t) = A_i sin(2 pi f t + c_i) + d_i`, with the amplitudes `A_i` and offsets `d_i`
+    /// in degrees and the phases `c_i` in rad, as a scenario file's `kind = "table"` writes
+    /// them. `c_i = (N - i) phi_lag`, `A_i = A`, `d_i = psi` is the paper's (6).
+    ///
+    /// # Errors
+    /// As [`Serpenoid::new`].
+    ///
+    /// # Example
+    /// ```
+    /// use approx::assert_relative_eq;
+    /// use gaits::{PaperGait, Serpenoid, ShapeTrajectory};
+    /// let lag = 2.0 * std::f64::consts::PI / 5.0;
+    /// let phases: Vec<f64> = (1..5).map(|i| (5 - i) as f64 * lag).collect();
+    /// let table = Serpenoid::from_table_deg(1.0, &[30.0; 4], &phases, &[0.0; 4])?;
+    /// let paper = PaperGait::forward_deg(5, 30.0, 1.0, lag)?;
+    /// let (mut a, mut b) = ([0.0; 4], [0.0; 4]);
+    /// table.angles(0.3, &mut a)?;
+    /// paper.angles(0.3, &mut b)?;
+    /// for k in 0..4 {
+    ///     assert_relative_eq!(a[k], b[k], epsilon = 1e-12);
+    /// }
+    /// # Ok::<(), gaits::GaitError>(())
+    /// ```
+    pub fn from_table_deg(
+        frequency_hz: f64,
+        amplitudes_deg: &[f64],
+        phases_rad: &[f64],
+        offsets_deg: &[f64],
+    ) -> Result<Self, GaitError> {
+        let amplitudes: Vec<f64> = amplitudes_deg.iter().map(|a| a.to_radians()).collect();
+        let offsets: Vec<f64> = offsets_deg.iter().map(|d| d.to_radians()).collect();
+        Self::new(frequency_hz, &amplitudes, phases_rad, &offsets)
+    }
+
     /// Builds a serpenoid from per-joint amplitudes (rad, >= 0), phases (rad) and offsets (rad),
     /// all of the same length (the joint count, >= 1), and a frequency (Hz, > 0).
     ///

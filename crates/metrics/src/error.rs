@@ -2,6 +2,19 @@
 
 use std::path::PathBuf;
 
+/// Longest text a message quotes from the input; longer text is cut (with its length).
+pub const MAX_QUOTED_CHARS: usize = 64;
+
+/// `text`, or its first [`MAX_QUOTED_CHARS`] characters and how long it was.
+pub(crate) fn cut(text: &str) -> String {
+    if text.chars().count() <= MAX_QUOTED_CHARS {
+        text.to_owned()
+    } else {
+        let head: String = text.chars().take(MAX_QUOTED_CHARS).collect();
+        format!("{head}... ({} bytes)", text.len())
+    }
+}
+
 /// What went wrong measuring a simulation or running a sweep.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -30,13 +43,63 @@ pub enum MetricsError {
         /// The offending value.
         value: f64,
     },
-    /// A sweep axis names a parameter the sweep does not know.
-    #[error("unknown sweep parameter `{name}`; valid parameters are: {}", valid.join(", "))]
-    UnknownParameter {
-        /// The name given.
-        name: String,
-        /// Every valid name.
-        valid: &'static [&'static str],
+    /// A scenario value is out of its range.
+    #[error("{key} = {value}: expected {expected}")]
+    OutOfRange {
+        /// The dotted key (`robot.link[2].mass_kg`).
+        key: String,
+        /// The value given, as text (cut to 64 characters).
+        value: String,
+        /// What is allowed.
+        expected: String,
+    },
+    /// Scenario values that do not fit together (a preset and per-direction laws, a table of
+    /// the wrong length, a law with no resistance, ...).
+    #[error("{key}: {message}")]
+    Conflict {
+        /// The dotted key.
+        key: String,
+        /// What is wrong and what is allowed.
+        message: String,
+    },
+    /// A scenario could not be read into the schema (an unknown key, a wrong type).
+    #[error("invalid scenario: {message}")]
+    Deserialize {
+        /// The deserialiser's message (cut).
+        message: String,
+    },
+    /// A sweep axis path is not a dotted path of the scenario (`gait.amplitudes_deg[2]`).
+    #[error("sweep axis `{path}`: {reason}")]
+    InvalidPath {
+        /// The path given (cut).
+        path: String,
+        /// Why not.
+        reason: String,
+    },
+    /// The grid has more points than a `usize` counts (or than [`crate::MAX_GRID_POINTS`]).
+    #[error("the grid has too many points ({sizes}); at most {max} are allowed")]
+    GridTooLarge {
+        /// The axis lengths, `a x b x ...`.
+        sizes: String,
+        /// The largest grid allowed.
+        max: u64,
+    },
+    /// A results file was written by another sweep: `what` names the difference.
+    #[error("{path}: cannot resume: {what}; use another output file or start afresh")]
+    ResumeMismatch {
+        /// The file.
+        path: PathBuf,
+        /// What differs (scenario, grid, nereis version, a row's axis values).
+        what: String,
+    },
+    /// An output path that must not be written (a FIFO, a symbolic link, a directory, the
+    /// scenario file itself).
+    #[error("{path}: {reason}")]
+    BadOutput {
+        /// The path.
+        path: PathBuf,
+        /// Why it is refused.
+        reason: String,
     },
     /// A sweep axis value does not fit its parameter (a name for a numeric parameter, a law
     /// parameter the base scenario's law does not have, ...).

@@ -42,13 +42,35 @@
 //! and the lateral displacement also depend slightly on where the cycle window starts (the
 //! body's yaw oscillates within the cycle); heading change and `P` do not.
 //!
+//! ## Scenarios
+//! A [`Scenario`] is one schema, read from TOML files (`nereis simulate`), the console's JSON
+//! and sweep points alike (serde, unknown keys rejected; [`json_schema`] for editors):
+//!
+//! * `[robot]`: `links`, `length_m`, `width_m`, `mass_kg` (identical links), or
+//!   `[[robot.link]]` entries with `length_m`, `width_m`, `mass_kg`, optional `inertia_kg_m2`
+//!   and an optional per-link `substrate` ([`Robot`], [`LinkSpec`]);
+//! * `[substrate]`: `preset = "NAME"`, or `tangential` and `normal` laws
+//!   (`{ law = "viscous", c }`, `{ law = "coulomb", mu }`, `{ law = "general", mu, sigma, c,
+//!   v_b }`), and `allow_frictionless` ([`Substrate`]);
+//! * `[gait]`: `kind` = `forward` | `turning` | `rotation` | `parking` | `serpenoid` |
+//!   `table` and its parameters, optional `ramp_s` ([`GaitSpec`]);
+//! * `[start]`: `pose = [x, y, theta]`, `heading` = `"mean-axis"` (default: the body axis
+//!   `sum_i L_i t_i` at `t = 0` along `theta`, so the paper robot crawls along +x) or
+//!   `"central-link"`, `velocity` = `"rest"` | `"zero-momentum"` ([`Start`]);
+//! * `[simulation]`: `model`, every `chain-dynamics` accuracy setting, the steady-state
+//!   options and `gravity_m_per_s2` ([`SimulationSpec`]).
+//!
+//! [`Scenario::validate`] checks physical ranges (the bounds are the constants
+//! [`MAX_LINKS`], [`MIN_LINK_SIZE_M`], [`MIN_LINK_MASS_KG`], [`MAX_ANGLE_DEG`],
+//! [`MAX_PHASE_LAG_RAD`], ...) with errors that name the dotted key.
+//!
 //! ## Example
 //! ```
 //! use approx::assert_relative_eq;
-//! use nereis_metrics::{GaitSpec, Law, Scenario};
+//! use nereis_metrics::{GaitSpec, Scenario, Substrate};
 //!
 //! // The 11-link robot, viscous c_T = 2 c_N, forward gait A = 30 deg, f = 1 Hz, 2 pi / 11.
-//! let scenario = Scenario::new(Law::Viscous { c_t: 0.44, c_n: 0.22 }, GaitSpec::default());
+//! let scenario = Scenario::new(Substrate::viscous(0.44, 0.22), GaitSpec::default());
 //! let outcome = scenario.run()?;
 //! let steady = outcome.steady_metrics()?;
 //! assert!(steady.stride_m > 0.0); // polychaete-like: along the wave
@@ -58,20 +80,24 @@
 //! ```
 //!
 //! ## Sweeps
-//! A [`Sweep`] is a base [`Scenario`] and a [`Grid`] of named [`Axis`]es (see [`PARAMETERS`] for
-//! the names and what `law.ratio` holds fixed). Points are numbered row-major (the last axis
-//! fastest); [`Sweep::run`] computes them on rayon's pool (or a local pool of
+//! A [`Sweep`] is a base [`Scenario`] and a [`Grid`] of [`Axis`]es. An axis addresses any
+//! field of the scenario by its dotted path, array entries included (`gait.amplitude_deg`,
+//! `substrate.normal.mu`, `robot.link[0].mass_kg`, `gait.amplitudes_deg[2]`): the value is set
+//! on the serde value of the schema and the scenario re-validated. [`Axis::closure`] sets
+//! anything else from Rust (the paper's friction-ratio study keeps the smaller coefficient:
+//! [`Substrate::set_ratio`]). Points are numbered row-major (the last axis fastest) and
+//! generated lazily; [`Sweep::run`] computes them on rayon's pool (or a local pool of
 //! [`RunOptions::threads`]) and returns the rows in grid order whatever the thread count.
 //! Progress goes to [`RunOptions::progress`] (the library prints nothing). A point whose
 //! scenario or simulation fails gives a [`Row`] with `error` set instead of aborting the sweep;
 //! a point that hit the cycle cap has `steady = false`.
 //!
 //! ```
-//! use nereis_metrics::{Axis, GaitSpec, Grid, Law, RunOptions, Scenario, Sweep};
-//! let mut base = Scenario::new(Law::Viscous { c_t: 0.22, c_n: 0.22 }, GaitSpec::default());
+//! use nereis_metrics::{Axis, GaitSpec, Grid, RunOptions, Scenario, Substrate, Sweep};
+//! let mut base = Scenario::new(Substrate::viscous(0.22, 0.22), GaitSpec::default());
 //! base.robot.links = 5;
 //! let sweep = Sweep::new(base, Grid::new(vec![
-//!     Axis::new("law.ratio", [0.5, 2.0]),
+//!     Axis::closure("law.ratio", [0.5, 2.0], |s, r| s.substrate.set_ratio(r)),
 //!     Axis::new("gait.amplitude_deg", [20.0, 40.0]),
 //! ]))?;
 //! let rows = sweep.run(&RunOptions::default())?;
@@ -89,8 +115,12 @@
 //!
 //! **Resume.** [`Sweep::run_to_file`] appends each finished row to a CSV file as it completes
 //! (flushed per row; rows land in completion order and carry their index), skips the indices
-//! already in the file when rerun, drops a truncated last line left by a kill, and rewrites the
-//! file sorted at the end. [`read_results`] reads a file back in grid order.
+//! already in the file when rerun (and reruns error rows with [`RunOptions::retry_failed`]),
+//! drops a truncated last line left by a kill, and rewrites the file sorted at the end through
+//! a uniquely named temporary file and an atomic rename. A fingerprint of the canonical
+//! scenario, the grid and the version ([`Fingerprint`]) is written next to the file
+//! (`FILE.meta.json`) and a resume refuses a file whose fingerprint differs, saying what
+//! differs. Rows are checked when read ([`read_results`]: numbers parse, metrics are finite).
 //!
 //! **Shards.** [`Shard`] `{ k, n }` (0-based `k < n`) runs the `k`-th contiguous block of
 //! indices, so the shards' files, concatenated in `k` order with all headers but the first
@@ -108,7 +138,8 @@
 //! (give each shard `threads: Some(1)`), then merge as above.
 //!
 //! ## Out of scope
-//! Plotting, command-line parsing (a scenario maps from TOML onto [`Scenario`]), aperiodic gaits.
+//! Plotting, command-line parsing (the `nereis` command parses TOML into [`Scenario`]),
+//! aperiodic gaits.
 
 #![deny(missing_docs)]
 
@@ -120,9 +151,24 @@ mod sweep;
 pub use cycle::{
     CycleMeter, CycleMetrics, STILL_FRACTION, SteadyOptions, SteadyState, run_to_steady,
 };
-pub use error::MetricsError;
-pub use scenario::{GaitSpec, Law, ModelKind, Outcome, Robot, Scenario};
-pub use sweep::{
-    Axis, AxisEntry, AxisValue, Grid, PARAMETERS, Progress, Row, RowMetrics, RunOptions, Shard,
-    Sweep, apply, csv_header, gait_kind_name, read_results, to_json, write_csv,
+pub use error::{MAX_QUOTED_CHARS, MetricsError};
+pub use scenario::{
+    DirectionLaw, GaitName, GaitSpec, Heading, Law, LinkSpec, MAX_ANGLE_DEG, MAX_COULOMB,
+    MAX_FREQUENCY_HZ, MAX_GRAVITY, MAX_LINK_MASS_KG, MAX_LINK_SIZE_M, MAX_LINKS, MAX_PHASE_LAG_RAD,
+    MAX_START_POSITION_M, MAX_TABLE_PHASE_RAD, MAX_VISCOUS, MIN_LINK_MASS_KG, MIN_LINK_SIZE_M,
+    ModelKind, Outcome, Robot, Scenario, SimulationSpec, Start, StartVelocity, Substrate, Travel,
+    json_schema, parse_phase_lag,
 };
+pub use sweep::{
+    Axis, AxisEntry, AxisValue, FileRun, Fingerprint, Grid, MAX_GRID_POINTS, Progress, Row,
+    RowMetrics, RunOptions, Setter, Shard, Sweep, VERSION, check_output_path, csv_header,
+    fingerprint_path, parse_results_text, read_results, to_json, write_csv,
+};
+
+/// Maximum size of a scenario file the readers accept (bytes): 1 MiB.
+pub const MAX_SCENARIO_BYTES: u64 = 1 << 20;
+
+/// The name of a gait kind as written in files, JSON and CSV (one spelling each).
+pub fn gait_kind_name(kind: impl Into<GaitName>) -> &'static str {
+    kind.into().name()
+}

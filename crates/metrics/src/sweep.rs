@@ -1,97 +1,46 @@
 //! Parameter sweeps: grids over a base scenario, run in parallel, resumable and shardable.
+//!
+//! The one sweep engine of the workspace: the `nereis sweep` command is a thin wrapper over
+//! [`Sweep::run_to_file`].
 
-use std::collections::BTreeMap;
-use std::fs::{File, OpenOptions};
+use std::collections::{BTreeMap, HashSet};
+use std::fs::OpenOptions;
 use std::io::Write;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
 
-use gaits::GaitKind;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use serde_json::Value;
 
-use crate::{CycleMetrics, Law, MetricsError, ModelKind, Outcome, Scenario};
+use crate::error::cut;
+use crate::{CycleMetrics, MetricsError, Outcome, Scenario};
 
-/// Every parameter a sweep axis can set, with the kind of value it takes:
-///
-/// | parameter | value | sets |
-/// |---|---|---|
-/// | `gait.amplitude_deg` | number | `A` (deg) |
-/// | `gait.frequency_hz` | number | `f` (Hz) |
-/// | `gait.phase_lag_rad` | number | `phi_lag` (rad) |
-/// | `gait.offset_deg` | number | `psi` (deg) |
-/// | `gait.kind` | name | `forward`, `turning`, `in-place-rotation`, `parallel-parking` |
-/// | `robot.links` | whole number | `N` (an unset phase lag follows as `2 pi / N`) |
-/// | `robot.link_length_m`, `robot.link_width_m`, `robot.link_mass_kg` | number | link plate |
-/// | `law` | law | the whole [`Law`] |
-/// | `law.preset` | name | [`Law::Preset`] by name |
-/// | `law.ratio` | number | `c_t / c_n` (viscous) or `mu_t / mu_n` (Coulomb box), see below |
-/// | `law.c_t`, `law.c_n` | number | one viscous coefficient (kg/s) |
-/// | `law.mu_t`, `law.mu_n` | number | one Coulomb box coefficient |
-/// | `model` | name | `dynamic` or `quasi-static` |
-/// | `steps_per_cycle` | whole number | the step override |
-///
-/// `law.ratio = r` keeps the smaller of the current two coefficients, `s`, and sets
-/// `(t, n) = (r s, s)` for `r >= 1` and `(s, s / r)` for `r < 1`: with a base of 0.22 both ways
-/// this is the paper's study (`c_N = 0.22` above ratio 1, `c_T = 0.22` below). Axes are applied
-/// in order, so put `law` or `law.preset` axes before the coefficient axes they feed.
-pub const PARAMETERS: &[&str] = &[
-    "gait.amplitude_deg",
-    "gait.frequency_hz",
-    "gait.phase_lag_rad",
-    "gait.offset_deg",
-    "gait.kind",
-    "robot.links",
-    "robot.link_length_m",
-    "robot.link_width_m",
-    "robot.link_mass_kg",
-    "law",
-    "law.preset",
-    "law.ratio",
-    "law.c_t",
-    "law.c_n",
-    "law.mu_t",
-    "law.mu_n",
-    "model",
-    "steps_per_cycle",
-];
-
-#[derive(Clone, Copy, PartialEq)]
-enum ValueKind {
-    Number,
-    Name,
-    Law,
-}
-
-fn value_kind(parameter: &str) -> Option<ValueKind> {
-    PARAMETERS.contains(&parameter).then_some(match parameter {
-        "gait.kind" | "law.preset" | "model" => ValueKind::Name,
-        "law" => ValueKind::Law,
-        _ => ValueKind::Number,
-    })
-}
+/// The most points a grid may have (2^40, about 1.1e12): points are generated lazily, so this
+/// bounds only the index arithmetic and the point counts shown.
+pub const MAX_GRID_POINTS: u64 = 1 << 40;
 
 /// One value on an axis.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(untagged)]
 pub enum AxisValue {
-    /// A number (SI units or degrees, as the parameter's name says).
+    /// A number (SI units or degrees, as the key's name says).
     Number(f64),
     /// A name (gait kind, preset, model).
     Name(String),
-    /// A whole contact law.
-    Law(Law),
+    /// Any JSON value (a whole sub-table such as a substrate), written to CSV as compact JSON.
+    Value(Value),
 }
 
 impl AxisValue {
-    /// The value as one CSV cell: the number, the name, or the law as compact JSON.
+    /// The value as one CSV cell: the number, the name, or compact JSON.
     pub fn to_cell(&self) -> String {
         match self {
             AxisValue::Number(x) => x.to_string(),
             AxisValue::Name(s) => s.clone(),
-            AxisValue::Law(l) => serde_json::to_string(l).unwrap_or_default(),
+            AxisValue::Value(v) => v.to_string(),
         }
     }
 
@@ -100,33 +49,262 @@ impl AxisValue {
         if let Ok(x) = cell.parse::<f64>() {
             return AxisValue::Number(x);
         }
-        if cell.starts_with('{')
-            && let Ok(l) = serde_json::from_str::<Law>(cell)
+        if (cell.starts_with('{') || cell.starts_with('['))
+            && let Ok(v) = serde_json::from_str::<Value>(cell)
         {
-            return AxisValue::Law(l);
+            return AxisValue::Value(v);
         }
         AxisValue::Name(cell.to_owned())
     }
+
+    fn to_json(&self) -> Value {
+        match self {
+            // Whole numbers as integers so that integer fields (robot.links) accept them.
+            AxisValue::Number(x) if x.fract() == 0.0 && x.abs() < 9.0e15 => Value::from(*x as i64),
+            AxisValue::Number(x) => Value::from(*x),
+            AxisValue::Name(s) => Value::from(s.clone()),
+            AxisValue::Value(v) => v.clone(),
+        }
+    }
 }
 
-/// A named parameter and the values it takes.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+/// One step of a dotted path: a key or an array index.
+#[derive(Clone, Debug, PartialEq, Eq)]
+enum Segment {
+    Key(String),
+    Index(usize),
+}
+
+/// Parses `robot.link[0].mass_kg` into keys and indices.
+fn parse_path(path: &str) -> Result<Vec<Segment>, MetricsError> {
+    let bad = |reason: &str| MetricsError::InvalidPath {
+        path: cut(path),
+        reason: reason.to_owned(),
+    };
+    if path.is_empty() || path.len() > 256 {
+        return Err(bad(
+            "expected a dotted key of the scenario, such as gait.amplitude_deg",
+        ));
+    }
+    let mut out = Vec::new();
+    for part in path.split('.') {
+        let (name, mut rest) = match part.find('[') {
+            Some(i) => (&part[..i], &part[i..]),
+            None => (part, ""),
+        };
+        let valid = !name.is_empty()
+            && name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+        if !valid {
+            return Err(bad(
+                "expected a dotted key of the scenario, such as gait.amplitude_deg or \
+                 robot.link[0].mass_kg",
+            ));
+        }
+        out.push(Segment::Key(name.to_owned()));
+        while !rest.is_empty() {
+            let close = rest
+                .find(']')
+                .filter(|_| rest.starts_with('['))
+                .ok_or_else(|| bad("expected [INDEX] after a key"))?;
+            let i: usize = rest[1..close]
+                .parse()
+                .map_err(|_| bad("an array index must be a whole number >= 0"))?;
+            out.push(Segment::Index(i));
+            rest = &rest[close + 1..];
+        }
+    }
+    Ok(out)
+}
+
+fn type_name(v: &Value) -> &'static str {
+    match v {
+        Value::Null => "null",
+        Value::Bool(_) => "boolean",
+        Value::Number(_) => "number",
+        Value::String(_) => "string",
+        Value::Array(_) => "array",
+        Value::Object(_) => "table",
+    }
+}
+
+/// Sets the value at `path` in `root` (the serde value of a scenario). Every step but the
+/// last must exist; the last key may be absent from its table (it is then added).
+fn set_path(root: &mut Value, path: &[Segment], value: &AxisValue) -> Result<(), String> {
+    let Some((leaf, steps)) = path.split_last() else {
+        return Err("empty path".into());
+    };
+    let mut at = root;
+    let mut shown = String::new();
+    for seg in steps {
+        at = match seg {
+            Segment::Key(k) => {
+                shown = if shown.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{shown}.{k}")
+                };
+                match at {
+                    Value::Object(map) => map.get_mut(k).ok_or_else(|| {
+                        format!("`{shown}` is not in this scenario (so it has nothing to set)")
+                    })?,
+                    other => {
+                        return Err(format!(
+                            "`{shown}` is inside a {}, not a table",
+                            type_name(other)
+                        ));
+                    }
+                }
+            }
+            Segment::Index(i) => {
+                shown = format!("{shown}[{i}]");
+                match at {
+                    Value::Array(list) => {
+                        let n = list.len();
+                        list.get_mut(*i).ok_or_else(|| {
+                            format!("`{shown}`: index out of range (the list has {n} entries)")
+                        })?
+                    }
+                    other => {
+                        return Err(format!("`{shown}`: a {} is not a list", type_name(other)));
+                    }
+                }
+            }
+        };
+    }
+    let new = value.to_json();
+    let check = |old: Option<&Value>| -> Result<(), String> {
+        match (old, value) {
+            (None | Some(Value::Null), _) | (_, AxisValue::Value(_)) => Ok(()),
+            (Some(Value::Number(n)), AxisValue::Number(x)) => {
+                if (n.is_u64() || n.is_i64()) && x.fract() != 0.0 {
+                    Err(format!("{x} is not a whole number"))
+                } else {
+                    Ok(())
+                }
+            }
+            (Some(Value::String(_)), AxisValue::Name(_)) => Ok(()),
+            (Some(old), _) => Err(format!(
+                "the scenario gives it a {}, not a {}",
+                type_name(old),
+                match value {
+                    AxisValue::Number(_) => "number",
+                    _ => "name",
+                }
+            )),
+        }
+    };
+    match (leaf, at) {
+        (Segment::Key(k), Value::Object(map)) => {
+            check(map.get(k))?;
+            map.insert(k.clone(), new);
+            // The two spellings of the phase lag are exclusive: the one set wins.
+            match k.as_str() {
+                "phase_lag_rad" => {
+                    map.remove("phase_lag");
+                }
+                "phase_lag" => {
+                    map.remove("phase_lag_rad");
+                }
+                _ => {}
+            }
+            Ok(())
+        }
+        (Segment::Index(i), Value::Array(list)) => {
+            let n = list.len();
+            let slot = list
+                .get_mut(*i)
+                .ok_or_else(|| format!("index {i} out of range (the list has {n} entries)"))?;
+            check(Some(slot))?;
+            *slot = new;
+            Ok(())
+        }
+        (_, other) => Err(format!(
+            "`{shown}` is a {}, so it has no such entry",
+            type_name(other)
+        )),
+    }
+}
+
+/// What a closure axis calls: sets its value on the scenario.
+pub type Setter = dyn Fn(&mut Scenario, &AxisValue) -> Result<(), MetricsError> + Send + Sync;
+
+#[derive(Clone)]
+enum Target {
+    /// A dotted path of the scenario's serde value.
+    Path(Vec<Segment>),
+    /// A user's setter.
+    Closure(Arc<Setter>),
+}
+
+/// A parameter and the values it takes: either a dotted path of the scenario
+/// (`gait.amplitude_deg`, `substrate.normal.mu`, `robot.link[0].mass_kg`,
+/// `gait.amplitudes_deg[2]`), set on the serde value of the schema and re-validated, or a
+/// closure ([`Axis::closure`]) for parameters that are not one field (such as a friction ratio
+/// that keeps the smaller coefficient).
+#[derive(Clone)]
 pub struct Axis {
-    /// One of [`PARAMETERS`].
+    /// The name (the path, or the closure axis's column name).
     pub parameter: String,
     /// Its values, in order.
     pub values: Vec<AxisValue>,
+    target: Result<Target, String>,
+}
+
+impl std::fmt::Debug for Axis {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Axis")
+            .field("parameter", &self.parameter)
+            .field("values", &self.values)
+            .field(
+                "target",
+                &match &self.target {
+                    Ok(Target::Path(_)) => "path",
+                    Ok(Target::Closure(_)) => "closure",
+                    Err(_) => "invalid path",
+                },
+            )
+            .finish()
+    }
+}
+
+impl PartialEq for Axis {
+    /// Same name, values and kind of target (two closures compare by identity).
+    fn eq(&self, other: &Self) -> bool {
+        self.parameter == other.parameter
+            && self.values == other.values
+            && match (&self.target, &other.target) {
+                (Ok(Target::Path(a)), Ok(Target::Path(b))) => a == b,
+                (Ok(Target::Closure(a)), Ok(Target::Closure(b))) => Arc::ptr_eq(a, b),
+                (Err(a), Err(b)) => a == b,
+                _ => false,
+            }
+    }
 }
 
 impl Axis {
-    /// A numeric axis.
-    pub fn new(parameter: impl Into<String>, values: impl IntoIterator<Item = f64>) -> Self {
+    /// A path axis of values (any [`AxisValue`]).
+    pub fn values(parameter: impl Into<String>, values: Vec<AxisValue>) -> Self {
+        let parameter = parameter.into();
+        let target = parse_path(&parameter)
+            .map(Target::Path)
+            .map_err(|e| e.to_string());
         Self {
-            parameter: parameter.into(),
-            values: values.into_iter().map(AxisValue::Number).collect(),
+            parameter,
+            values,
+            target,
         }
     }
+
+    /// A numeric path axis.
+    pub fn new(parameter: impl Into<String>, values: impl IntoIterator<Item = f64>) -> Self {
+        Self::values(
+            parameter,
+            values.into_iter().map(AxisValue::Number).collect(),
+        )
+    }
+
     /// `count` evenly spaced values from `start` to `end` inclusive (`count = 1` gives `start`).
     pub fn linspace(parameter: impl Into<String>, start: f64, end: f64, count: usize) -> Self {
         let step = if count > 1 {
@@ -145,32 +323,63 @@ impl Axis {
             }),
         )
     }
-    /// An axis of names (`gait.kind`, `law.preset`, `model`).
+
+    /// A path axis of names (`gait.kind`, `substrate.preset`, `simulation.model`).
     pub fn names<S: Into<String>>(
         parameter: impl Into<String>,
         names: impl IntoIterator<Item = S>,
     ) -> Self {
-        Self {
-            parameter: parameter.into(),
-            values: names
+        Self::values(
+            parameter,
+            names
                 .into_iter()
                 .map(|s| AxisValue::Name(s.into()))
                 .collect(),
+        )
+    }
+
+    /// A numeric axis that sets its value with `set` (for library users: any parameter, not
+    /// only one field). The scenario is re-validated after all axes are applied.
+    ///
+    /// # Example
+    /// ```
+    /// use nereis_metrics::{Axis, Grid, Scenario, Sweep};
+    /// let ratio = Axis::closure("law.ratio", [0.5, 2.0], |s, r| s.substrate.set_ratio(r));
+    /// let sweep = Sweep::new(Scenario::default(), Grid::new(vec![ratio]))?;
+    /// assert_eq!(sweep.scenario(1)?.substrate.ratio(), Some(2.0));
+    /// # Ok::<(), nereis_metrics::MetricsError>(())
+    /// ```
+    pub fn closure(
+        parameter: impl Into<String>,
+        values: impl IntoIterator<Item = f64>,
+        set: impl Fn(&mut Scenario, f64) -> Result<(), MetricsError> + Send + Sync + 'static,
+    ) -> Self {
+        let name: String = parameter.into();
+        let shown = name.clone();
+        let f = move |s: &mut Scenario, v: &AxisValue| match v {
+            AxisValue::Number(x) => set(s, *x),
+            other => Err(MetricsError::InvalidAxisValue {
+                parameter: shown.clone(),
+                value: cut(&other.to_cell()),
+                reason: "needs a number".into(),
+            }),
+        };
+        Self {
+            parameter: name,
+            values: values.into_iter().map(AxisValue::Number).collect(),
+            target: Ok(Target::Closure(Arc::new(f))),
         }
     }
-    /// An axis of whole laws (parameter `law`).
-    pub fn laws(laws: impl IntoIterator<Item = Law>) -> Self {
-        Self {
-            parameter: "law".into(),
-            values: laws.into_iter().map(AxisValue::Law).collect(),
-        }
+
+    /// Whether this axis sets a dotted path (not a closure).
+    pub fn is_path(&self) -> bool {
+        matches!(self.target, Ok(Target::Path(_)))
     }
 }
 
 /// The cartesian product of axes, enumerated in row-major order (the last axis varies
-/// fastest); point `index` is stable for a given grid.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+/// fastest); point `index` is stable for a given grid. Points are computed on demand.
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct Grid {
     /// The axes, outermost first.
     pub axes: Vec<Axis>,
@@ -181,21 +390,52 @@ impl Grid {
     pub fn new(axes: Vec<Axis>) -> Self {
         Self { axes }
     }
-    /// Number of points (the product of the axis lengths; 1 for no axes).
-    pub fn len(&self) -> usize {
-        self.axes.iter().map(|a| a.values.len()).product()
+
+    /// Number of points, checked: the product of the axis lengths (1 for no axes).
+    ///
+    /// # Errors
+    /// [`MetricsError::GridTooLarge`] above [`MAX_GRID_POINTS`] (or on overflow).
+    pub fn checked_len(&self) -> Result<usize, MetricsError> {
+        let mut n: u64 = 1;
+        for a in &self.axes {
+            n = n
+                .checked_mul(a.values.len() as u64)
+                .filter(|&n| n <= MAX_GRID_POINTS)
+                .ok_or_else(|| MetricsError::GridTooLarge {
+                    sizes: self
+                        .axes
+                        .iter()
+                        .map(|a| a.values.len().to_string())
+                        .collect::<Vec<_>>()
+                        .join(" x "),
+                    max: MAX_GRID_POINTS,
+                })?;
+        }
+        usize::try_from(n).map_err(|_| MetricsError::GridTooLarge {
+            sizes: n.to_string(),
+            max: usize::MAX as u64,
+        })
     }
+
+    /// Number of points (saturating at `usize::MAX`; [`Sweep::new`] rejects grids above
+    /// [`MAX_GRID_POINTS`]).
+    pub fn len(&self) -> usize {
+        self.axes
+            .iter()
+            .try_fold(1usize, |n, a| n.checked_mul(a.values.len()))
+            .unwrap_or(usize::MAX)
+    }
+
     /// Whether the grid has no points (some axis is empty).
     pub fn is_empty(&self) -> bool {
-        self.len() == 0
+        self.axes.iter().any(|a| a.values.is_empty())
     }
+
     /// The value of every axis at point `index` (`None` past the end).
     pub fn point(&self, index: usize) -> Option<Vec<&AxisValue>> {
-        if index >= self.len() {
+        if index >= self.len() || self.is_empty() {
             return None;
         }
-        // Row-major: the last axis varies fastest. A grid without axes has one point (the base
-        // scenario) with no values.
         let mut picks = vec![0usize; self.axes.len()];
         let mut rest = index;
         for (slot, axis) in picks.iter_mut().zip(&self.axes).rev() {
@@ -211,132 +451,19 @@ impl Grid {
                 .collect(),
         )
     }
-}
 
-fn bad(parameter: &str, value: &AxisValue, reason: impl Into<String>) -> MetricsError {
-    MetricsError::InvalidAxisValue {
-        parameter: parameter.to_owned(),
-        value: value.to_cell(),
-        reason: reason.into(),
+    /// The axis entries of point `index` (empty past the end).
+    pub fn entries(&self, index: usize) -> Vec<AxisEntry> {
+        self.point(index)
+            .unwrap_or_default()
+            .into_iter()
+            .zip(&self.axes)
+            .map(|(v, a)| AxisEntry {
+                parameter: a.parameter.clone(),
+                value: v.clone(),
+            })
+            .collect()
     }
-}
-
-fn whole(parameter: &str, value: &AxisValue, x: f64) -> Result<usize, MetricsError> {
-    if x.is_finite() && x >= 0.0 && x.fract() == 0.0 && x <= u32::MAX as f64 {
-        Ok(x as usize)
-    } else {
-        Err(bad(parameter, value, "needs a whole number"))
-    }
-}
-
-/// The name of a gait kind used by sweeps and results: `forward`, `turning`,
-/// `in-place-rotation`, `parallel-parking`.
-pub fn gait_kind_name(kind: GaitKind) -> &'static str {
-    match kind {
-        GaitKind::Forward => "forward",
-        GaitKind::Turning => "turning",
-        GaitKind::InPlaceRotation => "in-place-rotation",
-        GaitKind::ParallelParking => "parallel-parking",
-    }
-}
-
-/// Sets `parameter` (one of [`PARAMETERS`]) of `scenario` to `value`.
-///
-/// # Errors
-/// [`MetricsError::UnknownParameter`] for a name not in [`PARAMETERS`],
-/// [`MetricsError::InvalidAxisValue`] for a value of the wrong kind or a law parameter the
-/// scenario's law does not have.
-pub fn apply(
-    scenario: &mut Scenario,
-    parameter: &str,
-    value: &AxisValue,
-) -> Result<(), MetricsError> {
-    let kind = value_kind(parameter).ok_or_else(|| MetricsError::UnknownParameter {
-        name: parameter.to_owned(),
-        valid: PARAMETERS,
-    })?;
-    match (kind, value) {
-        (ValueKind::Number, AxisValue::Number(x)) => {
-            let x = *x;
-            match parameter {
-                "gait.amplitude_deg" => scenario.gait.amplitude_deg = x,
-                "gait.frequency_hz" => scenario.gait.frequency_hz = x,
-                "gait.phase_lag_rad" => scenario.gait.phase_lag_rad = Some(x),
-                "gait.offset_deg" => scenario.gait.offset_deg = x,
-                "robot.links" => scenario.robot.links = whole(parameter, value, x)?,
-                "robot.link_length_m" => scenario.robot.link_length_m = x,
-                "robot.link_width_m" => scenario.robot.link_width_m = x,
-                "robot.link_mass_kg" => scenario.robot.link_mass_kg = x,
-                "steps_per_cycle" => scenario.steps_per_cycle = Some(whole(parameter, value, x)?),
-                _ => {
-                    let law = &mut scenario.law;
-                    match (parameter, law) {
-                        (
-                            "law.ratio",
-                            Law::Viscous { c_t: t, c_n: n } | Law::CoulombBox { mu_t: t, mu_n: n },
-                        ) => {
-                            if !(x.is_finite() && x > 0.0) {
-                                return Err(bad(
-                                    parameter,
-                                    value,
-                                    "a ratio must be finite and positive",
-                                ));
-                            }
-                            let s = t.min(*n);
-                            (*t, *n) = if x >= 1.0 { (x * s, s) } else { (s, s / x) };
-                        }
-                        ("law.c_t", Law::Viscous { c_t, .. }) => *c_t = x,
-                        ("law.c_n", Law::Viscous { c_n, .. }) => *c_n = x,
-                        ("law.mu_t", Law::CoulombBox { mu_t, .. }) => *mu_t = x,
-                        ("law.mu_n", Law::CoulombBox { mu_n, .. }) => *mu_n = x,
-                        (_, law) => {
-                            return Err(bad(
-                                parameter,
-                                value,
-                                format!("the law is `{}`", law.label()),
-                            ));
-                        }
-                    }
-                }
-            }
-        }
-        (ValueKind::Name, AxisValue::Name(name)) => match parameter {
-            "gait.kind" => {
-                scenario.gait.kind = [
-                    GaitKind::Forward,
-                    GaitKind::Turning,
-                    GaitKind::InPlaceRotation,
-                    GaitKind::ParallelParking,
-                ]
-                .into_iter()
-                .find(|k| gait_kind_name(*k) == name)
-                .ok_or_else(|| {
-                    bad(
-                        parameter,
-                        value,
-                        "valid: forward, turning, in-place-rotation, parallel-parking",
-                    )
-                })?;
-            }
-            "law.preset" => scenario.law = Law::Preset { name: name.clone() },
-            _ => {
-                scenario.model = [ModelKind::Dynamic, ModelKind::QuasiStatic]
-                    .into_iter()
-                    .find(|k| k.name() == name)
-                    .ok_or_else(|| bad(parameter, value, "valid: dynamic, quasi-static"))?;
-            }
-        },
-        (ValueKind::Law, AxisValue::Law(law)) => scenario.law = law.clone(),
-        _ => {
-            let want = match kind {
-                ValueKind::Number => "a number",
-                ValueKind::Name => "a name",
-                ValueKind::Law => "a law",
-            };
-            return Err(bad(parameter, value, format!("needs {want}")));
-        }
-    }
-    Ok(())
 }
 
 /// The `k`-th of `n` shards of a sweep (0-based `k`): the contiguous block of point indices
@@ -380,7 +507,7 @@ pub struct Progress {
 }
 
 /// How to run a sweep.
-#[derive(Clone, Copy, Default)]
+#[derive(Clone, Copy)]
 pub struct RunOptions<'a> {
     /// Worker threads (`None`, the default: rayon's global pool, one per core).
     pub threads: Option<usize>,
@@ -388,6 +515,24 @@ pub struct RunOptions<'a> {
     pub shard: Option<Shard>,
     /// Called after every finished point, from the worker thread that finished it.
     pub progress: Option<&'a (dyn Fn(Progress) + Sync)>,
+    /// [`Sweep::run_to_file`]: keep the rows already in the file (default true); false starts
+    /// the file afresh.
+    pub resume: bool,
+    /// [`Sweep::run_to_file`]: rerun the points whose rows in the file are errors (default
+    /// false).
+    pub retry_failed: bool,
+}
+
+impl Default for RunOptions<'_> {
+    fn default() -> Self {
+        Self {
+            threads: None,
+            shard: None,
+            progress: None,
+            resume: true,
+            retry_failed: false,
+        }
+    }
 }
 
 impl std::fmt::Debug for RunOptions<'_> {
@@ -396,6 +541,8 @@ impl std::fmt::Debug for RunOptions<'_> {
             .field("threads", &self.threads)
             .field("shard", &self.shard)
             .field("progress", &self.progress.map(|_| "callback"))
+            .field("resume", &self.resume)
+            .field("retry_failed", &self.retry_failed)
             .finish()
     }
 }
@@ -445,21 +592,22 @@ pub struct Row {
     pub axes: Vec<AxisEntry>,
     /// Links `N`.
     pub links: usize,
-    /// Law label ([`Law::label`]).
+    /// Substrate label ([`Substrate::label`](crate::Substrate::label); `per-link` when links
+    /// have their own).
     pub law: String,
-    /// `c_t / c_n` or `mu_t / mu_n`, if the law has one.
+    /// `c_t / c_n` or `mu_t / mu_n`, if the substrate has one.
     pub ratio: Option<f64>,
-    /// Gait kind ([`gait_kind_name`]).
+    /// Gait kind ([`GaitName::name`](crate::GaitName::name)).
     pub gait: String,
-    /// Amplitude `A` (deg).
+    /// Amplitude `A` (deg; a table's largest `A_i`).
     pub amplitude_deg: f64,
     /// Frequency `f` (Hz).
     pub frequency_hz: f64,
-    /// Phase lag (rad).
+    /// Phase lag (rad; see [`GaitSpec::phase_lag_for`](crate::GaitSpec::phase_lag_for)).
     pub phase_lag_rad: f64,
-    /// Offset `psi` (deg).
+    /// Offset `psi` (deg; a table's mean `d_i`).
     pub offset_deg: f64,
-    /// Model ([`ModelKind::name`]).
+    /// Model ([`ModelKind::name`](crate::ModelKind::name)).
     pub model: String,
     /// Whether the steady state was reached.
     pub steady: bool,
@@ -521,18 +669,24 @@ impl Row {
         outcome: Result<Outcome, E>,
     ) -> Self {
         let s = scenario;
+        let links = s.robot.link_count();
+        let per_link = s.robot.link.iter().any(|l| l.substrate.is_some());
         let mut row = Row {
             index,
             axes,
-            links: s.robot.links,
-            law: s.law.label().to_owned(),
-            ratio: s.law.ratio(),
-            gait: gait_kind_name(s.gait.kind).to_owned(),
-            amplitude_deg: s.gait.amplitude_deg,
+            links,
+            law: if per_link {
+                "per-link".to_owned()
+            } else {
+                s.substrate.label().to_owned()
+            },
+            ratio: if per_link { None } else { s.substrate.ratio() },
+            gait: s.gait.kind.name().to_owned(),
+            amplitude_deg: s.gait.summary_amplitude_deg(),
             frequency_hz: s.gait.frequency_hz,
-            phase_lag_rad: s.gait.phase_lag_for(s.robot.links),
-            offset_deg: s.gait.offset_deg,
-            model: s.model.name().to_owned(),
+            phase_lag_rad: s.gait.phase_lag_for(links),
+            offset_deg: s.gait.summary_offset_deg(),
+            model: s.simulation.model.name().to_owned(),
             steady: false,
             cycles: 0,
             metrics: None,
@@ -621,22 +775,42 @@ impl Row {
         c
     }
 
-    /// Parses cells laid out as `header` (from [`csv_header`]).
+    /// Parses cells laid out as `header` (from [`csv_header`]) and checks them: every number
+    /// parses, the metrics are finite, and a row has either metrics or an error.
     fn from_cells(header: &[String], cells: &csv::StringRecord) -> Result<Self, String> {
+        let fixed = 1 + PARAM_COLUMNS.len() + 2 + METRIC_COLUMNS.len() + 1;
+        if header.len() < fixed {
+            return Err(format!(
+                "the header has {} columns, a results file has at least {fixed}",
+                header.len()
+            ));
+        }
         if cells.len() != header.len() {
             return Err(format!("{} fields, expected {}", cells.len(), header.len()));
         }
-        let axes_n = header.len() - 1 - PARAM_COLUMNS.len() - 2 - METRIC_COLUMNS.len() - 1;
+        let axes_n = header.len() - fixed;
         let get = |i: usize| cells.get(i).unwrap_or("");
         let num = |i: usize| {
             get(i)
                 .parse::<f64>()
-                .map_err(|e| format!("column {}: {e}", header[i]))
+                .map_err(|e| format!("column {}: `{}`: {e}", header[i], cut(get(i))))
+        };
+        let finite = |i: usize| {
+            num(i).and_then(|x| {
+                if x.is_finite() {
+                    Ok(x)
+                } else {
+                    Err(format!(
+                        "column {} = {x}: expected a finite number",
+                        header[i]
+                    ))
+                }
+            })
         };
         let int = |i: usize| {
             get(i)
                 .parse::<usize>()
-                .map_err(|e| format!("column {}: {e}", header[i]))
+                .map_err(|e| format!("column {}: `{}`: {e}", header[i], cut(get(i))))
         };
         let index = int(0)?;
         let axes = (0..axes_n)
@@ -649,23 +823,28 @@ impl Row {
         let ratio = if get(p + 2).is_empty() {
             None
         } else {
-            Some(num(p + 2)?)
+            Some(finite(p + 2)?)
         };
         let s = p + PARAM_COLUMNS.len();
         let steady = get(s)
             .parse::<bool>()
-            .map_err(|e| format!("column steady: {e}"))?;
+            .map_err(|e| format!("column steady: `{}`: {e}", cut(get(s))))?;
         let m0 = s + 2;
-        let metrics = if get(m0).is_empty() {
+        let metrics = if (m0..m0 + METRIC_COLUMNS.len()).all(|i| get(i).is_empty()) {
             None
         } else {
             let mut v = [0.0; 9];
             for (j, slot) in v.iter_mut().enumerate() {
-                *slot = num(m0 + j)?;
+                *slot = finite(m0 + j)?;
             }
             Some(RowMetrics::from_values(v))
         };
         let err = get(header.len() - 1);
+        match (&metrics, err.is_empty()) {
+            (Some(_), false) => return Err("a row with metrics has an error text".into()),
+            (None, true) => return Err("a row without metrics has no error text".into()),
+            _ => {}
+        }
         Ok(Row {
             index,
             axes,
@@ -741,9 +920,9 @@ struct ResultsFile {
     valid_len: usize,
 }
 
+/// Parses a results file's text. Only newline-terminated lines are complete; a kill mid-write
+/// leaves a partial last line, which is dropped (and cut off the file before appending).
 fn parse_results(path: &Path, text: &str) -> Result<ResultsFile, MetricsError> {
-    // Only newline-terminated lines are complete; a kill mid-write leaves a partial last line,
-    // which is dropped (and cut off the file before appending).
     let valid_len = text.rfind('\n').map_or(0, |i| i + 1);
     let complete = &text[..valid_len];
     let mut lines = complete.lines();
@@ -784,15 +963,28 @@ fn parse_results(path: &Path, text: &str) -> Result<ResultsFile, MetricsError> {
     }
     Ok(ResultsFile {
         header,
-        header_line: header_line.to_owned(),
+        header_line: cut(header_line),
         rows,
         valid_len,
     })
 }
 
+/// Parses the text of a results file (as [`read_results`] reads one), for fuzzing and tools.
+///
+/// # Errors
+/// [`MetricsError::Parse`] for a malformed complete line (`path` names the source).
+pub fn parse_results_text(path: &Path, text: &str) -> Result<Vec<Row>, MetricsError> {
+    let mut by_index = BTreeMap::new();
+    for r in parse_results(path, text)?.rows {
+        by_index.insert(r.index, r);
+    }
+    Ok(by_index.into_values().collect())
+}
+
 /// Reads a CSV results file (a sweep's output, or several shards' outputs concatenated with
 /// their headers dropped but the first) and returns its rows in grid order, one per index
-/// (the last occurrence wins). A truncated last line is dropped.
+/// (the last occurrence wins). A truncated last line is dropped; every other row is checked
+/// (numbers parse, metrics finite, metrics or an error).
 ///
 /// # Errors
 /// [`MetricsError::Io`] if the file cannot be read, [`MetricsError::Parse`] for a malformed
@@ -800,55 +992,183 @@ fn parse_results(path: &Path, text: &str) -> Result<ResultsFile, MetricsError> {
 pub fn read_results(path: impl AsRef<Path>) -> Result<Vec<Row>, MetricsError> {
     let path = path.as_ref();
     let text = std::fs::read_to_string(path).map_err(io_err(path))?;
-    let mut by_index = BTreeMap::new();
-    for r in parse_results(path, &text)?.rows {
-        by_index.insert(r.index, r);
+    parse_results_text(path, &text)
+}
+
+/// The version written into result fingerprints.
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");
+
+/// What a results file was made from: written next to it as `FILE.meta.json` and checked by
+/// [`Sweep::run_to_file`] on resume.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Fingerprint {
+    /// The nereis version that wrote the file.
+    pub nereis: String,
+    /// FNV-1a 64 hash (hex) of the canonical scenario (its JSON serialisation).
+    pub scenario: String,
+    /// FNV-1a 64 hash (hex) of the grid (each axis's name, kind and values).
+    pub grid: String,
+    /// The axis names, outermost first.
+    pub axes: Vec<String>,
+}
+
+fn fnv1a(bytes: &[u8]) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in bytes {
+        h ^= u64::from(*b);
+        h = h.wrapping_mul(0x0100_0000_01b3);
     }
-    Ok(by_index.into_values().collect())
+    format!("{h:016x}")
+}
+
+/// The sidecar of a results file: `FILE.meta.json`.
+pub fn fingerprint_path(results: &Path) -> PathBuf {
+    let mut name = results
+        .file_name()
+        .map(|n| n.to_os_string())
+        .unwrap_or_default();
+    name.push(".meta.json");
+    results.with_file_name(name)
+}
+
+/// Checks that `path` is absent or a regular file (not a FIFO, a directory, a device or a
+/// symbolic link), so that writing it cannot hang or land elsewhere.
+///
+/// # Errors
+/// [`MetricsError::BadOutput`] saying what it is.
+pub fn check_output_path(path: &Path) -> Result<(), MetricsError> {
+    let bad = |reason: &str| MetricsError::BadOutput {
+        path: path.to_path_buf(),
+        reason: reason.to_owned(),
+    };
+    match std::fs::symlink_metadata(path) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+        Err(e) => Err(io_err(path)(e)),
+        Ok(m) if m.file_type().is_symlink() => Err(bad(
+            "is a symbolic link; give the file it points to, or another path",
+        )),
+        Ok(m) if m.is_file() => Ok(()),
+        Ok(m) if m.is_dir() => Err(bad("is a directory; give a file path")),
+        Ok(_) => Err(bad(
+            "is not a regular file (a FIFO, socket or device); give a file path",
+        )),
+    }
+}
+
+/// Writes `bytes` to `path` through a uniquely named temporary file in the same directory and
+/// an atomic rename, so that a kill leaves either the old or the new file and concurrent
+/// writers of different files never share a temporary.
+fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), MetricsError> {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    let mut tmp = tempfile::Builder::new()
+        .prefix(".nereis-")
+        .suffix(".tmp")
+        .tempfile_in(dir)
+        .map_err(io_err(dir))?;
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        // tempfile creates 0600; results are ordinary files.
+        let mode = std::fs::metadata(path).map_or(0o644, |m| m.permissions().mode() & 0o777);
+        std::fs::set_permissions(tmp.path(), std::fs::Permissions::from_mode(mode))
+            .map_err(io_err(tmp.path()))?;
+    }
+    tmp.write_all(bytes)
+        .and_then(|_| tmp.as_file().sync_all())
+        .map_err(io_err(tmp.path()))?;
+    tmp.persist(path).map_err(|e| io_err(path)(e.error))?;
+    Ok(())
+}
+
+/// What [`Sweep::run_to_file`] did.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FileRun {
+    /// The rows of the shard (or grid), in grid order.
+    pub rows: Vec<Row>,
+    /// Points computed by this call.
+    pub ran: usize,
+    /// Points of the shard taken from the file.
+    pub reused: usize,
 }
 
 /// A base scenario and a grid of parameter changes to it.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Clone, Debug)]
 pub struct Sweep {
     /// The scenario every point starts from.
     pub base: Scenario,
     /// The axes.
     pub grid: Grid,
+    base_value: Value,
+}
+
+impl PartialEq for Sweep {
+    fn eq(&self, other: &Self) -> bool {
+        self.base == other.base && self.grid == other.grid
+    }
+}
+
+fn deserialize(value: Value) -> Result<Scenario, MetricsError> {
+    serde_json::from_value::<Scenario>(value).map_err(|e| MetricsError::Deserialize {
+        message: cut_long(&e.to_string()),
+    })
+}
+
+/// Cuts a message to 300 characters (it may quote the input).
+fn cut_long(text: &str) -> String {
+    if text.chars().count() <= 300 {
+        text.to_owned()
+    } else {
+        let head: String = text.chars().take(300).collect();
+        format!("{head}...")
+    }
 }
 
 impl Sweep {
     /// A sweep of `grid` over `base`.
     ///
     /// # Errors
-    /// [`MetricsError::UnknownParameter`] (listing the valid names) for an axis parameter not in
-    /// [`PARAMETERS`]; [`MetricsError::InvalidAxisValue`] for a value of the wrong kind.
-    /// (Values that fail only in combination, such as a `law.c_t` axis over a Coulomb law,
-    /// give error rows when run.)
+    /// [`MetricsError::InvalidPath`] for an axis that is not a dotted path of the scenario
+    /// (or names a key the base does not have, other than a missing last key),
+    /// [`MetricsError::GridTooLarge`], and [`MetricsError::Deserialize`] if the base does not
+    /// serialise. Values that fail only at some points give error rows when run (or are found
+    /// up front by [`Sweep::scenario`]).
     pub fn new(base: Scenario, grid: Grid) -> Result<Self, MetricsError> {
+        grid.checked_len()?;
+        let base_value = serde_json::to_value(&base).map_err(|e| MetricsError::Deserialize {
+            message: e.to_string(),
+        })?;
         for axis in &grid.axes {
-            let kind =
-                value_kind(&axis.parameter).ok_or_else(|| MetricsError::UnknownParameter {
-                    name: axis.parameter.clone(),
-                    valid: PARAMETERS,
-                })?;
-            for v in &axis.values {
-                let ok = matches!(
-                    (kind, v),
-                    (ValueKind::Number, AxisValue::Number(_))
-                        | (ValueKind::Name, AxisValue::Name(_))
-                        | (ValueKind::Law, AxisValue::Law(_))
-                );
-                if !ok {
-                    return Err(bad(
-                        &axis.parameter,
-                        v,
-                        "wrong kind of value for this parameter",
-                    ));
+            match &axis.target {
+                Err(e) => {
+                    return Err(MetricsError::InvalidPath {
+                        path: cut(&axis.parameter),
+                        reason: e.clone(),
+                    });
                 }
+                Ok(Target::Path(path)) => {
+                    // The path must lead somewhere in the base (its first value tells).
+                    if let Some(v) = axis.values.first() {
+                        let mut probe = base_value.clone();
+                        set_path(&mut probe, path, v).map_err(|reason| {
+                            MetricsError::InvalidPath {
+                                path: cut(&axis.parameter),
+                                reason,
+                            }
+                        })?;
+                    }
+                }
+                Ok(Target::Closure(_)) => {}
             }
         }
-        Ok(Self { base, grid })
+        Ok(Self {
+            base,
+            grid,
+            base_value,
+        })
     }
 
     /// Number of grid points.
@@ -861,19 +1181,64 @@ impl Sweep {
         self.grid.is_empty()
     }
 
-    /// The scenario at grid point `index`: the base with every axis applied in order.
+    /// The scenario at grid point `index`: the base with every axis applied in order (path
+    /// axes on the serde value, closures on the typed scenario), then validated.
     ///
     /// # Errors
-    /// [`MetricsError::InvalidOption`] past the end of the grid; the errors of [`apply`].
+    /// [`MetricsError::InvalidOption`] past the end of the grid; [`MetricsError::InvalidAxisValue`]
+    /// for a value that does not fit its path; [`MetricsError::Deserialize`] and the errors of
+    /// [`Scenario::validate`] for the scenario it makes.
     pub fn scenario(&self, index: usize) -> Result<Scenario, MetricsError> {
         let point = self.grid.point(index).ok_or(MetricsError::InvalidOption {
             name: "index",
             value: index as f64,
         })?;
-        let mut s = self.base.clone();
-        for (axis, value) in self.grid.axes.iter().zip(point) {
-            apply(&mut s, &axis.parameter, value)?;
+        enum State {
+            Value(Value),
+            Typed(Box<Scenario>),
         }
+        let mut state = State::Value(self.base_value.clone());
+        for (axis, value) in self.grid.axes.iter().zip(point) {
+            match &axis.target {
+                Ok(Target::Path(path)) => {
+                    let mut v = match state {
+                        State::Value(v) => v,
+                        State::Typed(s) => {
+                            serde_json::to_value(&s).map_err(|e| MetricsError::Deserialize {
+                                message: e.to_string(),
+                            })?
+                        }
+                    };
+                    set_path(&mut v, path, value).map_err(|reason| {
+                        MetricsError::InvalidAxisValue {
+                            parameter: cut(&axis.parameter),
+                            value: cut(&value.to_cell()),
+                            reason,
+                        }
+                    })?;
+                    state = State::Value(v);
+                }
+                Ok(Target::Closure(f)) => {
+                    let mut s = match state {
+                        State::Value(v) => Box::new(deserialize(v)?),
+                        State::Typed(s) => s,
+                    };
+                    f(&mut s, value)?;
+                    state = State::Typed(s);
+                }
+                Err(e) => {
+                    return Err(MetricsError::InvalidPath {
+                        path: cut(&axis.parameter),
+                        reason: e.clone(),
+                    });
+                }
+            }
+        }
+        let s = match state {
+            State::Value(v) => deserialize(v)?,
+            State::Typed(s) => *s,
+        };
+        s.validate()?;
         Ok(s)
     }
 
@@ -882,19 +1247,29 @@ impl Sweep {
         csv_header(self.grid.axes.iter().map(|a| a.parameter.as_str()))
     }
 
+    /// The fingerprint of this sweep: nereis version, canonical scenario, grid.
+    pub fn fingerprint(&self) -> Fingerprint {
+        let mut grid = String::new();
+        for a in &self.grid.axes {
+            grid.push_str(&a.parameter);
+            grid.push(if a.is_path() { '=' } else { '~' });
+            for v in &a.values {
+                grid.push_str(&v.to_cell());
+                grid.push('\u{1f}');
+            }
+            grid.push('\n');
+        }
+        Fingerprint {
+            nereis: VERSION.to_owned(),
+            scenario: fnv1a(self.base_value.to_string().as_bytes()),
+            grid: fnv1a(grid.as_bytes()),
+            axes: self.grid.axes.iter().map(|a| a.parameter.clone()).collect(),
+        }
+    }
+
     /// Runs grid point `index` to its steady state; failures become an error row.
     pub fn run_point(&self, index: usize) -> Row {
-        let axes = self
-            .grid
-            .point(index)
-            .unwrap_or_default()
-            .into_iter()
-            .zip(&self.grid.axes)
-            .map(|(v, a)| AxisEntry {
-                parameter: a.parameter.clone(),
-                value: v.clone(),
-            })
-            .collect();
+        let axes = self.grid.entries(index);
         match self.scenario(index) {
             Ok(s) => {
                 let outcome = s.run();
@@ -912,7 +1287,7 @@ impl Sweep {
             None => Ok(f()),
             Some(n) => {
                 let pool = rayon::ThreadPoolBuilder::new()
-                    .num_threads(n)
+                    .num_threads(n.max(1))
                     .build()
                     .map_err(|e| MetricsError::ThreadPool {
                         message: e.to_string(),
@@ -922,6 +1297,11 @@ impl Sweep {
         }
     }
 
+    fn range(&self, options: &RunOptions<'_>) -> Range<usize> {
+        let len = if self.grid.is_empty() { 0 } else { self.len() };
+        options.shard.map_or(0..len, |s| s.range(len))
+    }
+
     /// Runs every point of the grid (or of `options.shard`) in parallel and returns the rows in
     /// grid order, whatever the number of threads.
     ///
@@ -929,7 +1309,7 @@ impl Sweep {
     /// [`MetricsError::ThreadPool`] if a pool of `options.threads` cannot be built. Points that
     /// fail do not abort the sweep: they give error rows.
     pub fn run(&self, options: &RunOptions<'_>) -> Result<Vec<Row>, MetricsError> {
-        let range = options.shard.map_or(0..self.len(), |s| s.range(self.len()));
+        let range = self.range(options);
         let total = range.len();
         let done = AtomicUsize::new(0);
         Self::in_pool(options.threads, || {
@@ -950,31 +1330,120 @@ impl Sweep {
         })
     }
 
+    /// Reads the rows of an existing results file for a resume, checking that the file belongs
+    /// to this sweep: its fingerprint sidecar (if any), its header, and every row's index and
+    /// axis values.
+    fn existing(&self, path: &Path) -> Result<(ResultsFile, usize), MetricsError> {
+        let mismatch = |what: String| MetricsError::ResumeMismatch {
+            path: path.to_path_buf(),
+            what,
+        };
+        let text = match std::fs::read_to_string(path) {
+            Ok(text) => text,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                return Ok((
+                    ResultsFile {
+                        header: Vec::new(),
+                        header_line: String::new(),
+                        rows: Vec::new(),
+                        valid_len: 0,
+                    },
+                    0,
+                ));
+            }
+            Err(e) => return Err(io_err(path)(e)),
+        };
+        let file = parse_results(path, &text)?;
+        let header = self.header();
+        if !file.header.is_empty() && file.header != header {
+            let expected = String::from_utf8_lossy(&csv_line(&header)?)
+                .trim_end()
+                .to_owned();
+            return Err(MetricsError::HeaderMismatch {
+                path: path.to_path_buf(),
+                expected,
+                found: file.header_line,
+            });
+        }
+        let meta = fingerprint_path(path);
+        match std::fs::read_to_string(&meta) {
+            Ok(text) => {
+                let found: Fingerprint = serde_json::from_str(&text).map_err(|e| {
+                    mismatch(format!(
+                        "its fingerprint {} is unreadable ({e})",
+                        meta.display()
+                    ))
+                })?;
+                let mine = self.fingerprint();
+                let mut differs = Vec::new();
+                if found.scenario != mine.scenario {
+                    differs.push("the scenario differs (another file or other values)".to_owned());
+                }
+                if found.grid != mine.grid || found.axes != mine.axes {
+                    differs.push("the grid differs (other --vary keys or values)".to_owned());
+                }
+                if found.nereis != mine.nereis {
+                    differs.push(format!(
+                        "it was written by nereis {}, this is {}",
+                        cut(&found.nereis),
+                        mine.nereis
+                    ));
+                }
+                if !differs.is_empty() {
+                    return Err(mismatch(differs.join("; ")));
+                }
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(io_err(&meta)(e)),
+        }
+        let len = self.len();
+        for row in &file.rows {
+            let same = row.index < len && {
+                let point = self.grid.point(row.index).unwrap_or_default();
+                point.len() == row.axes.len()
+                    && point.iter().zip(&row.axes).all(|(v, a)| **v == a.value)
+            };
+            if !same {
+                return Err(mismatch(format!(
+                    "row {} does not match this sweep's grid (were the ranges changed?)",
+                    row.index
+                )));
+            }
+        }
+        Ok((file, text.len()))
+    }
+
     /// Runs the grid (or `options.shard`) writing each finished row to the CSV file `path` as
-    /// it completes, and resumes from that file: rows already in it are not recomputed. At the
-    /// end the file is rewritten sorted by index; the rows of the shard are returned in grid
-    /// order.
+    /// it completes, and with `options.resume` (the default) resumes from that file: rows
+    /// already in it are not recomputed (error rows are, with `options.retry_failed`). At the
+    /// end the file is rewritten sorted by index, through a uniquely named temporary file and
+    /// an atomic rename.
     ///
     /// While running, rows land in completion order (each row carries its index) and each is
     /// flushed as soon as it is written, so killing the process loses no finished point; a
-    /// partially written last line is detected and dropped on the next run.
+    /// partially written last line is detected and dropped on the next run. The fingerprint
+    /// ([`Sweep::fingerprint`]) is written next to the file (`FILE.meta.json`, see
+    /// [`fingerprint_path`]) and a resume refuses a file whose fingerprint differs. Points are
+    /// generated lazily, so the grid's size costs no memory.
     ///
     /// # Errors
-    /// [`MetricsError::HeaderMismatch`] if the file holds another sweep's columns,
-    /// [`MetricsError::Io`] or [`MetricsError::Parse`] for unreadable files, and the errors of
-    /// [`Sweep::run`].
+    /// [`MetricsError::BadOutput`] for a path that is not a regular file,
+    /// [`MetricsError::HeaderMismatch`] / [`MetricsError::ResumeMismatch`] if the file holds
+    /// another sweep's results, [`MetricsError::Io`] or [`MetricsError::Parse`] for unreadable
+    /// files, and the errors of [`Sweep::run`].
     pub fn run_to_file(
         &self,
         path: impl AsRef<Path>,
         options: &RunOptions<'_>,
-    ) -> Result<Vec<Row>, MetricsError> {
+    ) -> Result<FileRun, MetricsError> {
         let path = path.as_ref();
-        let header = self.header();
-        let header_bytes = csv_line(&header)?;
-        let expected = String::from_utf8_lossy(&header_bytes).trim_end().to_owned();
-        let existing = match std::fs::read_to_string(path) {
-            Ok(text) => parse_results(path, &text).map(|f| (f, text.len()))?,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => (
+        check_output_path(path)?;
+        check_output_path(&fingerprint_path(path))?;
+        let header_bytes = csv_line(&self.header())?;
+        let (file, len) = if options.resume {
+            self.existing(path)?
+        } else {
+            (
                 ResultsFile {
                     header: Vec::new(),
                     header_line: String::new(),
@@ -982,23 +1451,20 @@ impl Sweep {
                     valid_len: 0,
                 },
                 0,
-            ),
-            Err(e) => return Err(io_err(path)(e)),
+            )
         };
-        let (file, len) = existing;
-        if !file.header.is_empty() && file.header != header {
-            return Err(MetricsError::HeaderMismatch {
-                path: path.to_path_buf(),
-                expected,
-                found: file.header_line,
-            });
-        }
+        let meta = serde_json::to_vec_pretty(&self.fingerprint()).map_err(|e| {
+            MetricsError::Serialize {
+                message: e.to_string(),
+            }
+        })?;
+        write_atomically(&fingerprint_path(path), &meta)?;
         let mut writer = OpenOptions::new()
             .create(true)
             .append(true)
             .open(path)
             .map_err(io_err(path))?;
-        if file.valid_len < len {
+        if !options.resume || file.valid_len < len {
             writer
                 .set_len(file.valid_len as u64)
                 .map_err(io_err(path))?;
@@ -1010,14 +1476,22 @@ impl Sweep {
                 .map_err(io_err(path))?;
         }
         let mut rows: BTreeMap<usize, Row> = file.rows.into_iter().map(|r| (r.index, r)).collect();
-        let range = options.shard.map_or(0..self.len(), |s| s.range(self.len()));
-        let missing: Vec<usize> = range.clone().filter(|i| !rows.contains_key(i)).collect();
+        let range = self.range(options);
+        let have: HashSet<usize> = rows
+            .values()
+            .filter(|r| range.contains(&r.index))
+            .filter(|r| !(options.retry_failed && r.error.is_some()))
+            .map(|r| r.index)
+            .collect();
         let total = range.len();
-        let done = AtomicUsize::new(total - missing.len());
+        let reused = have.len();
+        let done = AtomicUsize::new(reused);
         let writer = Mutex::new(writer);
         let fresh: Vec<Row> = Self::in_pool(options.threads, || {
-            missing
+            range
+                .clone()
                 .into_par_iter()
+                .filter(|i| !have.contains(i))
                 .map(|index| {
                     let row = self.run_point(index);
                     let line = csv_line(&row.to_cells())?;
@@ -1039,26 +1513,19 @@ impl Sweep {
                 .collect::<Result<Vec<Row>, MetricsError>>()
         })??;
         drop(writer);
+        let ran = fresh.len();
         rows.extend(fresh.into_iter().map(|r| (r.index, r)));
         let sorted: Vec<Row> = rows.into_values().collect();
-        rewrite_sorted(path, &self.grid, &sorted)?;
-        Ok(sorted
-            .into_iter()
-            .filter(|r| range.contains(&r.index))
-            .collect())
+        let mut bytes = Vec::new();
+        write_csv(&self.grid, &sorted, &mut bytes)?;
+        write_atomically(path, &bytes)?;
+        Ok(FileRun {
+            rows: sorted
+                .into_iter()
+                .filter(|r| range.contains(&r.index))
+                .collect(),
+            ran,
+            reused,
+        })
     }
-}
-
-/// Replaces `path` by the sorted rows, through a temporary file and a rename, so that a kill
-/// during the rewrite leaves either the old or the new file.
-fn rewrite_sorted(path: &Path, grid: &Grid, rows: &[Row]) -> Result<(), MetricsError> {
-    let mut tmp_name = path
-        .file_name()
-        .map(|n| n.to_os_string())
-        .unwrap_or_default();
-    tmp_name.push(".sorting");
-    let tmp: PathBuf = path.with_file_name(tmp_name);
-    let file = File::create(&tmp).map_err(io_err(&tmp))?;
-    write_csv(grid, rows, std::io::BufWriter::new(file))?;
-    std::fs::rename(&tmp, path).map_err(io_err(path))
 }

@@ -144,11 +144,11 @@ fn quasi_static_agrees_with_light_dynamic_chain() {
     // one (independent solvers).
     let mut light = viscous(0.44, 0.22, 30.0);
     light.robot = Robot {
-        link_mass_kg: 0.00033,
+        mass_kg: 0.00033,
         ..Robot::default()
     };
     let mut qs = light.clone();
-    qs.model = ModelKind::QuasiStatic;
+    qs.simulation.model = ModelKind::QuasiStatic;
     let d = *light.run().unwrap().steady_metrics().unwrap();
     let q = *qs.run().unwrap().steady_metrics().unwrap();
     assert_relative_eq!(d.stride_m, q.stride_m, max_relative = 1e-2);
@@ -158,11 +158,11 @@ fn quasi_static_agrees_with_light_dynamic_chain() {
 #[test]
 fn cap_is_reported_never_a_transient() {
     let mut s = viscous(0.44, 0.22, 30.0);
-    s.steady = SteadyOptions {
+    s.simulation = s.simulation.with_steady(SteadyOptions {
         max_cycles: 2,
         min_cycles: 1,
         ..SteadyOptions::default()
-    };
+    });
     let o = s.run().unwrap();
     assert!(!o.state.steady);
     assert_eq!(o.state.cycles, 2);
@@ -211,8 +211,8 @@ fn turning_rotation_and_parking_gaits() {
         c_t: 0.44,
         c_n: 0.22,
     };
-    let gait = |kind, psi| GaitSpec {
-        kind,
+    let gait = |kind: GaitKind, psi| GaitSpec {
+        kind: kind.into(),
         offset_deg: psi,
         ..GaitSpec::default()
     };
@@ -245,18 +245,32 @@ fn turning_rotation_and_parking_gaits() {
 
 #[test]
 fn scenario_is_plain_data() {
-    let s: Scenario =
-        serde_json::from_str(r#"{"gait": {"amplitude_deg": 20}, "model": "quasi-static"}"#)
-            .unwrap();
-    assert_eq!(s.model, ModelKind::QuasiStatic);
+    let s: Scenario = serde_json::from_str(
+        r#"{"substrate": {"preset": "fine-sand-single-blade-transverse"},
+            "gait": {"amplitude_deg": 20}, "simulation": {"model": "quasi-static"}}"#,
+    )
+    .unwrap();
+    assert_eq!(s.simulation.model, ModelKind::QuasiStatic);
     assert_eq!(s.gait.frequency_hz, 1.0);
     assert!(
-        serde_json::from_str::<Scenario>(r#"{"gait": {"amplitude_deg": 20}, "speed": 1}"#).is_err()
+        serde_json::from_str::<Scenario>(
+            r#"{"substrate": {}, "gait": {"amplitude_deg": 20}, "speed": 1}"#
+        )
+        .is_err()
     );
+    let s = Scenario {
+        simulation: nereis_metrics::SimulationSpec {
+            model: ModelKind::QuasiStatic,
+            ..Default::default()
+        },
+        ..Scenario::default()
+    };
     let back: Scenario = serde_json::from_str(&serde_json::to_string(&s).unwrap()).unwrap();
     assert_eq!(back, s);
     let bad = Scenario::new(Law::Preset { name: "mud".into() }, GaitSpec::default());
-    assert!(matches!(bad.run(), Err(MetricsError::Friction(_))));
+    assert!(
+        matches!(bad.run(), Err(MetricsError::Conflict { ref key, .. }) if key == "substrate.preset")
+    );
     // The quasi-static model refuses stiction laws with a typed error.
     let mut sand = Scenario::new(
         Law::Preset {
@@ -264,7 +278,7 @@ fn scenario_is_plain_data() {
         },
         GaitSpec::default(),
     );
-    sand.model = ModelKind::QuasiStatic;
+    sand.simulation.model = ModelKind::QuasiStatic;
     assert!(matches!(sand.run(), Err(MetricsError::Chain(_))));
     let model = s.build().unwrap().0;
     assert_eq!(model.chain().link_count(), 11);

@@ -2,7 +2,7 @@
 //! dynamic model, to a tight steady state).
 
 use gaits::GaitKind;
-use nereis_metrics::{CycleMetrics, GaitSpec, Law, Robot, Scenario, SteadyOptions};
+use nereis_metrics::{CycleMetrics, GaitSpec, Law, Robot, Scenario, SimulationSpec, SteadyOptions};
 use proptest::prelude::*;
 
 fn tight() -> SteadyOptions {
@@ -29,16 +29,16 @@ fn steady_from(links: usize, law: Law, gait: GaitSpec, start: f64) -> (CycleMetr
             links,
             ..Robot::default()
         },
-        law,
+        substrate: law.into(),
         gait,
-        steady: tight(),
+        simulation: SimulationSpec::default().with_steady(tight()),
         ..Scenario::default()
     };
-    let body_length = s.robot.links as f64 * s.robot.link_length_m;
+    let body_length = s.robot.links as f64 * s.robot.length_m;
     let (mut model, wave) = s.build().expect("the scenario builds");
     model.advance_to(start).expect("the run starts");
-    let state =
-        nereis_metrics::run_to_steady(model.as_mut(), wave, &s.steady).expect("the scenario runs");
+    let state = nereis_metrics::run_to_steady(model.as_mut(), wave, &s.simulation.steady())
+        .expect("the scenario runs");
     (
         *state
             .steady_metrics()
@@ -58,11 +58,10 @@ fn mirror_shift(f: f64, extra_phase: f64) -> f64 {
 
 fn forward(a: f64, f: f64, lag: f64) -> GaitSpec {
     GaitSpec {
-        kind: GaitKind::Forward,
         amplitude_deg: a,
         frequency_hz: f,
         phase_lag_rad: Some(lag),
-        offset_deg: 0.0,
+        ..GaitSpec::paper(GaitKind::Forward, a)
     }
 }
 
@@ -122,7 +121,7 @@ proptest! {
     fn flipping_offset_mirrors_the_turn(a in 10.0..50.0f64, f in 0.5..1.5f64, n in odd_links(),
                                         lag in 0.2..1.5f64, psi in 2.0..10.0f64) {
         let law = Law::Viscous { c_t: 0.44, c_n: 0.22 };
-        let turn = |psi| GaitSpec { kind: GaitKind::Turning, offset_deg: psi, ..forward(a, f, lag) };
+        let turn = |psi| GaitSpec { kind: GaitKind::Turning.into(), offset_deg: psi, ..forward(a, f, lag) };
         let (left, bl) = steady(n, law.clone(), turn(psi));
         // Mirror of +psi: -A sin(wt + (N-k) lag) - psi = (the -psi gait)(t + T/2).
         let (right, _) = steady_from(n, law, turn(-psi), mirror_shift(f, std::f64::consts::PI));

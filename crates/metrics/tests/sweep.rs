@@ -3,30 +3,28 @@
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use nereis_metrics::{
-    Axis, AxisValue, GaitSpec, Grid, Law, MetricsError, Progress, RunOptions, Scenario, Shard,
-    SteadyOptions, Sweep, read_results,
+    Axis, AxisValue, GaitSpec, Grid, MetricsError, Progress, RunOptions, Scenario, Shard,
+    SteadyOptions, Substrate, Sweep, read_results,
 };
 use proptest::prelude::*;
 
 fn cheap_base() -> Scenario {
-    let mut s = Scenario::new(
-        Law::Viscous {
-            c_t: 0.22,
-            c_n: 0.22,
-        },
-        GaitSpec::default(),
-    );
+    let mut s = Scenario::new(Substrate::viscous(0.22, 0.22), GaitSpec::default());
     s.robot.links = 5;
-    s.steady = SteadyOptions {
+    s.simulation = s.simulation.with_steady(SteadyOptions {
         max_cycles: 6,
         ..SteadyOptions::default()
-    };
+    });
     s
+}
+
+fn ratio_axis(values: [f64; 3]) -> Axis {
+    Axis::closure("law.ratio", values, |s, r| s.substrate.set_ratio(r))
 }
 
 fn sweep() -> Sweep {
     let grid = Grid::new(vec![
-        Axis::new("law.ratio", [0.5, 1.0, 2.0]),
+        ratio_axis([0.5, 1.0, 2.0]),
         Axis::new("gait.amplitude_deg", [-5.0, 20.0, 40.0]), // -5 deg is invalid: an error row
     ]);
     Sweep::new(cheap_base(), grid).unwrap()
@@ -78,34 +76,36 @@ fn rows_come_in_grid_order_whatever_the_threads() {
 #[test]
 fn setters_and_unknown_parameters() {
     let s = sweep();
-    let sc = s.scenario(8).unwrap();
     assert_eq!(
-        sc.law,
-        Law::Viscous {
-            c_t: 0.44,
-            c_n: 0.22
-        }
+        s.scenario(8).unwrap().substrate,
+        Substrate::viscous(0.44, 0.22)
     );
     assert_eq!(
-        s.scenario(0).unwrap().law,
-        Law::Viscous {
-            c_t: 0.22,
-            c_n: 0.44
-        }
+        s.scenario(1).unwrap().substrate,
+        Substrate::viscous(0.22, 0.44)
     );
+    assert!(
+        s.scenario(0)
+            .unwrap_err()
+            .to_string()
+            .contains("gait.amplitude_deg = -5")
+    );
+    // An unknown key: the schema rejects it and names it.
     let err = Sweep::new(
         cheap_base(),
         Grid::new(vec![Axis::new("gait.amplitude", [1.0])]),
     )
+    .unwrap()
+    .scenario(0)
     .unwrap_err();
-    match &err {
-        MetricsError::UnknownParameter { name, valid } => {
-            assert_eq!(name, "gait.amplitude");
-            assert!(valid.contains(&"gait.amplitude_deg"));
-        }
-        e => panic!("{e}"),
-    }
-    assert!(err.to_string().contains("law.ratio"));
+    assert!(err.to_string().contains("amplitude"), "{err}");
+    // A path into a table the scenario does not have.
+    let err = Sweep::new(
+        cheap_base(),
+        Grid::new(vec![Axis::new("substrate.nothing.c", [1.0])]),
+    )
+    .unwrap_err();
+    assert!(matches!(err, MetricsError::InvalidPath { .. }), "{err}");
     assert!(
         Sweep::new(
             cheap_base(),
@@ -113,27 +113,34 @@ fn setters_and_unknown_parameters() {
         )
         .is_err()
     );
-    // A coefficient the law does not have gives an error row, not an abort.
+    // A coefficient the substrate does not have at some points gives an error row, not an
+    // abort: a Coulomb substrate has no `c`.
     let mixed = Sweep::new(
         cheap_base(),
         Grid::new(vec![
-            Axis::laws([
-                Law::CoulombBox {
-                    mu_t: 0.4,
-                    mu_n: 0.2,
-                },
-                Law::Viscous { c_t: 0.2, c_n: 0.2 },
-            ]),
-            Axis::new("law.c_t", [0.3]),
+            Axis::values(
+                "substrate",
+                vec![
+                    AxisValue::Value(
+                        serde_json::to_value(Substrate::coulomb_box(0.4, 0.2)).unwrap(),
+                    ),
+                    AxisValue::Value(serde_json::to_value(Substrate::viscous(0.2, 0.2)).unwrap()),
+                ],
+            ),
+            Axis::new("substrate.tangential.c", [0.3]),
         ]),
     )
     .unwrap();
     let rows = mixed.run(&RunOptions::default()).unwrap();
-    assert!(rows[0].error.as_deref().unwrap().contains("law.c_t"));
+    assert!(
+        rows[0].error.as_deref().unwrap().contains("c"),
+        "{:?}",
+        rows[0].error
+    );
     assert!(rows[1].error.is_none());
     assert_eq!(
-        mixed.scenario(1).unwrap().law,
-        Law::Viscous { c_t: 0.3, c_n: 0.2 }
+        mixed.scenario(1).unwrap().substrate,
+        Substrate::viscous(0.3, 0.2)
     );
     let n = Sweep::new(
         cheap_base(),
@@ -146,7 +153,7 @@ fn setters_and_unknown_parameters() {
     .scenario(0)
     .unwrap();
     assert_eq!(n.robot.links, 7);
-    assert_eq!(n.gait.kind, gaits::GaitKind::Turning);
+    assert_eq!(n.gait.kind, nereis_metrics::GaitName::Turning);
     assert_eq!(n.gait.phase_lag_for(7), std::f64::consts::TAU / 7.0);
 }
 
@@ -169,7 +176,8 @@ fn csv_and_json_round_trip_and_progress() {
                 ..RunOptions::default()
             },
         )
-        .unwrap();
+        .unwrap()
+        .rows;
     assert_eq!(
         (calls.load(Ordering::Relaxed), last.load(Ordering::Relaxed)),
         (9, 9)
@@ -246,7 +254,8 @@ fn resume_after_a_kill_computes_only_the_missing_points() {
                 ..RunOptions::default()
             },
         )
-        .unwrap();
+        .unwrap()
+        .rows;
     assert_eq!(computed.load(Ordering::Relaxed), 5);
     assert_eq!(first_done.load(Ordering::Relaxed), 5);
     assert_eq!(rows, full);
@@ -259,7 +268,7 @@ fn resume_after_a_kill_computes_only_the_missing_points() {
             ..RunOptions::default()
         },
     );
-    assert_eq!(again.unwrap(), full);
+    assert_eq!(again.unwrap().rows, full);
 }
 
 #[test]
@@ -274,7 +283,7 @@ fn shards_concatenate_to_the_full_result() {
             threads: Some(1),
             ..RunOptions::default()
         };
-        let rows = s.run_to_file(&path, &opts).unwrap();
+        let rows = s.run_to_file(&path, &opts).unwrap().rows;
         assert_eq!(rows, full[Shard::new(k, 4).unwrap().range(9)].to_vec());
         let text = std::fs::read_to_string(&path).unwrap();
         // As `tail -n +2` would: keep the first header only.

@@ -13,9 +13,12 @@
 //!   `--json` prints exactly one JSON object; `--trajectory` writes every time step of the whole
 //!   run (time, central-link pose, every link's centre).
 //! * `nereis sweep SCENARIO.toml --vary KEY=START:STOP:COUNT [--vary ...] --out FILE.csv
-//!   [--shard K/N] [--resume] [--threads N]`: a grid over any numeric key of the file, run in
-//!   parallel, each finished point appended to the CSV at once (so `--resume` continues a killed
-//!   sweep), shards being contiguous blocks of points that concatenate to the whole.
+//!   [--shard K/N] [--resume [--retry-failed]] [--threads N]`: a grid over any numeric key of the
+//!   file (array entries too: `robot.link[0].mass_kg`), run in parallel by the library's sweep
+//!   engine, each finished point appended to the CSV at once (so `--resume` continues a killed
+//!   sweep; a fingerprint next to the file refuses a resume with another scenario or grid),
+//!   shards being contiguous blocks of points that concatenate to the whole.
+//! * `nereis schema`: prints the JSON Schema of scenario files.
 //! * `nereis stream SCENARIO.toml (--capture FILE | --port PATH) [--protocol P]
 //!   [--calibration FILE.toml] [--seconds S] [--rate HZ]`: sends the scenario's gait to a Pololu
 //!   servo controller, or records the exact bytes into a capture file (a dry run, unpaced).
@@ -97,9 +100,13 @@ enum Command {
         /// Run only shard K of N (0-based K: 0 <= K < N), a contiguous block of points.
         #[arg(long, value_name = "K/N")]
         shard: Option<String>,
-        /// Keep the points already in the output file and run only the missing ones.
+        /// Keep the points already in the output file and run only the missing ones (the file's
+        /// fingerprint must match this scenario and grid).
         #[arg(long)]
         resume: bool,
+        /// With --resume: also rerun the points whose rows are errors.
+        #[arg(long)]
+        retry_failed: bool,
         /// Worker threads (default: one per core).
         #[arg(long, value_name = "N")]
         threads: Option<usize>,
@@ -108,6 +115,8 @@ enum Command {
     Stream(stream::StreamArgs),
     /// Serve the gait console, a local web page (simulation and servo streaming).
     Console(console::ConsoleArgs),
+    /// Print the JSON Schema of scenario files (for editors' completion and checking).
+    Schema,
     /// List the substrate presets and their parameters.
     Presets {
         /// Print a JSON array instead of text.
@@ -129,6 +138,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
             out,
             shard,
             resume,
+            retry_failed,
             threads,
         } => sweep::run(&sweep::SweepArgs {
             scenario,
@@ -136,8 +146,15 @@ fn run(cli: Cli) -> Result<(), CliError> {
             out,
             shard,
             resume,
+            retry_failed,
             threads,
         }),
+        Command::Schema => {
+            let schema = serde_json::to_string_pretty(&nereis::metrics::json_schema())
+                .map_err(|e| CliError::run(e.to_string()))?;
+            println!("{schema}");
+            Ok(())
+        }
         Command::Stream(args) => stream::run(&args),
         Command::Console(args) => console::run(&args),
         Command::Presets { json } => presets::run(json),
@@ -156,11 +173,11 @@ fn main() -> ExitCode {
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(CliError::User(m)) => {
-            eprintln!("nereis: error: {m}");
+            eprintln!("nereis: error: {}", scenario::cut_message(&m));
             ExitCode::from(2)
         }
         Err(CliError::Run(m)) => {
-            eprintln!("nereis: error: {m}");
+            eprintln!("nereis: error: {}", scenario::cut_message(&m));
             ExitCode::from(1)
         }
     }

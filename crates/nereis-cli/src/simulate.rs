@@ -33,7 +33,7 @@ pub fn run(path: &Path, json: bool, trajectory: Option<&Path>) -> Result<(), Cli
              (last cycle-to-cycle change {:.3e} times the tolerance); the numbers are the last \
              cycle's",
             path.display(),
-            scenario.steady.max_cycles,
+            scenario.simulation.max_cycles,
             outcome.state.last_change
         );
     }
@@ -62,10 +62,10 @@ fn to_json(s: &Scenario, o: &Outcome, m: &CycleMetrics) -> serde_json::Value {
         } else {
             serde_json::Value::Null
         },
-        "links": s.robot.links,
-        "law": s.law.label(),
+        "links": s.robot.link_count(),
+        "law": s.substrate.label(),
         "gait": gait_kind_name(s.gait.kind),
-        "model": s.model.name(),
+        "model": s.simulation.model.name(),
     })
 }
 
@@ -81,12 +81,12 @@ fn print_text(path: &Path, s: &Scenario, o: &Outcome, m: &CycleMetrics) {
     println!("{}", path.display());
     println!(
         "  {} links, {}, {} gait A = {} deg, f = {} Hz, {} model: {state}",
-        s.robot.links,
-        s.law.label(),
+        s.robot.link_count(),
+        s.substrate.label(),
         gait_kind_name(s.gait.kind),
-        s.gait.amplitude_deg,
+        s.gait.summary_amplitude_deg(),
         s.gait.frequency_hz,
-        s.model.name()
+        s.simulation.model.name()
     );
     let rows: [(&str, String); 8] = [
         (

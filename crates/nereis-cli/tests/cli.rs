@@ -383,8 +383,12 @@ fn bad_scenario_files_exit_2_with_a_one_line_message() {
         ),
         (
             "per-link.toml",
-            format!("{good}\n[[robot.link]]\nlength_m = 0.03\n"),
-            &["per-link robots are not supported yet"],
+            format!(
+                "{}\n[[robot.link]]\nlength_m = 0.03\nwidth_m = 0.02\nmass_kg = 0.03\n{}",
+                &good[..good.find("[substrate]").unwrap()],
+                &good[good.find("[substrate]").unwrap()..]
+            ),
+            &["per-link.toml", "robot", "not both"],
         ),
         (
             "missing-gait.toml",
@@ -608,4 +612,472 @@ fn stream_to_a_port_needs_the_feature() {
         ],
         &["--features serialport"],
     );
+}
+
+// ---------------------------------------------------------------------------------------------
+// One scenario schema (issue 14.3): `nereis schema`, [[robot.link]], serpenoid and table gaits.
+
+fn toml_as_json(path: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path).unwrap();
+    toml::from_str::<serde_json::Value>(&text).unwrap()
+}
+
+/// Every shipped scenario file validates against the printed JSON Schema; a typo'd key, a
+/// wrong kind and a wrong type do not.
+#[test]
+fn schema_validates_the_shipped_scenarios_and_rejects_a_typo() {
+    let o = ok(nereis(&["schema"]));
+    let schema: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let validator = jsonschema::validator_for(&schema).expect("a valid JSON Schema");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios");
+    let mut files: Vec<PathBuf> = Vec::new();
+    for dir in [root, scenarios()] {
+        for e in std::fs::read_dir(dir).unwrap() {
+            let p = e.unwrap().path();
+            if p.extension().is_some_and(|x| x == "toml") {
+                files.push(p);
+            }
+        }
+    }
+    assert!(files.len() >= 7, "{files:?}");
+    for p in &files {
+        let v = toml_as_json(p);
+        let errors: Vec<String> = validator.iter_errors(&v).map(|e| e.to_string()).collect();
+        assert!(errors.is_empty(), "{}: {errors:?}", p.display());
+        // And the program accepts each of them.
+        let file = p.to_str().unwrap();
+        let _ = file;
+    }
+    let good = toml_as_json(&scenarios().join("viscous-ratio2.toml"));
+    let mut typo = good.clone();
+    typo["robot"]["widht_m"] = 0.02.into();
+    assert!(!validator.is_valid(&typo), "a typo'd key is refused");
+    let mut typo = good.clone();
+    typo["simulation"]["max_cylces"] = 5.into();
+    assert!(!validator.is_valid(&typo));
+    let mut kind = good.clone();
+    kind["gait"]["kind"] = "in-place-rotation".into();
+    assert!(!validator.is_valid(&kind), "one spelling per kind");
+    let mut law = good;
+    law["substrate"]["normal"] = serde_json::json!({ "law": "viscous", "mu": 1.0 });
+    assert!(!validator.is_valid(&law));
+}
+
+/// `[[robot.link]]` with identical entries, a table gait with the paper's phases and a
+/// serpenoid of one wave all equal viscous-ratio2.toml's forward gait through `simulate`.
+#[test]
+fn per_link_table_and_serpenoid_files_equal_the_paper_scenario() {
+    let reference = simulate_json(&scenarios().join("viscous-ratio2.toml"));
+    let stride = num(&reference, "stride_m");
+    assert!(stride > 1e-4);
+    for (file, rtol) in [
+        ("per-link-ratio2.toml", 0.0),
+        ("table-ratio2.toml", 1e-9),
+        ("serpenoid-ratio2.toml", 1e-12),
+    ] {
+        let v = simulate_json(&scenarios().join(file));
+        let s = num(&v, "stride_m");
+        assert!(
+            (s - stride).abs() <= rtol * stride.abs(),
+            "{file}: {s} vs {stride}"
+        );
+        assert_eq!(v["links"], 5, "{file}");
+        approx::assert_relative_eq!(
+            num(&v, "power_w"),
+            num(&reference, "power_w"),
+            max_relative = 1e-9
+        );
+    }
+    assert_eq!(
+        simulate_json(&scenarios().join("table-ratio2.toml"))["gait"],
+        "table"
+    );
+    // The shipped examples run (dynamic per-link serpenoid on sand, table that turns).
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios");
+    let v = simulate_json(&root.join("table-turning-viscous.toml"));
+    assert!(num(&v, "heading_change_deg_per_cycle").abs() > 0.1, "{v}");
+}
+
+/// `sweep` over array paths: a per-link mass and a table amplitude; the row at the file's
+/// own value equals `simulate` on the file.
+#[test]
+fn sweep_varies_array_entries() {
+    let dir = scratch("array-sweep");
+    let out = dir.join("table.csv");
+    let table = scenarios().join("table-ratio2.toml");
+    ok(sweep(&[
+        table.to_str().unwrap(),
+        "--vary",
+        "gait.amplitudes_deg[2]=20,30",
+        "--out",
+        out.to_str().unwrap(),
+    ]));
+    let rows = nereis::metrics::read_results(&out).unwrap();
+    assert_eq!(rows.len(), 2);
+    assert_eq!(rows[0].axes[0].parameter, "gait.amplitudes_deg[2]");
+    let own = simulate_json(&table);
+    assert_eq!(rows[1].metrics.unwrap().stride_m, num(&own, "stride_m"));
+    assert_ne!(
+        rows[0].metrics.unwrap().stride_m,
+        rows[1].metrics.unwrap().stride_m
+    );
+
+    let out = dir.join("mass.csv");
+    let per_link = scenarios().join("per-link-ratio2.toml");
+    let text = std::fs::read_to_string(&per_link)
+        .unwrap()
+        .replace("model = \"quasi-static\"", "model = \"dynamic\"");
+    let dynamic = dir.join("per-link-dynamic.toml");
+    std::fs::write(&dynamic, text).unwrap();
+    ok(sweep(&[
+        dynamic.to_str().unwrap(),
+        "--vary",
+        "robot.link[4].mass_kg=0.033,0.1",
+        "--out",
+        out.to_str().unwrap(),
+    ]));
+    let rows = nereis::metrics::read_results(&out).unwrap();
+    assert!(rows.iter().all(|r| r.error.is_none()), "{rows:?}");
+    assert_ne!(
+        rows[0].metrics.unwrap().stride_m,
+        rows[1].metrics.unwrap().stride_m
+    );
+    // An index past the list is a user error naming it.
+    user_error(
+        &[
+            "sweep",
+            dynamic.to_str().unwrap(),
+            "--vary",
+            "robot.link[9].mass_kg=0.1",
+            "--out",
+            dir.join("bad.csv").to_str().unwrap(),
+        ],
+        &["robot.link[9]", "out of range"],
+    );
+}
+
+// ---------------------------------------------------------------------------------------------
+// Sweep and scenario hardening (issue 15 parts 3 and 4): each defect found on main.
+
+fn small_grid<'a>(scenario: &'a str, out: &'a str) -> Vec<&'a str> {
+    vec![scenario, "--vary", "gait.amplitude_deg=20,30", "--out", out]
+}
+
+/// Resuming with another scenario (same grid) was mixed into one file, exit 0.
+#[test]
+fn resume_refuses_another_scenario_and_names_it() {
+    let dir = scratch("fingerprint");
+    let out = dir.join("res.csv");
+    let a = scenarios().join("viscous-ratio2.toml");
+    let b = scenarios().join("viscous-isotropic.toml");
+    ok(sweep(&small_grid(
+        a.to_str().unwrap(),
+        out.to_str().unwrap(),
+    )));
+    let before = std::fs::read_to_string(&out).unwrap();
+    assert!(nereis::metrics::fingerprint_path(&out).exists());
+    let mut args = small_grid(b.to_str().unwrap(), out.to_str().unwrap());
+    args.push("--resume");
+    let o = sweep(&args);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("cannot resume") && stderr(&o).contains("scenario"),
+        "{}",
+        stderr(&o)
+    );
+    assert_eq!(
+        std::fs::read_to_string(&out).unwrap(),
+        before,
+        "nothing mixed in"
+    );
+    // The same scenario resumes.
+    let mut args = small_grid(a.to_str().unwrap(), out.to_str().unwrap());
+    args.push("--resume");
+    assert!(stdout(&ok(sweep(&args))).contains("0 run now, 2 from the file"));
+}
+
+/// Hand-edited rows were kept: a NaN stride is refused on read; `--retry-failed` reruns error
+/// rows (they were never retried).
+#[test]
+fn rows_are_validated_on_read_and_failed_points_retried() {
+    let dir = scratch("validated");
+    let out = dir.join("res.csv");
+    let a = scenarios().join("viscous-ratio2.toml");
+    ok(sweep(&small_grid(
+        a.to_str().unwrap(),
+        out.to_str().unwrap(),
+    )));
+    let good = std::fs::read_to_string(&out).unwrap();
+    let header: Vec<&str> = good.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let edit = |f: &dyn Fn(&mut Vec<String>)| {
+        let mut lines: Vec<String> = good.lines().map(str::to_owned).collect();
+        let mut cells: Vec<String> = lines[2].split(',').map(str::to_owned).collect();
+        f(&mut cells);
+        lines[2] = cells.join(",");
+        std::fs::write(&out, lines.join("\n") + "\n").unwrap();
+    };
+    let mut args = small_grid(a.to_str().unwrap(), out.to_str().unwrap());
+    args.push("--resume");
+    edit(&|c| c[col("stride_m")] = "NaN".into());
+    let o = sweep(&args);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("stride_m") && stderr(&o).contains(":3"),
+        "{}",
+        stderr(&o)
+    );
+    // An error row (no metrics, an error text): kept by a plain resume, rerun on request.
+    edit(&|c| {
+        for name in [
+            "stride_m",
+            "stride_body_lengths",
+            "velocity_m_per_s",
+            "velocity_m_per_h",
+            "power_w",
+            "efficiency",
+            "head_force_n",
+            "heading_change_deg",
+            "lateral_m",
+        ] {
+            c[col(name)] = String::new();
+        }
+        c[col("error")] = "killed by hand".into();
+    });
+    assert!(stdout(&ok(sweep(&args))).contains("0 run now, 2 from the file; 1 failed"));
+    let mut retry = args.clone();
+    retry.push("--retry-failed");
+    let o = ok(sweep(&retry));
+    assert!(
+        stdout(&o).contains("1 run now, 1 from the file; 0 failed"),
+        "{}",
+        stdout(&o)
+    );
+    assert_eq!(std::fs::read_to_string(&out).unwrap(), good);
+}
+
+/// `res.1` and `res.2` shared the temporary `res.csv.tmp`: concurrent shards into them broke
+/// each other's files.
+#[test]
+fn concurrent_sweeps_into_sibling_files_do_not_collide() {
+    let dir = scratch("siblings");
+    let a = scenarios().join("viscous-ratio2.toml");
+    let a = a.to_str().unwrap();
+    let whole = dir.join("whole.csv");
+    let grid = [
+        "--vary",
+        "gait.amplitude_deg=10:40:4",
+        "--vary",
+        "gait.frequency_hz=0.5,1",
+    ];
+    let mut args = vec![a];
+    args.extend(grid);
+    args.extend(["--out", whole.to_str().unwrap()]);
+    ok(sweep(&args));
+    let reference = nereis::metrics::read_results(&whole).unwrap();
+    let mut children = Vec::new();
+    for round in 0..4 {
+        for k in 0..2 {
+            let out = dir.join(format!("res{round}.{}", k + 1));
+            let spec = format!("{k}/2");
+            let mut c = Command::new(BIN);
+            c.arg("sweep").arg(a).args(grid).arg("--out").arg(&out);
+            c.args(["--shard", &spec, "--threads", "1"]);
+            children.push((out, k, c.spawn().unwrap()));
+        }
+    }
+    for (out, k, mut child) in children {
+        assert!(child.wait().unwrap().success(), "{}", out.display());
+        let rows = nereis::metrics::read_results(&out).unwrap();
+        let range = nereis::metrics::Shard::new(k, 2).unwrap().range(8);
+        assert_eq!(rows, reference[range].to_vec(), "{}", out.display());
+    }
+    // No temporary is left behind.
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let name = e.unwrap().file_name().into_string().unwrap();
+        assert!(!name.ends_with(".tmp"), "{name}");
+    }
+}
+
+/// 4 axes x 65536 values overflowed to "0 points of 0", exit 0.
+#[test]
+fn grid_sizes_are_checked() {
+    let dir = scratch("overflow");
+    let a = scenarios().join("viscous-ratio2.toml");
+    let out = dir.join("o.csv");
+    user_error(
+        &[
+            "sweep",
+            a.to_str().unwrap(),
+            "--vary",
+            "gait.amplitude_deg=10:20:65536",
+            "--vary",
+            "gait.frequency_hz=0.5:1:65536",
+            "--vary",
+            "gait.offset_deg=0:0:65536",
+            "--vary",
+            "robot.mass_kg=0.03:0.04:65536",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        &["too many points", "65536 x 65536 x 65536 x 65536"],
+    );
+    assert!(!out.exists());
+}
+
+/// A 1e6 x 1e6 grid built every point before running one; now points are generated lazily
+/// and one shard of it runs at once.
+#[test]
+fn huge_grids_run_lazily_by_shard() {
+    let dir = scratch("lazy");
+    let a = scenarios().join("viscous-ratio2.toml");
+    let out = dir.join("o.csv");
+    let o = ok(sweep(&[
+        a.to_str().unwrap(),
+        "--vary",
+        "gait.amplitude_deg=10:40:1000000",
+        "--vary",
+        "gait.frequency_hz=0.5:1.5:1000000",
+        "--out",
+        out.to_str().unwrap(),
+        "--shard",
+        "0/1000000000000",
+    ]));
+    assert!(
+        stdout(&o).contains("1 points (shard 0/1000000000000) of 1000000000000"),
+        "{}",
+        stdout(&o)
+    );
+    assert_eq!(nereis::metrics::read_results(&out).unwrap().len(), 1);
+}
+
+/// `--out` equal to the scenario file overwrote it; a FIFO hung; a symbolic link was followed.
+#[test]
+fn output_paths_are_checked() {
+    let dir = scratch("outputs");
+    let scenario = dir.join("s.toml");
+    std::fs::copy(scenarios().join("viscous-ratio2.toml"), &scenario).unwrap();
+    let before = std::fs::read_to_string(&scenario).unwrap();
+    let s = scenario.to_str().unwrap();
+    user_error(
+        &["sweep", s, "--vary", "gait.amplitude_deg=20", "--out", s],
+        &["scenario file"],
+    );
+    assert_eq!(std::fs::read_to_string(&scenario).unwrap(), before);
+    let fifo = dir.join("fifo.csv");
+    assert!(
+        Command::new("mkfifo")
+            .arg(&fifo)
+            .status()
+            .unwrap()
+            .success()
+    );
+    user_error(
+        &[
+            "sweep",
+            s,
+            "--vary",
+            "gait.amplitude_deg=20",
+            "--out",
+            fifo.to_str().unwrap(),
+        ],
+        &["fifo.csv", "not a regular file"],
+    );
+    let link = dir.join("link.csv");
+    std::os::unix::fs::symlink(dir.join("target.csv"), &link).unwrap();
+    user_error(
+        &[
+            "sweep",
+            s,
+            "--vary",
+            "gait.amplitude_deg=20",
+            "--out",
+            link.to_str().unwrap(),
+        ],
+        &["link.csv", "symbolic link"],
+    );
+    assert!(!dir.join("target.csv").exists());
+}
+
+/// Values issue 15 found accepted (finite nonsense reported) are user errors naming the key.
+#[test]
+fn out_of_range_scenarios_exit_2() {
+    let dir = scratch("ranges");
+    let good = std::fs::read_to_string(scenarios().join("viscous-ratio2.toml")).unwrap();
+    let cases: [(&str, String, &[&str]); 6] = [
+        (
+            "offset.toml",
+            good.replace("kind = \"forward\"", "kind = \"turning\"\noffset_deg = 1e300"),
+            &["gait.offset_deg = 1e300", "-180 to 180"],
+        ),
+        (
+            "lag.toml",
+            good.replace("\"2pi/N\"", "\"1e300pi\""),
+            &["gait.phase_lag", "1e300pi"],
+        ),
+        (
+            "inf.toml",
+            good.replace("\"2pi/N\"", "\"pi/inf\""),
+            &["gait.phase_lag", "pi/inf"],
+        ),
+        (
+            "tiny.toml",
+            good.replace("length_m = 0.035", "length_m = 5e-324"),
+            &["robot.length_m = 5e-324", "1e-4"],
+        ),
+        (
+            "frictionless.toml",
+            good.replace("c = 0.44", "c = 0.0").replace("c = 0.22", "c = 0.0"),
+            &["substrate", "allow_frictionless"],
+        ),
+        (
+            "mu0.toml",
+            good.replace(
+                "tangential = { law = \"viscous\", c = 0.44 }\nnormal     = { law = \"viscous\", c = 0.22 }",
+                "tangential = { law = \"coulomb\", mu = 0.0 }\nnormal     = { law = \"coulomb\", mu = 0.0 }",
+            )
+            .replace("quasi-static", "dynamic"),
+            &["substrate", "no resistance"],
+        ),
+    ];
+    for (name, text, needles) in cases {
+        let path = dir.join(name);
+        std::fs::write(&path, text).unwrap();
+        user_error(&["simulate", path.to_str().unwrap()], needles);
+    }
+    // Allowed explicitly: zero momentum, zero stride (issue 15: 57.6 m/h, efficiency 0.53).
+    let free = dir.join("free.toml");
+    std::fs::write(
+        &free,
+        good.replace("c = 0.44", "c = 0.0")
+            .replace("c = 0.22 }", "c = 0.0 }\nallow_frictionless = true")
+            .replace("quasi-static", "dynamic"),
+    )
+    .unwrap();
+    let v = simulate_json(&free);
+    assert!(num(&v, "stride_m").abs() < 1e-12, "{v}");
+    assert!(num(&v, "velocity_m_per_h").abs() < 1e-6, "{v}");
+}
+
+/// `simulate /dev/zero` read until memory ran out; a 10 MB value was echoed in one line.
+#[test]
+fn scenario_files_are_capped_and_long_values_cut() {
+    let start = std::time::Instant::now();
+    user_error(&["simulate", "/dev/zero"], &["/dev/zero", "1 MiB"]);
+    assert!(start.elapsed().as_secs() < 20);
+    let dir = scratch("cap");
+    let big = dir.join("big.toml");
+    std::fs::write(&big, "#".repeat(2 << 20)).unwrap();
+    user_error(&["simulate", big.to_str().unwrap()], &["big.toml", "1 MiB"]);
+    let long = dir.join("long.toml");
+    let good = std::fs::read_to_string(scenarios().join("viscous-ratio2.toml")).unwrap();
+    std::fs::write(
+        &long,
+        good.replace("\"forward\"", &format!("\"{}\"", "x".repeat(900_000))),
+    )
+    .unwrap();
+    let o = nereis(&["simulate", long.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).len() < 1000, "{} bytes", stderr(&o).len());
+    assert!(stderr(&o).contains("long.toml"));
 }

@@ -29,7 +29,7 @@ use crate::friction::{Preset, STANDARD_GRAVITY};
 use crate::gaits::GaitKind;
 use crate::metrics::{
     Axis, GaitSpec, Grid, Law, MetricsError, Progress, Row, RowMetrics, RunOptions, Scenario,
-    SteadyOptions, Sweep, write_csv,
+    SimulationSpec, SteadyOptions, Substrate, Sweep, write_csv,
 };
 use crate::plot::{
     self, ColorMap, ContourLevel, HeatmapSpec, LineSpec, Series, TrajectoryPath, TrajectorySpec,
@@ -155,6 +155,7 @@ fn sweep(
         threads: None,
         shard: None,
         progress,
+        ..RunOptions::default()
     })?;
     Ok((grid, rows))
 }
@@ -224,7 +225,7 @@ impl RatioStudy {
             .collect();
         let amplitudes_deg = linspace(10.0, 50.0, res.amplitudes);
         let base = Scenario {
-            law: match law {
+            substrate: match law {
                 RatioLaw::Viscous => Law::Viscous {
                     c_t: 0.22,
                     c_n: 0.22,
@@ -233,18 +234,22 @@ impl RatioStudy {
                     mu_t: 0.22,
                     mu_n: 0.22,
                 },
-            },
+            }
+            .into(),
             // The default steps resolve strides and power to < 0.2 %; the head-link force is the
             // small mean of a large oscillating force and needs finer steps (viscous: 1.6 % off
             // at the default 32 steps, 0.02 % at 256).
-            steps_per_cycle: Some(RATIO_STUDY_STEPS),
-            steady: study_steady(),
+            simulation: SimulationSpec {
+                steps_per_cycle: Some(RATIO_STUDY_STEPS),
+                ..SimulationSpec::default()
+            }
+            .with_steady(study_steady()),
             ..Scenario::default()
         };
         let (grid, rows) = sweep(
             base,
             vec![
-                Axis::new("law.ratio", ratios.clone()),
+                Axis::closure("law.ratio", ratios.clone(), |s, r| s.substrate.set_ratio(r)),
                 Axis::new("gait.amplitude_deg", amplitudes_deg.clone()),
             ],
             progress,
@@ -381,10 +386,8 @@ impl SandStudy {
         };
         let frequencies_hz = linspace(0.5, 1.5, res.sand_frequencies);
         let base = Scenario {
-            law: Law::Preset {
-                name: Preset::FineSandSingleBladeTransverse.name().into(),
-            },
-            steady: sand_steady(),
+            substrate: Substrate::preset(Preset::FineSandSingleBladeTransverse.name()),
+            simulation: SimulationSpec::default().with_steady(sand_steady()),
             ..Scenario::default()
         };
         let (grid, rows) = sweep(
@@ -480,11 +483,12 @@ impl BladeStudy {
         ];
         let (grid, rows) = sweep(
             Scenario {
-                steady: sand_steady(),
+                substrate: Substrate::preset(presets[0]),
+                simulation: SimulationSpec::default().with_steady(sand_steady()),
                 ..Scenario::default()
             },
             vec![
-                Axis::names("law.preset", presets),
+                Axis::names("substrate.preset", presets),
                 Axis::new("gait.amplitude_deg", amplitudes_deg.clone()),
             ],
             progress,
@@ -564,15 +568,13 @@ pub const PAPER_TURN_DEG_PER_CYCLE: f64 = 3.2;
 
 fn sand_run(kind: GaitKind, psi_deg: f64) -> Result<RowMetrics, PaperError> {
     let scenario = Scenario {
-        law: Law::Preset {
-            name: Preset::FineSandSingleBladeTransverse.name().into(),
-        },
+        substrate: Substrate::preset(Preset::FineSandSingleBladeTransverse.name()),
         gait: GaitSpec {
-            kind,
+            kind: kind.into(),
             offset_deg: psi_deg,
             ..GaitSpec::default()
         },
-        steady: sand_steady(),
+        simulation: SimulationSpec::default().with_steady(sand_steady()),
         ..Scenario::default()
     };
     let outcome = scenario.run()?;
@@ -632,11 +634,9 @@ pub fn gait_figures(dir: impl AsRef<Path>, cycles: usize, psi_deg: f64) -> Resul
             psi_deg
         };
         let scenario = Scenario {
-            law: Law::Preset {
-                name: Preset::FineSandSingleBladeTransverse.name().into(),
-            },
+            substrate: Substrate::preset(Preset::FineSandSingleBladeTransverse.name()),
             gait: GaitSpec {
-                kind,
+                kind: kind.into(),
                 offset_deg: offset,
                 ..GaitSpec::default()
             },

@@ -74,12 +74,17 @@ pub fn checked_scenario(file: &ScenarioFile) -> Result<Scenario, ApiError> {
     let s = file
         .to_scenario()
         .map_err(|m| ApiError::bad(format!("scenario: {m}")))?;
-    within("robot.links", s.robot.links, 2, MAX_LINKS)?;
-    within("simulation.max_cycles", s.steady.max_cycles, 1, MAX_CYCLES)?;
-    if let Some(n) = s.steps_per_cycle {
+    within("robot.links", s.robot.link_count(), 2, MAX_LINKS)?;
+    within(
+        "simulation.max_cycles",
+        s.simulation.max_cycles,
+        1,
+        MAX_CYCLES,
+    )?;
+    if let Some(n) = s.simulation.steps_per_cycle {
         within("simulation.steps_per_cycle", n, 4, MAX_STEPS_PER_CYCLE)?;
     }
-    s.build()
+    s.check()
         .map_err(|e| ApiError::bad(format!("scenario: {}", scenario::build_error(&e))))?;
     Ok(s)
 }
@@ -136,7 +141,7 @@ fn run(
     let (mut model, wave) = s.build().map_err(|e| fail(&e))?;
     let mut meter = CycleMeter::new(model.as_ref(), wave).map_err(|e| fail(&e))?;
     let body_length = model.chain().body_length();
-    let options = &s.steady;
+    let options = &s.simulation.steady();
     let mut last: Option<CycleMetrics> = None;
     let (mut agreeing, mut cycles, mut steady) = (0, 0, false);
     let mut last_change = f64::INFINITY;
@@ -192,7 +197,7 @@ fn run(
     }
 
     // One cycle of joint angles, from the gait itself.
-    let gait = s.gait.gait(s.robot.links).map_err(|e| fail(&e))?;
+    let gait = s.gait.trajectory(n).map_err(|e| fail(&e))?;
     let joints = gait.joint_count();
     let mut angles = vec![0.0; joints];
     let mut joint_times = Vec::new();
@@ -210,12 +215,16 @@ fn run(
         "cycles": cycles,
         "last_change": if last_change.is_finite() { serde_json::json!(last_change) } else { serde_json::Value::Null },
         "links": n,
-        "link_length_m": s.robot.link_length_m,
-        "link_width_m": s.robot.link_width_m,
+        "link_length_m": body_length / n as f64,
+        "link_width_m": if s.robot.link.is_empty() {
+            s.robot.width_m
+        } else {
+            s.robot.link.iter().map(|l| l.width_m).sum::<f64>() / n as f64
+        },
         "body_length_m": body_length,
-        "law": s.law.label(),
+        "law": s.substrate.label(),
         "gait": gait_kind_name(s.gait.kind),
-        "model": s.model.name(),
+        "model": s.simulation.model.name(),
         "frames": { "times_s": times, "poses": poses },
         "joints": { "times_s": joint_times, "angles_deg": joint_angles },
         "elapsed_ms": started.elapsed().as_secs_f64() * 1e3,
