@@ -884,3 +884,28 @@ fn serde_round_trip_rebuilds_and_validates() {
     let bad = json.replace("\"links\":11", "\"links\":1");
     assert!(serde_json::from_str::<PaperGait>(&bad).is_err());
 }
+
+/// The serpenoid serialises as its definition and is validated when read back; gait kinds have
+/// one spelling (serde, `name`, `FromStr`).
+#[cfg(feature = "serde")]
+#[test]
+fn serpenoid_serde_and_one_spelling_per_kind() {
+    use gaits::{GaitKind, Serpenoid};
+    let w = Serpenoid::new(2.0, &[0.5, 0.4], &[0.0, 1.0], &[0.0, 0.1]).unwrap();
+    let json = serde_json::to_string(&w).unwrap();
+    assert_eq!(
+        json,
+        r#"{"frequency_hz":2.0,"amplitudes_rad":[0.5,0.4],"phases_rad":[0.0,1.0],"offsets_rad":[0.0,0.1]}"#
+    );
+    assert_eq!(serde_json::from_str::<Serpenoid>(&json).unwrap(), w);
+    let bad =
+        r#"{"frequency_hz":-1.0,"amplitudes_rad":[0.5],"phases_rad":[0.0],"offsets_rad":[0.0]}"#;
+    assert!(serde_json::from_str::<Serpenoid>(bad).is_err());
+    for k in GaitKind::ALL {
+        let text = serde_json::to_string(&k).unwrap();
+        assert_eq!(text, format!("\"{}\"", k.name()));
+        assert_eq!(k.name().parse::<GaitKind>().unwrap(), k);
+    }
+    assert_eq!(GaitKind::InPlaceRotation.name(), "rotation");
+    assert!("InPlaceRotation".parse::<GaitKind>().is_err());
+}
