@@ -29,7 +29,7 @@ use nereis::dynamics::{
 };
 use nereis::friction::{ContactLaw, LinkEnvironment, Preset, Regularization};
 use nereis::gaits::{PaperGait, ShapeTrajectory, one_wavelength_phase_lag};
-use nereis::metrics::{Law, Scenario};
+use nereis::metrics::{GaitSpec, Law, Scenario};
 use nereis::nalgebra::Vector2;
 use nereis::pololu::calibration::{Calibration, ChannelCalibration, LimitPolicy};
 use nereis::pololu::frame::{FrameEncoder, FrameProtocol};
@@ -128,10 +128,7 @@ fn viscous_scenario() -> Scenario {
         c_t: 0.44,
         c_n: 0.22,
     };
-    Scenario {
-        law,
-        ..Scenario::default()
-    }
+    Scenario::new(law, GaitSpec::default())
 }
 
 #[library_benchmark]

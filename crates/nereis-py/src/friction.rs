@@ -1,7 +1,7 @@
 //! `nereis.FrictionLaw`: the environment force laws on arrays of velocities.
 
-use nereis::friction::{LinkEnvironment, Preset, Regularization};
-use nereis::metrics::Law;
+use nereis::friction::{LinkEnvironment, Preset, Regularization, STANDARD_GRAVITY};
+use nereis::metrics::Substrate;
 use nereis::nalgebra::Vector2;
 use numpy::{PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn};
 use pyo3::prelude::*;
@@ -34,14 +34,16 @@ pub fn presets() -> Vec<&'static str> {
 /// scenario's `law` dict.
 #[pyclass(module = "nereis", frozen)]
 pub struct FrictionLaw {
-    law: Law,
+    law: Substrate,
     link: LinkEnvironment,
     reg: Regularization,
 }
 
 impl FrictionLaw {
-    fn make(law: Law, mass_kg: f64, regularization_m_per_s: f64) -> PyResult<Self> {
-        let contact = law.contact_law().map_err(value_error)?;
+    fn make(law: Substrate, mass_kg: f64, regularization_m_per_s: f64) -> PyResult<Self> {
+        let contact = law
+            .contact_law("law", STANDARD_GRAVITY)
+            .map_err(value_error)?;
         let link = LinkEnvironment::new(contact, mass_kg).map_err(value_error)?;
         let reg = Regularization::new(regularization_m_per_s).map_err(value_error)?;
         Ok(Self { law, link, reg })
@@ -67,7 +69,7 @@ impl FrictionLaw {
     #[staticmethod]
     #[pyo3(signature = (c_t, c_n, mass_kg = 0.033))]
     fn viscous(c_t: f64, c_n: f64, mass_kg: f64) -> PyResult<Self> {
-        Self::make(Law::Viscous { c_t, c_n }, mass_kg, 1e-5)
+        Self::make(Substrate::viscous(c_t, c_n), mass_kg, 1e-5)
     }
 
     /// Coulomb box law (4): `F_t = -mu_t m g sgn(v_t)`, `F_n = -mu_n m g sgn(v_n)`.
@@ -80,7 +82,7 @@ impl FrictionLaw {
         regularization_m_per_s: f64,
     ) -> PyResult<Self> {
         Self::make(
-            Law::CoulombBox { mu_t, mu_n },
+            Substrate::coulomb_box(mu_t, mu_n),
             mass_kg,
             regularization_m_per_s,
         )
@@ -90,7 +92,7 @@ impl FrictionLaw {
     #[staticmethod]
     #[pyo3(signature = (name, mass_kg = 0.033, regularization_m_per_s = 1e-5))]
     fn preset(name: String, mass_kg: f64, regularization_m_per_s: f64) -> PyResult<Self> {
-        Self::make(Law::Preset { name }, mass_kg, regularization_m_per_s)
+        Self::make(Substrate::preset(name), mass_kg, regularization_m_per_s)
     }
 
     /// The link's weight `m g` (N).

@@ -17,12 +17,12 @@ use crate::convert::{from_py, from_value, to_py, value_error};
 fn validated(scenario: Scenario, what: &str) -> PyResult<Scenario> {
     let fail = |key: &str, e: MetricsError| value_error(format!("{what}: key {key}: {e}"));
     scenario.robot.chain().map_err(|e| fail("robot", e))?;
-    scenario.law.contact_law().map_err(|e| fail("law", e))?;
+    scenario.laws().map_err(|e| fail("substrate", e))?;
     scenario
         .gait
         .gait(scenario.robot.links)
         .map_err(|e| fail("gait", e))?;
-    scenario.steady.validate().map_err(|e| match e {
+    scenario.simulation.steady().validate().map_err(|e| match e {
         MetricsError::InvalidOption { name, .. } => fail(&format!("steady.{name}"), e),
         e => fail("steady", e),
     })?;
@@ -311,9 +311,9 @@ impl SimulationResult {
                 .is_finite()
                 .then_some(o.state.last_change),
             links: s.robot.links,
-            law: s.law.label().to_owned(),
+            law: s.substrate.label().to_owned(),
             gait: gait_kind_name(s.gait.kind).to_owned(),
-            model: s.model.name().to_owned(),
+            model: s.simulation.model.name().to_owned(),
             trajectory,
         }
     }

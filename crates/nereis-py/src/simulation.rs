@@ -1,7 +1,7 @@
 //! `nereis.Simulation`: a run advanced step by step, whose gait can be changed between steps.
 
 use nereis::dynamics::{
-    Accuracy, ChainError, Environment, InitialVelocity, Locomotor, QuasiStatic, Simulation,
+    ChainError, Environment, InitialVelocity, Locomotor, QuasiStatic, Simulation,
 };
 use nereis::gaits::GaitKind;
 use nereis::metrics::{MetricsError, ModelKind, Scenario};
@@ -25,15 +25,12 @@ impl Model {
     fn build(s: &Scenario) -> PyResult<Self> {
         let err = |e: MetricsError| value_error(format!("invalid scenario: {e}"));
         let chain = s.robot.chain().map_err(err)?;
-        let env = Environment::uniform(&chain, s.law.contact_law().map_err(err)?)
+        let env = Environment::per_link(&chain, s.laws().map_err(err)?.0)
             .map_err(|e| err(e.into()))?;
         let gait = CommandedGait::new(s.gait.gait(s.robot.links).map_err(err)?)
             .map_err(|e| value_error(format!("invalid scenario: {e}")))?;
-        let accuracy = Accuracy {
-            steps_per_cycle: s.steps_per_cycle,
-            ..Accuracy::default()
-        };
-        Ok(match s.model {
+        let accuracy = s.simulation.accuracy().map_err(err)?;
+        Ok(match s.simulation.model {
             ModelKind::Dynamic => Model::Dynamic(Box::new(
                 Simulation::new(
                     chain,
