@@ -32,6 +32,9 @@
 #![deny(missing_docs)]
 
 mod console;
+mod identify;
+mod keypath;
+mod optimize;
 mod presets;
 mod scenario;
 mod simulate;
@@ -108,6 +111,10 @@ enum Command {
     Stream(stream::StreamArgs),
     /// Serve the gait console, a local web page (simulation and servo streaming).
     Console(console::ConsoleArgs),
+    /// Search a box of scenario keys for the fastest or most efficient gait.
+    Optimize(optimize::OptimizeArgs),
+    /// Fit substrate parameters to tracked robot runs (least squares, confidence intervals).
+    Identify(identify::IdentifyArgs),
     /// List the substrate presets and their parameters.
     Presets {
         /// Print a JSON array instead of text.
@@ -140,6 +147,8 @@ fn run(cli: Cli) -> Result<(), CliError> {
         }),
         Command::Stream(args) => stream::run(&args),
         Command::Console(args) => console::run(&args),
+        Command::Optimize(args) => optimize::run(&args),
+        Command::Identify(args) => identify::run(&args),
         Command::Presets { json } => presets::run(json),
     }
 }

@@ -7,9 +7,7 @@ use thiserror::Error;
 #[non_exhaustive]
 pub enum OptimizeError {
     /// A search parameter is malformed.
-    #[error(
-        "parameter `{name}`: {reason} (a parameter needs a name and finite bounds min < max)"
-    )]
+    #[error("parameter `{name}`: {reason} (a parameter needs a name and finite bounds min < max)")]
     InvalidParameter {
         /// The parameter's name.
         name: String,

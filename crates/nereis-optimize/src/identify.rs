@@ -64,8 +64,11 @@ pub struct FitOptions {
     pub metrics: Vec<FitMetric>,
     /// Confidence level of the intervals (default 0.95).
     pub confidence: f64,
-    /// Relative step of the forward-difference Jacobian (default 1e-6; the step is this times
-    /// `max(|x|, 1e-3)`).
+    /// Relative step of the forward-difference Jacobian (default 1e-3; the step is this times
+    /// `max(|x|, 1e-3)`). Not finer by default: where the links stick and slip irregularly
+    /// (e.g. fine sand at A = 30 deg with the tangential mu near 0.8) the per-cycle metrics
+    /// are rough at the 1e-6 scale (lateral displacements jump by 1e-5 m) and a finer
+    /// difference quotient is noise.
     pub relative_step: f64,
 }
 
@@ -75,7 +78,7 @@ impl Default for FitOptions {
             skip_cycles: 1,
             metrics: vec![FitMetric::Stride, FitMetric::Lateral],
             confidence: 0.95,
-            relative_step: 1e-6,
+            relative_step: 1e-3,
         }
     }
 }
@@ -166,9 +169,11 @@ fn metric_value(k: &KinematicMetrics, m: FitMetric, baseline: f64) -> f64 {
     }
 }
 
+type RunBuilder<'a> = dyn Fn(&[f64], usize) -> Result<Scenario, String> + Sync + 'a;
+
 struct Problem<'a> {
     runs: &'a [Prepared],
-    build: &'a (dyn Fn(&[f64], usize) -> Result<Scenario, String> + Sync),
+    build: &'a RunBuilder<'a>,
     metrics: &'a [FitMetric],
     x: DVector<f64>,
     residuals: Option<DVector<f64>>,
@@ -361,7 +366,12 @@ where
         })?;
         let gait = scenario.gait.gait(scenario.robot.links)?;
         let period = 1.0 / scenario.gait.frequency_hz;
-        let all = measure_cycles(&run.tracks, period, gait.wave_direction(), options.skip_cycles)?;
+        let all = measure_cycles(
+            &run.tracks,
+            period,
+            gait.wave_direction(),
+            options.skip_cycles,
+        )?;
         let cycles: Vec<KinematicMetrics> = all.into_iter().step_by(2).collect();
         let last_cycle = cycles.last().map_or(0, |k| k.cycle);
         let (lo, hi) = (
@@ -402,7 +412,13 @@ where
     if problem.residuals.is_none() {
         return Err(OptimizeError::Fit(format!(
             "the model fails at the initial values: {}",
-            problem.last_error.lock().map(|e| e.clone()).ok().flatten().unwrap_or_default()
+            problem
+                .last_error
+                .lock()
+                .map(|e| e.clone())
+                .ok()
+                .flatten()
+                .unwrap_or_default()
         )));
     }
     let (problem, report) = LevenbergMarquardt::new().minimize(problem);
@@ -431,16 +447,18 @@ where
     let dof = m - p;
     let s2 = rss / dof as f64;
     let jtj = j.transpose() * &j;
-    let inv = jtj.clone().try_inverse().filter(|i| i.iter().all(|v| v.is_finite())).ok_or_else(
-        || {
+    let inv = jtj
+        .clone()
+        .try_inverse()
+        .filter(|i| i.iter().all(|v| v.is_finite()))
+        .ok_or_else(|| {
             OptimizeError::Fit(
                 "J^T J is singular: the runs do not determine every parameter (fit fewer, or \
                  add runs with other gaits)"
                     .into(),
             )
-        },
-    )?;
-    let t = student_t_quantile(0.5 * (1.0 + options.confidence), dof as f64);
+        })?;
+    let t = student_t_quantile(0.5 * (1.0 + options.confidence), dof);
     let std_error: Vec<f64> = (0..p).map(|i| (s2 * inv[(i, i)]).max(0.0).sqrt()).collect();
     let estimate: Vec<f64> = x.iter().copied().collect();
     let meas = problem.measured();
@@ -462,8 +480,16 @@ where
     }
     Ok(FitResult {
         names: parameters.iter().map(|q| q.name.clone()).collect(),
-        ci_low: estimate.iter().zip(&std_error).map(|(e, s)| e - t * s).collect(),
-        ci_high: estimate.iter().zip(&std_error).map(|(e, s)| e + t * s).collect(),
+        ci_low: estimate
+            .iter()
+            .zip(&std_error)
+            .map(|(e, s)| e - t * s)
+            .collect(),
+        ci_high: estimate
+            .iter()
+            .zip(&std_error)
+            .map(|(e, s)| e + t * s)
+            .collect(),
         estimate,
         std_error,
         t_quantile: t,
@@ -485,7 +511,7 @@ pub fn normal_quantile(p: f64) -> f64 {
         -3.969683028665376e1,
         2.209460984245205e2,
         -2.759285104469687e2,
-        1.383577518672690e2,
+        1.38357751867269e2,
         -3.066479806614716e1,
         2.506628277459239,
     ];
@@ -511,7 +537,7 @@ pub fn normal_quantile(p: f64) -> f64 {
         3.754408661907416,
     ];
     let lower = 0.02425;
-    let x = if p < lower {
+    if p < lower {
         let q = (-2.0 * p.ln()).sqrt();
         (((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
             / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
@@ -524,21 +550,61 @@ pub fn normal_quantile(p: f64) -> f64 {
         let q = (-2.0 * (1.0 - p).ln()).sqrt();
         -(((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
             / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
-    };
-    x
+    }
 }
 
-/// The Student-t quantile `t_{p, nu}` by the Cornish-Fisher expansion about the normal
-/// quantile (Abramowitz and Stegun 26.7.5, four correction terms); relative error below 1e-4
-/// for `nu >= 5` and `0.9 <= p <= 0.9995` (checked against tabulated values in the tests).
-pub fn student_t_quantile(p: f64, nu: f64) -> f64 {
-    let z = normal_quantile(p);
-    let z2 = z * z;
-    let g1 = (z2 + 1.0) * z / 4.0;
-    let g2 = ((5.0 * z2 + 16.0) * z2 + 3.0) * z / 96.0;
-    let g3 = (((3.0 * z2 + 19.0) * z2 + 17.0) * z2 - 15.0) * z / 384.0;
-    let g4 = ((((79.0 * z2 + 776.0) * z2 + 1482.0) * z2 - 1920.0) * z2 - 945.0) * z / 92160.0;
-    z + g1 / nu + g2 / nu.powi(2) + g3 / nu.powi(3) + g4 / nu.powi(4)
+/// `P(|T| <= t)` for Student's t with `nu` (whole, >= 1) degrees of freedom, by the closed
+/// forms of Abramowitz and Stegun 26.7.3 (odd `nu`) and 26.7.4 (even `nu`).
+fn student_t_central(t: f64, nu: usize) -> f64 {
+    let theta = (t / (nu as f64).sqrt()).atan();
+    let (s, c) = theta.sin_cos();
+    let c2 = c * c;
+    if nu % 2 == 1 {
+        if nu == 1 {
+            return 2.0 * theta / std::f64::consts::PI;
+        }
+        // cos + (2/3) cos^3 + (2 4)/(3 5) cos^5 + ... up to cos^(nu - 2).
+        let mut term = c;
+        let mut sum = c;
+        let mut k = 1;
+        while k + 2 < nu {
+            term *= c2 * (k + 1) as f64 / (k + 2) as f64;
+            sum += term;
+            k += 2;
+        }
+        2.0 / std::f64::consts::PI * (theta + s * sum)
+    } else {
+        // 1 + (1/2) cos^2 + (1 3)/(2 4) cos^4 + ... up to cos^(nu - 2).
+        let mut term = 1.0;
+        let mut sum = 1.0;
+        let mut k = 0;
+        while k + 2 < nu {
+            term *= c2 * (k + 1) as f64 / (k + 2) as f64;
+            sum += term;
+            k += 2;
+        }
+        s * sum
+    }
+}
+
+/// The Student-t quantile `t_{p, nu}` (`0.5 <= p < 1`, whole `nu >= 1`): the exact
+/// distribution ([`student_t_central`]'s closed forms) inverted by bisection to 1e-12.
+pub fn student_t_quantile(p: f64, nu: usize) -> f64 {
+    let target = (2.0 * p - 1.0).clamp(0.0, 1.0);
+    let nu = nu.max(1);
+    let (mut lo, mut hi) = (0.0, 1.0);
+    while student_t_central(hi, nu) < target && hi < 1e12 {
+        hi *= 2.0;
+    }
+    while hi - lo > 1e-12 * hi.max(1.0) {
+        let mid = 0.5 * (lo + hi);
+        if student_t_central(mid, nu) < target {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
 }
 
 /// Adds independent Gaussian noise of standard deviation `sigma_m` (m) to every coordinate of

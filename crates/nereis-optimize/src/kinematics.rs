@@ -47,7 +47,11 @@ impl MarkerTracks {
         if self.times.len() < 2 {
             return bad("at least two samples are needed".to_owned());
         }
-        if self.times.windows(2).any(|w| !(w[1] > w[0])) || self.times.iter().any(|t| !t.is_finite())
+        if self
+            .times
+            .windows(2)
+            .any(|w| w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater))
+            || self.times.iter().any(|t| !t.is_finite())
         {
             return bad("the times must be finite and strictly increasing".to_owned());
         }
@@ -61,7 +65,10 @@ impl MarkerTracks {
                 ));
             }
             if track.iter().flatten().any(|v| !v.is_finite()) {
-                return bad(format!("marker {m} (link {}) has a non-finite position", self.links[m]));
+                return bad(format!(
+                    "marker {m} (link {}) has a non-finite position",
+                    self.links[m]
+                ));
             }
         }
         Ok(())
@@ -179,7 +186,13 @@ pub fn cycle_kinematics(
     };
     // Trapezoidal mean of the axis over [t0, t1]: interpolated ends, the samples between.
     let mut nodes = vec![t0];
-    nodes.extend(tracks.times.iter().copied().filter(|&t| t > t0 + slack && t < t1 - slack));
+    nodes.extend(
+        tracks
+            .times
+            .iter()
+            .copied()
+            .filter(|&t| t > t0 + slack && t < t1 - slack),
+    );
     nodes.push(t1);
     let mut mean = [0.0, 0.0];
     let mut prev = axis_at(t0);

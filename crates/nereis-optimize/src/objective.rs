@@ -297,7 +297,11 @@ impl Constraint {
             Bound::AtMost => x - self.value,
             Bound::AtLeast => self.value - x,
         };
-        Ok(if v.is_nan() { f64::INFINITY } else { v.max(0.0) })
+        Ok(if v.is_nan() {
+            f64::INFINITY
+        } else {
+            v.max(0.0)
+        })
     }
 }
 

@@ -50,7 +50,9 @@ impl Parameter {
             reason: reason.to_owned(),
         };
         if self.name.is_empty() || self.name.contains(',') || self.name.contains('\n') {
-            return Err(bad("the name must be non-empty, without commas or newlines"));
+            return Err(bad(
+                "the name must be non-empty, without commas or newlines",
+            ));
         }
         if !(self.min.is_finite() && self.max.is_finite()) {
             return Err(bad("the bounds must be finite"));
@@ -61,7 +63,7 @@ impl Parameter {
         Ok(())
     }
 
-    fn from_unit(&self, u: f64) -> f64 {
+    fn at_unit(&self, u: f64) -> f64 {
         self.min + u.clamp(0.0, 1.0) * (self.max - self.min)
     }
 }
@@ -267,7 +269,7 @@ impl Evaluator<'_> {
         self.parameters
             .iter()
             .zip(u)
-            .map(|(p, &u)| p.from_unit(u))
+            .map(|(p, &u)| p.at_unit(u))
             .collect()
     }
 }
@@ -540,7 +542,11 @@ where
         let mut simplex = vec![u0.clone()];
         for i in 0..d {
             let mut u = u0.clone();
-            u[i] = if u[i] + 0.05 <= 1.0 { u[i] + 0.05 } else { u[i] - 0.05 };
+            u[i] = if u[i] + 0.05 <= 1.0 {
+                u[i] + 0.05
+            } else {
+                u[i] - 0.05
+            };
             simplex.push(u);
         }
         let best_value = evaluator.objective.value(
@@ -552,7 +558,9 @@ where
         let nm = NelderMead::new(simplex)
             .with_sd_tolerance(tol)
             .map_err(|e| OptimizeError::Solver(e.to_string()))?;
-        let remaining = options.max_evaluations.saturating_sub(evaluated(&evaluator));
+        let remaining = options
+            .max_evaluations
+            .saturating_sub(evaluated(&evaluator));
         let problem = UnitProblem {
             evaluator: &evaluator,
             stage: Stage::Polish,
@@ -594,7 +602,9 @@ where
             objective_kind: objective,
             best: e.point.clone(),
             objective: e.objective,
-            metrics: e.metrics.ok_or_else(|| OptimizeError::Solver("no metrics".into()))?,
+            metrics: e
+                .metrics
+                .ok_or_else(|| OptimizeError::Solver("no metrics".into()))?,
             evaluations: history.len(),
             history,
         }),
@@ -623,7 +633,9 @@ fn pick_best(history: &[Evaluation], objective: Objective) -> Option<&Evaluation
         .iter()
         .filter(|e| e.feasible)
         .fold(None, |best: Option<&Evaluation>, e| match best {
-            Some(b) if objective.cost(b.metrics.as_ref()?) <= objective.cost(e.metrics.as_ref()?) => {
+            Some(b)
+                if objective.cost(b.metrics.as_ref()?) <= objective.cost(e.metrics.as_ref()?) =>
+            {
                 Some(b)
             }
             _ => Some(e),
@@ -648,7 +660,10 @@ impl CostFunction for UnitProblem<'_, '_> {
             .sum::<f64>()
             .sqrt();
         let point = self.evaluator.point(&clamped);
-        let value = self.evaluator.cost(point, self.stage).unwrap_or(INFEASIBLE * 1e8);
+        let value = self
+            .evaluator
+            .cost(point, self.stage)
+            .unwrap_or(INFEASIBLE * 1e8);
         Ok(value + outside * (value.abs() + f64::MIN_POSITIVE))
     }
 }

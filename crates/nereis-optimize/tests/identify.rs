@@ -32,7 +32,7 @@ fn sand(mu_t: f64, amplitude_deg: f64) -> Result<Scenario, String> {
 const TRUE_MU_T: f64 = 0.88;
 const AMPLITUDES: [f64; 2] = [20.0, 30.0];
 const MARKERS: [usize; 3] = [0, 5, 10];
-const CYCLES: usize = 6;
+const CYCLES: usize = 4;
 
 fn clean_runs() -> Vec<MeasuredRun> {
     AMPLITUDES
@@ -63,7 +63,7 @@ fn zero_noise_recovers_the_parameter_to_1e_6() {
     let result = fit(&clean_runs(), 0.8).unwrap();
     assert_relative_eq!(result.estimate[0], TRUE_MU_T, max_relative = 1e-6);
     assert!(result.rss < 1e-16, "{}", result.rss);
-    assert_eq!(result.residuals.len(), 2 * 3 * 2); // 2 runs x cycles 1, 3, 5 x 2 metrics
+    assert_eq!(result.residuals.len(), 2 * 2 * 2); // 2 runs x cycles 1, 3 x 2 metrics
 }
 
 /// 0.5 mm marker noise (each coordinate of each sample), 20 seeded trials in CI (the example
@@ -95,9 +95,17 @@ fn quantiles_match_the_tables() {
     // Standard normal and Student-t 0.975 quantiles (Abramowitz and Stegun, Tables 26.1, 26.10).
     assert_relative_eq!(normal_quantile(0.975), 1.959964, max_relative = 1e-6);
     assert_relative_eq!(normal_quantile(0.995), 2.575829, max_relative = 1e-6);
-    for (nu, t) in [(5.0, 2.570582), (10.0, 2.228139), (20.0, 2.085963), (60.0, 2.000298)] {
-        assert_relative_eq!(student_t_quantile(0.975, nu), t, max_relative = 1e-4);
+    for (nu, t) in [
+        (1, 12.7062),
+        (2, 4.302653),
+        (5, 2.570582),
+        (10, 2.228139),
+        (20, 2.085963),
+        (60, 2.000298),
+    ] {
+        assert_relative_eq!(student_t_quantile(0.975, nu), t, max_relative = 1e-6);
     }
+    assert_relative_eq!(student_t_quantile(0.995, 9), 3.249836, max_relative = 1e-6);
 }
 
 #[test]

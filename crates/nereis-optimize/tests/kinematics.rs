@@ -53,7 +53,10 @@ fn all_link_markers_reproduce_the_centre_of_mass_metrics() {
             assert_abs_diff_eq!(k.body_axis[0], m.body_axis[0], epsilon = 1e-12);
             assert_abs_diff_eq!(k.body_axis[1], m.body_axis[1], epsilon = 1e-12);
         }
-        let (k, m) = (measured.last().unwrap(), outcome.state.series.last().unwrap());
+        let (k, m) = (
+            measured.last().unwrap(),
+            outcome.state.series.last().unwrap(),
+        );
         assert_abs_diff_eq!(k.heading_change_rad, m.heading_change_rad, epsilon = 1e-5);
     }
 }

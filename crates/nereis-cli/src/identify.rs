@@ -1,0 +1,295 @@
+//! `nereis identify RUNS.toml`: fit substrate parameters to tracked robot runs
+//! (`nereis_optimize::fit_substrate`).
+//!
+//! RUNS.toml:
+//! ```toml
+//! skip_cycles = 1                  # optional (default 1)
+//! confidence = 0.95                # optional (default 0.95)
+//! metrics = ["stride", "lateral"]  # optional: stride, lateral, heading
+//! [[fit]]                          # one per fitted key
+//! key = "substrate.tangential.mu"
+//! initial = 0.8
+//! [[run]]                          # one per recorded run (paths relative to RUNS.toml)
+//! name = "A20"                     # optional (default: the markers file's name)
+//! scenario = "a20.toml"            # the commanded gait, robot and substrate
+//! markers = "a20.csv"              # time_s,link,x_m,y_m
+//! ```
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use nereis_optimize::{
+    FitMetric, FitOptions, FitParameter, MarkerTracks, MeasuredRun, fit_substrate,
+};
+use serde::Deserialize;
+
+use crate::CliError;
+use crate::keypath::{scenario_at, to_json, valid_key};
+use crate::scenario::{checked, read_table, read_text, toml_error};
+
+/// The arguments of `nereis identify`.
+#[derive(Debug, clap::Args)]
+pub struct IdentifyArgs {
+    /// The runs file (TOML).
+    pub runs: PathBuf,
+    /// Print exactly one JSON object.
+    #[arg(long)]
+    pub json: bool,
+    /// Write the residual table to this CSV file.
+    #[arg(long, value_name = "FILE.csv")]
+    pub residuals: Option<PathBuf>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RunsFile {
+    #[serde(default = "one")]
+    skip_cycles: usize,
+    #[serde(default = "ninety_five")]
+    confidence: f64,
+    #[serde(default)]
+    metrics: Option<Vec<FitMetric>>,
+    fit: Vec<FitEntry>,
+    run: Vec<RunEntry>,
+}
+
+fn one() -> usize {
+    1
+}
+fn ninety_five() -> f64 {
+    0.95
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FitEntry {
+    key: String,
+    initial: f64,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RunEntry {
+    name: Option<String>,
+    scenario: PathBuf,
+    markers: PathBuf,
+}
+
+/// Reads a `time_s,link,x_m,y_m` file into tracks (every link sampled at the same times).
+pub fn read_markers(path: &Path) -> Result<MarkerTracks, CliError> {
+    let bad = |m: String| CliError::user(format!("{}: {m}", path.display()));
+    let mut reader = csv::Reader::from_path(path).map_err(|e| bad(e.to_string()))?;
+    let header: Vec<String> = reader
+        .headers()
+        .map_err(|e| bad(e.to_string()))?
+        .iter()
+        .map(|s| s.trim().to_owned())
+        .collect();
+    if header != ["time_s", "link", "x_m", "y_m"] {
+        return Err(bad(format!(
+            "the header is `{}`; expected time_s,link,x_m,y_m",
+            header.join(",")
+        )));
+    }
+    let mut per_link: BTreeMap<usize, Vec<(f64, [f64; 2])>> = BTreeMap::new();
+    for (i, rec) in reader.records().enumerate() {
+        let rec = rec.map_err(|e| bad(e.to_string()))?;
+        let line = i + 2;
+        let num = |k: usize| {
+            rec.get(k)
+                .and_then(|s| s.trim().parse::<f64>().ok())
+                .filter(|x| x.is_finite())
+                .ok_or_else(|| {
+                    bad(format!(
+                        "line {line}: column {} is not a finite number",
+                        header[k]
+                    ))
+                })
+        };
+        let link = rec
+            .get(1)
+            .and_then(|s| s.trim().parse::<usize>().ok())
+            .ok_or_else(|| bad(format!("line {line}: link must be a whole number >= 0")))?;
+        per_link
+            .entry(link)
+            .or_default()
+            .push((num(0)?, [num(2)?, num(3)?]));
+    }
+    let mut links = Vec::new();
+    let mut xy = Vec::new();
+    let mut times: Option<Vec<f64>> = None;
+    for (link, mut samples) in per_link {
+        samples.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let t: Vec<f64> = samples.iter().map(|s| s.0).collect();
+        match &times {
+            None => times = Some(t),
+            Some(t0) if *t0 == t => {}
+            Some(_) => {
+                return Err(bad(format!(
+                    "link {link} is sampled at other times than the first link: every marker \
+                     needs a row at every time"
+                )));
+            }
+        }
+        links.push(link);
+        xy.push(samples.iter().map(|s| s.1).collect());
+    }
+    let tracks = MarkerTracks {
+        links,
+        times: times.unwrap_or_default(),
+        xy,
+    };
+    tracks.validate().map_err(|e| bad(e.to_string()))?;
+    Ok(tracks)
+}
+
+/// Runs `nereis identify`.
+pub fn run(args: &IdentifyArgs) -> Result<(), CliError> {
+    let path = &args.runs;
+    let text = read_text(path)?;
+    let file: RunsFile = toml::from_str(&text).map_err(|e| toml_error(path, &text, &e))?;
+    let dir = path.parent().unwrap_or(Path::new("."));
+    if file.fit.is_empty() || file.run.is_empty() {
+        return Err(CliError::user(format!(
+            "{}: give at least one [[fit]] and one [[run]]",
+            path.display()
+        )));
+    }
+    for f in &file.fit {
+        if !valid_key(&f.key) {
+            return Err(CliError::user(format!(
+                "{}: fit key `{}` is not a dotted key of a scenario file",
+                path.display(),
+                f.key
+            )));
+        }
+    }
+    let keys: Vec<String> = file.fit.iter().map(|f| f.key.clone()).collect();
+    let x0: Vec<f64> = file.fit.iter().map(|f| f.initial).collect();
+    let mut bases = Vec::new();
+    let mut runs = Vec::new();
+    for r in &file.run {
+        let scenario_path = dir.join(&r.scenario);
+        let (_, table) = read_table(&scenario_path)?;
+        let parsed =
+            crate::scenario::ScenarioFile::parse(&scenario_path, &read_text(&scenario_path)?)?;
+        checked(&scenario_path, &parsed)?;
+        let base = to_json(&table)
+            .map_err(|m| CliError::user(format!("{}: {m}", scenario_path.display())))?;
+        scenario_at(&base, &keys, &x0).map_err(|m| {
+            CliError::user(format!(
+                "{}: the fit keys at their initial values: {m}",
+                scenario_path.display()
+            ))
+        })?;
+        bases.push(base);
+        let markers = dir.join(&r.markers);
+        runs.push(MeasuredRun {
+            name: r
+                .name
+                .clone()
+                .unwrap_or_else(|| r.markers.display().to_string()),
+            tracks: read_markers(&markers)?,
+        });
+    }
+    let options = FitOptions {
+        skip_cycles: file.skip_cycles,
+        confidence: file.confidence,
+        metrics: file
+            .metrics
+            .clone()
+            .unwrap_or_else(|| FitOptions::default().metrics),
+        ..FitOptions::default()
+    };
+    let params: Vec<FitParameter> = file
+        .fit
+        .iter()
+        .map(|f| FitParameter {
+            name: f.key.clone(),
+            initial: f.initial,
+        })
+        .collect();
+    let result = fit_substrate(
+        &runs,
+        &params,
+        |x: &[f64], r: usize| scenario_at(&bases[r], &keys, x),
+        &options,
+    )
+    .map_err(|e| match e {
+        nereis_optimize::OptimizeError::Fit(_) | nereis_optimize::OptimizeError::Simulation(_) => {
+            CliError::run(format!("{}: {e}", path.display()))
+        }
+        other => CliError::user(format!("{}: {other}", path.display())),
+    })?;
+    if let Some(out) = &args.residuals {
+        std::fs::write(out, result.residual_csv())
+            .map_err(|e| CliError::run(format!("{}: cannot write: {e}", out.display())))?;
+    }
+    if args.json {
+        let params: Vec<serde_json::Value> = (0..keys.len())
+            .map(|i| {
+                serde_json::json!({
+                    "key": keys[i],
+                    "estimate": result.estimate[i],
+                    "std_error": result.std_error[i],
+                    "ci_low": result.ci_low[i],
+                    "ci_high": result.ci_high[i],
+                })
+            })
+            .collect();
+        let residuals: Vec<serde_json::Value> = result
+            .residuals
+            .iter()
+            .map(|r| {
+                serde_json::json!({
+                    "run": r.run, "cycle": r.cycle, "metric": r.metric.name(),
+                    "measured": r.measured, "fitted": r.fitted, "residual": r.residual(),
+                })
+            })
+            .collect();
+        println!(
+            "{}",
+            serde_json::json!({
+                "parameters": params,
+                "confidence": result.confidence,
+                "rss": result.rss,
+                "dof": result.dof,
+                "simulations": result.simulations,
+                "residuals": residuals,
+            })
+        );
+    } else {
+        println!(
+            "{}: {} runs, {} residuals, {:.0} % intervals (t = {:.4}, {} dof)",
+            path.display(),
+            runs.len(),
+            result.residuals.len(),
+            100.0 * result.confidence,
+            result.t_quantile,
+            result.dof
+        );
+        for i in 0..keys.len() {
+            println!(
+                "  {:<28} {:.6} +- {:.6}  [{:.6}, {:.6}]",
+                keys[i],
+                result.estimate[i],
+                result.std_error[i],
+                result.ci_low[i],
+                result.ci_high[i]
+            );
+        }
+        println!("  run,cycle,metric,measured_m,fitted_m,residual_m");
+        for r in &result.residuals {
+            println!(
+                "  {},{},{},{:.6e},{:.6e},{:.3e}",
+                r.run,
+                r.cycle,
+                r.metric.name(),
+                r.measured,
+                r.fitted,
+                r.residual()
+            );
+        }
+    }
+    Ok(())
+}
