@@ -268,14 +268,10 @@ pub fn run(args: &IdentifyArgs) -> Result<(), CliError> {
             result.t_quantile,
             result.dof
         );
-        for i in 0..keys.len() {
+        for (i, key) in keys.iter().enumerate() {
             println!(
                 "  {:<28} {:.6} +- {:.6}  [{:.6}, {:.6}]",
-                keys[i],
-                result.estimate[i],
-                result.std_error[i],
-                result.ci_low[i],
-                result.ci_high[i]
+                key, result.estimate[i], result.std_error[i], result.ci_low[i], result.ci_high[i]
             );
         }
         println!("  run,cycle,metric,measured_m,fitted_m,residual_m");
