@@ -20,7 +20,10 @@ use schemars::{JsonSchema, Schema, SchemaGenerator};
 use serde::{Deserialize, Serialize};
 
 use crate::error::cut;
-use crate::{MetricsError, SteadyOptions, SteadyState, run_to_steady};
+use crate::{
+    AccuracyReport, MetricDifferences, MetricsError, SteadyOptions, SteadyState, Verification,
+    run_to_steady,
+};
 
 /// Most links a scenario may have.
 pub const MAX_LINKS: usize = 1000;
@@ -1789,6 +1792,9 @@ pub struct Outcome {
     pub state: SteadyState,
     /// The wave direction `S_L` is signed against (`None`: measured along `+e`).
     pub wave: Option<WaveDirection>,
+    /// The integrator's work and settings over the whole run (`None` for the quasi-static
+    /// model, which has no error control).
+    pub accuracy: Option<AccuracyReport>,
 }
 
 impl Outcome {
@@ -1953,16 +1959,36 @@ impl Scenario {
     pub fn build(
         &self,
     ) -> Result<(Box<dyn Locomotor + Send>, Option<WaveDirection>), MetricsError> {
+        self.build_probed(|probe, wave| match crate::CycleMeter::new(probe, wave) {
+            Ok(mut meter) => Ok(Some(meter.cycle(probe, 0)?)),
+            // No period: the axis at t = 0 is all there is.
+            Err(MetricsError::NoPeriod) => Ok(None),
+            Err(e) => Err(e),
+        })
+    }
+
+    /// [`build`](Self::build) with the caller running the `mean-axis` probe's first cycle:
+    /// `first_cycle` gets the probe model (started at the first guess) and its wave direction
+    /// and returns that cycle's metrics (`None`: no period, keep the guess). A caller with a
+    /// time cap or a cancel flag wraps the probe so that they hold during the probe too.
+    ///
+    /// # Errors
+    /// As [`build`](Self::build), and any error of `first_cycle`.
+    pub fn build_probed(
+        &self,
+        mut first_cycle: impl FnMut(
+            &mut dyn Locomotor,
+            Option<WaveDirection>,
+        ) -> Result<Option<crate::CycleMetrics>, MetricsError>,
+    ) -> Result<(Box<dyn Locomotor + Send>, Option<WaveDirection>), MetricsError> {
         let first = self.first_pose();
         if self.start.heading == Heading::CentralLink {
             return self.build_at(first);
         }
         let (mut probe, wave) = self.build_at(&first)?;
-        let delta = match crate::CycleMeter::new(probe.as_ref(), wave) {
-            Ok(mut meter) => self.mean_axis_correction(meter.cycle(probe.as_mut(), 0)?.body_axis),
-            // No period: the axis at t = 0 is all there is.
-            Err(MetricsError::NoPeriod) => 0.0,
-            Err(e) => return Err(e),
+        let delta = match first_cycle(probe.as_mut(), wave)? {
+            Some(m) => self.mean_axis_correction(m.body_axis),
+            None => 0.0,
         };
         self.build_at(|chain, gait| {
             let p = first(chain, gait)?;
@@ -1995,7 +2021,71 @@ impl Scenario {
                 }
             }
         }
-        Ok(Outcome { state, wave })
+        let accuracy = model.run_stats().map(AccuracyReport::from);
+        Ok(Outcome {
+            state,
+            wave,
+            accuracy,
+        })
+    }
+
+    /// This scenario's accuracy settings tightened by `factor` (> 1): the tolerance (under error
+    /// control), or the fixed step (the explicit or automatic steps per cycle, or the aperiodic
+    /// step), divided by `factor`, and the sign's regularisation band narrowed by `factor`
+    /// (default band 1e-5 m/s with fixed steps).
+    ///
+    /// # Errors
+    /// Any error of [`build`](Self::build) (the automatic step count is read from the model).
+    pub fn tightened(&self, factor: f64) -> Result<Scenario, MetricsError> {
+        let mut reference = self.clone();
+        let sim = &mut reference.simulation;
+        match sim.tolerance {
+            Some(t) if sim.steps_per_cycle.is_none() && sim.time_step.is_none() => {
+                sim.tolerance = Some((t / factor).max(1e-12));
+                sim.regularization = sim.regularization.map(|r| r / factor);
+            }
+            _ => {
+                let (model, _) = self.build_at(self.first_pose())?;
+                let h = model.nominal_step();
+                match model.period() {
+                    Some(period) if period.is_finite() && period > 0.0 => {
+                        let n = (period / h).round().max(1.0);
+                        sim.steps_per_cycle = Some((n * factor).ceil() as usize);
+                    }
+                    _ => sim.time_step = Some(h / factor),
+                }
+                let band = sim
+                    .regularization
+                    .unwrap_or(resistive_friction::Regularization::DEFAULT_VELOCITY_SCALE);
+                sim.regularization = Some(band / factor);
+            }
+        }
+        Ok(reference)
+    }
+
+    /// Runs the scenario and its [`tightened`](Self::tightened) copy to the steady state and
+    /// reports each metric's difference (`nereis simulate --verify`): the error of a metric is
+    /// `|m - m_ref| / max(|m_ref|, floor)` with the floors of the model page §8, so `max_error`
+    /// below 3e-3 means every metric is within 0.3 % (or its floor) of the tighter run.
+    ///
+    /// # Errors
+    /// [`MetricsError::NotSteady`] if either run hit its cycle cap; any error of the runs.
+    pub fn verify(&self, factor: f64) -> Result<Verification, MetricsError> {
+        let outcome = self.run()?;
+        let metrics = *outcome.steady_metrics()?;
+        let reference_outcome = self.tightened(factor)?.run()?;
+        let reference = *reference_outcome.steady_metrics()?;
+        let differences = MetricDifferences::between(&metrics, &reference);
+        let body_length = self.robot.chain()?.body_length();
+        Ok(Verification {
+            factor,
+            metrics,
+            reference,
+            max_error: differences.max_error(&reference, body_length),
+            differences,
+            accuracy: outcome.accuracy,
+            reference_accuracy: reference_outcome.accuracy,
+        })
     }
 }
 

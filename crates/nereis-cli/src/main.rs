@@ -89,6 +89,9 @@ enum Command {
         /// Write every time step of the run (time, pose, link centres) to this CSV file.
         #[arg(long, value_name = "FILE.csv")]
         trajectory: Option<PathBuf>,
+        /// Re-run at 10x tighter accuracy and report each metric's difference.
+        #[arg(long)]
+        verify: bool,
     },
     /// Run a grid of scenarios over numeric keys, in parallel, into a CSV file.
     Sweep {
@@ -138,7 +141,8 @@ fn run(cli: Cli) -> Result<(), CliError> {
             scenario,
             json,
             trajectory,
-        } => simulate::run(&scenario, json, trajectory.as_deref()),
+            verify,
+        } => simulate::run(&scenario, json, trajectory.as_deref(), verify),
         Command::Sweep {
             scenario,
             vary,

@@ -4,16 +4,36 @@ use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::Path;
 
-use nereis::metrics::{CycleMeter, CycleMetrics, Outcome, Scenario, gait_kind_name};
+use nereis::metrics::{
+    CycleMeter, CycleMetrics, MetricDifferences, MetricsError, Outcome, Scenario, gait_kind_name,
+};
 
 use crate::{CliError, scenario};
 
 /// Runs `nereis simulate`.
-pub fn run(path: &Path, json: bool, trajectory: Option<&Path>) -> Result<(), CliError> {
+pub fn run(
+    path: &Path,
+    json: bool,
+    trajectory: Option<&Path>,
+    verify: bool,
+) -> Result<(), CliError> {
     let (_, scenario) = scenario::load(path)?;
-    let outcome = scenario
-        .run()
-        .map_err(|e| CliError::run(format!("{}: the simulation failed: {e}", path.display())))?;
+    let failed =
+        |e: MetricsError| CliError::run(format!("{}: the simulation failed: {e}", path.display()));
+    let outcome = scenario.run().map_err(failed)?;
+    let verification = if verify {
+        // The tighter re-run of `Scenario::verify`; the first run is the one above.
+        let reference = scenario
+            .tightened(VERIFY_FACTOR)
+            .and_then(|s| s.run())
+            .map_err(failed)?;
+        Some((
+            reference,
+            scenario.robot.chain().map_err(failed)?.body_length(),
+        ))
+    } else {
+        None
+    };
     let last = outcome
         .state
         .last()
@@ -21,11 +41,37 @@ pub fn run(path: &Path, json: bool, trajectory: Option<&Path>) -> Result<(), Cli
     if let Some(out) = trajectory {
         write_trajectory(&scenario, outcome.state.cycles, out)?;
     }
+    let verified = verification
+        .as_ref()
+        .map(|(r, body_length)| verify_json(last, r, *body_length));
     if json {
-        let value = to_json(&scenario, &outcome, last);
+        let mut value = to_json(&scenario, &outcome, last);
+        if let Some(v) = &verified {
+            value["verify"] = v.clone();
+        }
         println!("{value}");
     } else {
         print_text(path, &scenario, &outcome, last);
+        if let Some(v) = &verified {
+            match v["max_error"].as_f64() {
+                Some(e) => println!(
+                    "verified against {VERIFY_FACTOR}x tighter accuracy: largest metric error \
+                     {e:.2e} (relative, or over its floor; <= 3e-3 is within 0.3 %)"
+                ),
+                None => println!(
+                    "verified against {VERIFY_FACTOR}x tighter accuracy: the re-run did not \
+                     reach a steady state"
+                ),
+            }
+        }
+    }
+    if outcome.state.coarse_fixed_step {
+        eprintln!(
+            "nereis: warning: {}: simulation.steps_per_cycle / time_step is coarser than the step \
+             the laws need; the numbers may be off by more than the defaults' accuracy (use \
+             --verify, or set simulation.tolerance)",
+            path.display()
+        );
     }
     if !outcome.state.steady {
         eprintln!(
@@ -38,6 +84,36 @@ pub fn run(path: &Path, json: bool, trajectory: Option<&Path>) -> Result<(), Cli
         );
     }
     Ok(())
+}
+
+/// How much tighter `--verify`'s re-run is.
+const VERIFY_FACTOR: f64 = 10.0;
+
+/// The `verify` object: the tighter run's metrics, each metric's difference and the largest
+/// error (model page §8 floors).
+fn verify_json(m: &CycleMetrics, reference: &Outcome, body_length: f64) -> serde_json::Value {
+    let Ok(r) = reference.steady_metrics() else {
+        return serde_json::json!({
+            "factor": VERIFY_FACTOR,
+            "steady": false,
+            "max_error": serde_json::Value::Null,
+        });
+    };
+    let d = MetricDifferences::between(m, r);
+    serde_json::json!({
+        "factor": VERIFY_FACTOR,
+        "steady": true,
+        "max_error": d.max_error(r, body_length),
+        "differences": d,
+        "reference": {
+            "stride_m": r.stride_m,
+            "power_w": r.power_w,
+            "head_force_n": r.head_force_n,
+            "heading_change_deg_per_cycle": r.heading_change_deg(),
+            "lateral_m_per_cycle": r.lateral_m,
+        },
+        "accuracy": reference.accuracy,
+    })
 }
 
 /// The one JSON object of `simulate --json`.
@@ -66,6 +142,8 @@ fn to_json(s: &Scenario, o: &Outcome, m: &CycleMetrics) -> serde_json::Value {
         "law": s.substrate.label(),
         "gait": gait_kind_name(s.gait.kind),
         "model": s.simulation.model.name(),
+        "accuracy": o.accuracy,
+        "coarse_fixed_step": o.state.coarse_fixed_step,
     })
 }
 

@@ -10,7 +10,7 @@ use axum::extract::State;
 use axum::http::{HeaderMap, StatusCode};
 use nereis::dynamics::{Chain, ChainData, ChainError, Locomotor};
 use nereis::gaits::ShapeTrajectory;
-use nereis::metrics::{CycleMeter, CycleMetrics, Scenario, gait_kind_name};
+use nereis::metrics::{CycleMeter, CycleMetrics, MetricsError, Scenario, gait_kind_name};
 use nereis::nalgebra::Vector2;
 use nereis::se2::Pose;
 use serde::Deserialize;
@@ -233,7 +233,29 @@ fn run(
 ) -> Result<serde_json::Value, Stop> {
     let started = Instant::now();
     let fail = |e: &dyn std::fmt::Display| Stop::Failed(e.to_string().replace('\n', " "));
-    let (mut inner, wave) = s.build().map_err(|e| fail(&e))?;
+    // The `mean-axis` start runs a probe cycle before the model: cap and cancel it too.
+    let mut probe_tripped = None;
+    let (mut inner, wave) = s
+        .build_probed(|probe, wave| {
+            let mut capped = Capped {
+                inner: probe,
+                cancel,
+                deadline,
+                tripped: None,
+            };
+            let result = match CycleMeter::new(&capped, wave) {
+                Ok(mut meter) => meter.cycle(&mut capped, 0).map(Some),
+                Err(MetricsError::NoPeriod) => Ok(None),
+                Err(e) => Err(e),
+            };
+            probe_tripped = capped.tripped;
+            result
+        })
+        .map_err(|e| match probe_tripped {
+            Some(true) => Stop::Cancelled,
+            Some(false) => Stop::TimedOut { cycles: 0 },
+            None => fail(&e),
+        })?;
     let mut model = Capped {
         inner: inner.as_mut(),
         cancel,
