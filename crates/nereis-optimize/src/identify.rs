@@ -592,7 +592,7 @@ fn student_t_central(t: f64, nu: usize) -> f64 {
 }
 
 /// The Student-t quantile `t_{p, nu}` (`0.5 <= p < 1`, whole `nu >= 1`): the exact
-/// distribution ([`student_t_central`]'s closed forms) inverted by bisection to 1e-12.
+/// distribution (the closed forms of Abramowitz and Stegun 26.7.3-4) inverted by bisection to 1e-12.
 pub fn student_t_quantile(p: f64, nu: usize) -> f64 {
     let target = (2.0 * p - 1.0).clamp(0.0, 1.0);
     let nu = nu.max(1);

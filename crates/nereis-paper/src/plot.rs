@@ -4,21 +4,21 @@
 //! [`Default`] so that unused fields can be left out) and written to an SVG file by one
 //! function:
 //!
-//! * [`heatmap`](crate::plot::heatmap): a regular-grid heat map with a colour bar, a diverging or sequential colour map,
+//! * [`heatmap`]: a regular-grid heat map with a colour bar, a diverging or sequential colour map,
 //!   an optional logarithmic x axis and labelled contour lines (e.g. the paper's `S_L = 0` line);
-//! * [`line_plot`](crate::plot::line_plot): several named `(x, y)` series with a legend and optional markers;
-//! * [`trajectories`](crate::plot::trajectories): world paths of chosen body points and body snapshots at equal aspect
+//! * [`line_plot`]: several named `(x, y)` series with a legend and optional markers;
+//! * [`trajectories`]: world paths of chosen body points and body snapshots at equal aspect
 //!   ratio (the paper's Fig. 4);
-//! * [`body_animation_svg`](crate::plot::body_animation_svg): an animated SVG (SMIL `<animate>`) of the body over one cycle.
+//! * [`body_animation_svg`]: an animated SVG (SMIL `<animate>`) of the body over one cycle.
 //!
-//! [`contour_segments`](crate::plot::contour_segments) is the marching-squares routine used for the contour lines.
+//! [`contour_segments`] is the marching-squares routine used for the contour lines.
 //!
 //! All figures use the SVG backend of `plotters`; text is SVG `<text>` (no font files are needed,
 //! text sizes are in SVG pixels: titles 26 px, axis labels 20 px, tick labels 16 px). Canvas sizes
 //! are in SVG pixels (default 800 x 600).
 //!
 //! Bad input never panics: shapes, emptiness and axis monotonicity are checked and reported as
-//! [`PlotError`](crate::plot::PlotError). How each figure treats non-finite numbers is documented on its spec.
+//! [`PlotError`]. How each figure treats non-finite numbers is documented on its spec.
 //!
 //! ```
 //! use nereis_paper::plot::{heatmap, ColorMap, ContourLevel, HeatmapSpec};
