@@ -1,4 +1,4 @@
-//! Friction forces on the 11-link reference robot (MODEL.md §1) with the paper's fine-sand
+//! Friction forces on the 11-link reference robot (model page §1) with the paper's fine-sand
 //! law (5) (Table I, single-blade SCM mounted transversely), for one velocity state.
 //!
 //! Run: `cargo bench --bench friction -- --warm-up-time 1 --measurement-time 3`.

@@ -1,4 +1,4 @@
-//! The paper's viscous study (MODEL.md §6 item 1) as a sweep: 21 ratios c_T/c_N from 1/4 to 4
+//! The paper's viscous study (model page §6 item 1) as a sweep: 21 ratios c_T/c_N from 1/4 to 4
 //! (c_T = 0.22 kg/s below 1, c_N = 0.22 kg/s above) x 21 amplitudes 10..50 deg, 11-link robot,
 //! f = 1 Hz, phi_lag = 2 pi / 11, dynamic model, each point to its steady state; on 1 and 2
 //! threads.

@@ -3,7 +3,7 @@
 //!
 //! For every case, cycle 3 (the fourth from rest) is measured at `Accuracy::error_controlled()`
 //! and at a 100x tighter tolerance (whose automatic sign-regularisation band is 100x narrower),
-//! and the error of every metric is `|m - m_ref| / max(|m_ref|, floor)` (MODEL.md §8). The grid
+//! and the error of every metric is `|m - m_ref| / max(|m_ref|, floor)` (model page §8). The grid
 //! varies one factor at a time around the paper's robot (11 links, A 30 deg, f 1 Hz, fine sand):
 //! f in {0.2, 0.5, 1, 2} Hz, A in {5, 15, 30, 50, 60} deg, N in {5, 11, 21, 41}, link mass
 //! 1e-3..1 kg, every fine-sand preset, Coulomb ratios 0.25-4, viscous c 0.01-10 kg/s, the four

@@ -1,4 +1,4 @@
-//! Blades mounted transversely versus longitudinally on fine sand (MODEL.md §6 item 5): stride over amplitude for both, `stride.svg`.
+//! Blades mounted transversely versus longitudinally on fine sand (model page §6 item 5): stride over amplitude for both, `stride.svg`.
 //!
 //! ```text
 //! cargo run --release --example blade_orientation            # full grid

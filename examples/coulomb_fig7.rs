@@ -1,4 +1,4 @@
-//! The Coulomb study (the paper's Fig. 7, MODEL.md §6 items 3, 7): stride length with the S_L = 0 line, power and efficiency over mu_T/mu_N x A.
+//! The Coulomb study (the paper's Fig. 7, model page §6 items 3, 7): stride length with the S_L = 0 line, power and efficiency over mu_T/mu_N x A.
 //!
 //! ```text
 //! cargo run --release --example coulomb_fig7            # full grid

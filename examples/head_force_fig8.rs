@@ -1,4 +1,4 @@
-//! The head-link force (the paper's Fig. 8, MODEL.md §6 item 6) over the viscous and Coulomb ratio studies: `viscous/head_force.svg` and `coulomb/head_force.svg` (with the other figures of each study beside them).
+//! The head-link force (the paper's Fig. 8, model page §6 item 6) over the viscous and Coulomb ratio studies: `viscous/head_force.svg` and `coulomb/head_force.svg` (with the other figures of each study beside them).
 //!
 //! ```text
 //! cargo run --release --example head_force_fig8            # full grid

@@ -1,4 +1,4 @@
-//! Reproduce the paper's results: every study of MODEL.md §6, its CSV files and figures under
+//! Reproduce the paper's results: every study of model page §6, its CSV files and figures under
 //! `out/reproduce_paper/`, and a summary table of every claim with the figure computed here and
 //! whether it holds.
 //!
@@ -77,7 +77,7 @@ fn run() -> Result<bool, paper::PaperError> {
 
     let claims = paper::claims(&viscous, &coulomb, &sand, &blades, &turning);
     let table = paper::summary_table(&claims);
-    println!("\nMODEL.md §6, computed here:\n\n{table}");
+    println!("\nmodel page §6, computed here:\n\n{table}");
     let single_perp = fits
         .iter()
         .find(|f| {

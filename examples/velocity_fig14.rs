@@ -1,4 +1,4 @@
-//! Mean velocity in m/h on fine sand over amplitude x frequency (the paper's Fig. 14, MODEL.md §6 item 4): `velocity.svg` (and `stride.svg`).
+//! Mean velocity in m/h on fine sand over amplitude x frequency (the paper's Fig. 14, model page §6 item 4): `velocity.svg` (and `stride.svg`).
 //!
 //! ```text
 //! cargo run --release --example velocity_fig14            # full grid

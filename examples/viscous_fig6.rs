@@ -1,4 +1,4 @@
-//! The viscous study (the paper's Fig. 6, MODEL.md §6 items 1-2): stride length with the S_L = 0 line, power and efficiency over c_T/c_N x A.
+//! The viscous study (the paper's Fig. 6, model page §6 items 1-2): stride length with the S_L = 0 line, power and efficiency over c_T/c_N x A.
 //!
 //! ```text
 //! cargo run --release --example viscous_fig6            # full grid

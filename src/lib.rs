@@ -30,7 +30,7 @@
 //! # Example: the stride of the 11-link robot, polychaete-like against eel-like
 //!
 //! With viscous drag (3), a larger tangential coefficient makes the body move the way its wave
-//! travels (stride > 0), a larger normal one the other way (MODEL.md §6 item 1):
+//! travels (stride > 0), a larger normal one the other way (model page §6 item 1):
 //!
 //! ```
 //! use nereis::metrics::{Law, Scenario};

@@ -92,7 +92,7 @@ fn check_non_negative(field: &'static str, value: f64) -> Result<(), ChainError>
     }
 }
 
-/// A planar serial chain of `N >= 2` rigid links joined by `N - 1` revolute joints (MODEL.md §1).
+/// A planar serial chain of `N >= 2` rigid links joined by `N - 1` revolute joints (model page §1).
 ///
 /// Links are numbered `0..N` here (the paper's `1..N`); joint `k` (0-based, the paper's joint
 /// `k + 1`) joins the front end of link `k` to the back end of link `k + 1`, and its angle is

@@ -4,7 +4,7 @@
 //! prescribed shape trajectory (a gait) against resistive environment forces: how the body moves
 //! on the plane, and the joint torques the shape motion needs. This is the model of
 //! M. Sfakiotakis and D. P. Tsakiris, "Polychaete-like undulatory robotic locomotion in
-//! unstructured substrates", eq. (2), with the conventions of the workspace's `MODEL.md`.
+//! unstructured substrates", eq. (2), with the conventions of the workspace's model page (`docs/model.md`, `nereis::model`).
 //!
 //! ## Conventions
 //! * Links `0..N` tail first (the paper's `1..N`); joint `k` joins the front of link `k` to the
@@ -45,7 +45,7 @@
 //! floor of a 100x tighter run on the sampled validation grid of `nereis-metrics`'
 //! `accuracy_grid` test). [`Simulation::run_stats`] reports the work (accepted and rejected
 //! steps, Newton iterations, force evaluations) and flags a user-set fixed step coarser than the
-//! laws' choice. [`QuasiStatic`] is the inertia-free fast path (MODEL.md §7): the viscous
+//! laws' choice. [`QuasiStatic`] is the inertia-free fast path (model page §7): the viscous
 //! resistive connection, and the Coulomb box law by convex dissipation minimisation.
 //!
 //! ## Friction laws
@@ -79,6 +79,11 @@
 //! ## Out of scope
 //! Contact between links, out-of-plane motion, actuator dynamics (the shape is followed exactly),
 //! forces that depend on acceleration (added mass).
+//!
+//! ## The model page
+//! "Model page §N" refers to the workspace's page of conventions, equations and definitions:
+//! [`nereis::model`](https://docs.rs/nereis/latest/nereis/model/index.html) on docs.rs,
+//! `docs/model.md` in the repository.
 
 #![deny(missing_docs)]
 

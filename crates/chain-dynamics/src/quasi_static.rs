@@ -22,7 +22,7 @@ enum Law {
     CoulombBox(Vec<f64>),
 }
 
-/// The quasi-static (inertia-free) model of MODEL.md §7: at every instant the environment's
+/// The quasi-static (inertia-free) model of model page §7: at every instant the environment's
 /// wrench on the body vanishes, `f(xi; r, r') = 0`, which fixes the body velocity `xi` from the
 /// shape and its rate alone; the pose follows from `g' = g xi`, reconstructed as in
 /// [`Simulation`](crate::Simulation): the heading and the centre of mass by the trapezoidal rule

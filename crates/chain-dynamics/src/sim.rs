@@ -243,7 +243,7 @@ pub enum InitialVelocity {
     ZeroMomentum,
 }
 
-/// A simulation of the full dynamics (MODEL.md §2) of a chain in an environment under a shape
+/// A simulation of the full dynamics (model page §2) of a chain in an environment under a shape
 /// trajectory.
 ///
 /// # Scheme

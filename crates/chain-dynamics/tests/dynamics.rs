@@ -1,4 +1,4 @@
-//! The facts of MODEL.md §2 as tests, and cross-checks between independent formulations.
+//! The facts of model page §2 as tests, and cross-checks between independent formulations.
 
 mod common;
 

@@ -1,7 +1,7 @@
 //! Quasi-static Coulomb box law against an independent linear program.
 //!
 //! The minimum dissipation `D* = min_xi sum_i m_i g (mu_T |v_T,i| + mu_N |v_N,i|)` is written
-//! here from the chain's kinematics (`u_i = v + omega J p_i + p'_i`, MODEL.md §7) as the LP
+//! here from the chain's kinematics (`u_i = v + omega J p_i + p'_i`, model page §7) as the LP
 //! `min sum_j w_j (p_j + q_j)` subject to `a_j . xi + b_j = p_j - q_j`, `p, q >= 0`, and solved
 //! by `microlp` (a revised simplex method). The quasi-static model must reach the same minimum,
 //! and the same body velocity wherever the test proves the minimiser unique.

@@ -1,5 +1,5 @@
 //! The dynamics consumes the `FrictionLaw` trait: laws written here, from the formulas of
-//! MODEL.md §3 and not from the crate's code, give the same motion as the shipped laws they
+//! model page §3 and not from the crate's code, give the same motion as the shipped laws they
 //! equal, and a law with a coupled (non-diagonal) Jacobian runs.
 
 use std::sync::Arc;

@@ -1,12 +1,12 @@
 //! Travelling-wave joint-angle trajectories for undulatory chain robots: the gaits of
 //! Sfakiotakis and Tsakiris, "Polychaete-like undulatory robotic locomotion in unstructured
-//! substrates" (equations (6)-(8); MODEL.md §4), the general serpenoid they are special cases
+//! substrates" (equations (6)-(8); model page §4), the general serpenoid they are special cases
 //! of, smooth starts, schedules of gaits, fixed-rate sampling for servo streams, and joint-limit
 //! checks.
 //!
 //! # Conventions
 //! - A chain of N links has N - 1 joints; joint i (1-based, `i = 1..N-1`) joins link i to link
-//!   i + 1, and `phi_i` is the relative angle `th_{i+1} - th_i` (MODEL.md §1).
+//!   i + 1, and `phi_i` is the relative angle `th_{i+1} - th_i` (model page §1).
 //! - **Slices are 0-based: slot `i - 1` holds joint `i`.** Every buffer has length
 //!   [`ShapeTrajectory::joint_count`] = N - 1.
 //! - Units: angles rad, angular velocities rad/s, accelerations rad/s², time s, frequency Hz.
@@ -68,6 +68,11 @@
 //! `serde`: `Serialize`/`Deserialize` for [`GaitParams`], [`GaitKind`], [`WaveDirection`],
 //! [`PaperGait`] (stored as kind, links and parameters, validated on deserialisation),
 //! [`JointLimits`], [`LimitKind`], [`SegmentDuration`], [`Blend`] and [`Frame`].
+//!
+//! ## The model page
+//! "Model page §N" refers to the workspace's page of conventions, equations and definitions:
+//! [`nereis::model`](https://docs.rs/nereis/latest/nereis/model/index.html) on docs.rs,
+//! `docs/model.md` in the repository.
 #![deny(missing_docs)]
 
 mod error;

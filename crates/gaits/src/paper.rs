@@ -1,4 +1,4 @@
-//! The paper's gaits, equations (6)-(8) of MODEL.md §4.
+//! The paper's gaits, equations (6)-(8) of model page §4.
 
 use core::f64::consts::{PI, TAU};
 
@@ -6,7 +6,7 @@ use crate::error::{finite, frequency};
 use crate::{GaitError, Ramped, Serpenoid, ShapeTrajectory};
 
 /// The phase lag `2 pi / N` (rad) that puts exactly one wavelength along an N-link body
-/// (MODEL.md §4; the paper's simulation setting). For `links = 0` the result is `+inf`.
+/// (model page §4; the paper's simulation setting). For `links = 0` the result is `+inf`.
 ///
 /// # Example
 /// ```
@@ -17,7 +17,7 @@ pub fn one_wavelength_phase_lag(links: usize) -> f64 {
     TAU / links as f64
 }
 
-/// Which of the paper's gaits (MODEL.md §4).
+/// Which of the paper's gaits (model page §4).
 ///
 /// Spelled one way in text everywhere (serde, [`GaitKind::name`], [`FromStr`](core::str::FromStr),
 /// scenario files, JSON and CSV): `forward`, `turning`, `rotation`, `parking`.
@@ -150,7 +150,7 @@ impl GaitParams {
     }
 }
 
-/// One of the paper's gaits (6)-(8) on an N-link chain (MODEL.md §4). With `M = (N-1)/2` and
+/// One of the paper's gaits (6)-(8) on an N-link chain (model page §4). With `M = (N-1)/2` and
 /// the 1-based joint index `i = 1..N-1` (slice slot `i - 1`):
 ///
 /// - (6) forward / turning: `phi_i(t) = A sin(2 pi f t + (N-i) phi_lag) + psi`;
@@ -527,7 +527,7 @@ impl PaperGait {
     /// mirror waves that leave the centre in opposite directions) and for a standing wave.
     ///
     /// The phase lag is taken modulo `2 pi` into `(-pi, pi]`: for `0 < phi_lag < pi` the wave
-    /// travels towards link N (MODEL.md §4), for `-pi < phi_lag < 0` towards link 1;
+    /// travels towards link N (model page §4), for `-pi < phi_lag < 0` towards link 1;
     /// `phi_lag = 0` or `pi` (mod `2 pi`) is a standing wave (`None`).
     pub fn wave_direction(&self) -> Option<WaveDirection> {
         match self.kind {

@@ -8,7 +8,7 @@ use crate::GaitError;
 /// and second time derivatives known analytically.
 ///
 /// Slot `k` of every slice holds the paper's joint `i = k + 1`. Angles are relative joint angles
-/// in rad (MODEL.md §1: `th_{i+1} = th_i + phi_i`), velocities in rad/s, accelerations in
+/// in rad (model page §1: `th_{i+1} = th_i + phi_i`), velocities in rad/s, accelerations in
 /// rad/s², time in s. Implementations write into caller-provided buffers and do not allocate.
 ///
 /// The trait is object safe, and implemented for `&T`, `Box<T>` and `Arc<T>`.

@@ -1,4 +1,4 @@
-//! Laws of the paper's gaits (MODEL.md §4), the serpenoid, the ramp, schedules, sampling and
+//! Laws of the paper's gaits (model page §4), the serpenoid, the ramp, schedules, sampling and
 //! limits.
 
 mod common;
@@ -45,7 +45,7 @@ fn gait_strategy() -> impl Strategy<Value = PaperGait> {
         })
 }
 
-/// MODEL.md §4 written out literally, 1-based joint index, one `sin` per joint.
+/// model page §4 written out literally, 1-based joint index, one `sin` per joint.
 fn model_md_angle(g: &PaperGait, i: usize, t: f64) -> f64 {
     let n = g.links() as f64;
     let p = g.params();

@@ -3,7 +3,7 @@
 //!
 //! This crate is the geometric vocabulary of the reduced equations of motion of an undulatory
 //! chain (Sfakiotakis and Tsakiris, "Polychaete-like undulatory robotic locomotion in
-//! unstructured substrates", eq. (2); the workspace's `MODEL.md` §1-2):
+//! unstructured substrates", eq. (2); the workspace's model page (`docs/model.md`, `nereis::model`) §1-2):
 //!
 //! ```text
 //! g' = g (-A(r) r' + I(r)^-1 p),      p' = ad*_xi p + f,      xi = g^-1 g'.
@@ -107,6 +107,11 @@
 //! integrators and dynamics (they live in the workspace's `chain-dynamics` crate), covariance
 //! propagation, and generic (non-`f64`) scalars. Nothing here allocates or panics; non-finite
 //! input propagates as non-finite output, and [`Pose::is_finite`] and friends let a caller check.
+//!
+//! ## The model page
+//! "Model page §N" refers to the workspace's page of conventions, equations and definitions:
+//! [`nereis::model`](https://docs.rs/nereis/latest/nereis/model/index.html) on docs.rs,
+//! `docs/model.md` in the repository.
 
 #![deny(missing_docs)]
 

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::MetricsError;
 
-/// The metrics of one gait cycle `[t0, t0 + T]` (MODEL.md §5; definitions in the crate docs).
+/// The metrics of one gait cycle `[t0, t0 + T]` (model page §5; definitions in the crate docs).
 ///
 /// Every quantity is per cycle or a cycle average; all are invariant under a rigid motion of the
 /// whole trajectory, so a periodic steady state gives the same values every cycle.
@@ -503,7 +503,7 @@ impl MetricDifferences {
         }
     }
 
-    /// The largest error in the sense of MODEL.md §8, `|m - m_ref| / max(|m_ref|, floor)` with
+    /// The largest error in the sense of model page §8, `|m - m_ref| / max(|m_ref|, floor)` with
     /// floors 1e-5 body lengths (displacements), 1e-4 rad, 1e-6 W and 1e-6 N.
     pub fn max_error(&self, reference: &CycleMetrics, body_length: f64) -> f64 {
         let len = 1e-5 * body_length;
@@ -559,7 +559,7 @@ pub struct Verification {
 }
 
 /// Runs `build(accuracy)` and `build(accuracy.tightened(factor))` to the steady state and reports
-/// each metric's difference (`factor` 10 for a `verify`; MODEL.md §8's converged reference is
+/// each metric's difference (`factor` 10 for a `verify`; model page §8's converged reference is
 /// 100). `build` makes a fresh model for the given accuracy (for a [`crate::Scenario`], set its
 /// accuracy and build it).
 ///

@@ -2,9 +2,9 @@
 //!
 //! The numbers the paper reports (M. Sfakiotakis and D. P. Tsakiris, "Polychaete-like
 //! undulatory robotic locomotion in unstructured substrates", Section III-B; the workspace's
-//! `MODEL.md` §5), measured at the steady state of a [`chain_dynamics::Locomotor`] (the full
+//! the model page §5), measured at the steady state of a [`chain_dynamics::Locomotor`] (the full
 //! dynamic model or the quasi-static one), and parallel, resumable, shardable parameter sweeps
-//! over them (the studies behind the paper's figures, `MODEL.md` §6).
+//! over them (the studies behind the paper's figures, the model page §6).
 //!
 //! ## Definitions (per cycle `[t0, t0 + T]`, `T = 1 / f`; SI units, world frame)
 //! Links are 0-based, tail first; link `N - 1` is the end the tangents point to.
@@ -140,6 +140,11 @@
 //! ## Out of scope
 //! Plotting, command-line parsing (the `nereis` command parses TOML into [`Scenario`]),
 //! aperiodic gaits.
+//!
+//! ## The model page
+//! "Model page §N" refers to the workspace's page of conventions, equations and definitions:
+//! [`nereis::model`](https://docs.rs/nereis/latest/nereis/model/index.html) on docs.rs,
+//! `docs/model.md` in the repository.
 
 #![deny(missing_docs)]
 

@@ -1427,7 +1427,7 @@ impl<T: ShapeTrajectory> ShapeTrajectory for Periodic<T> {
 pub enum Heading {
     /// The heading of the central link (`Pose` of `chain-dynamics`).
     CentralLink,
-    /// The heading of the body axis at `t = 0`, the unit vector of `sum_i L_i t_i` (MODEL.md
+    /// The heading of the body axis at `t = 0`, the unit vector of `sum_i L_i t_i` (model page
     /// §8); the default. A straight-line gait then crawls along the angle given (the paper
     /// robot along +x for `pose = [0, 0, 0]`).
     #[default]

@@ -1,7 +1,7 @@
 //! The default tolerance of error control (`Accuracy::error_controlled`) holds on a sample of the validation grid of issue 13 (well beyond the
 //! paper's robot): every metric of cycle 3 (the fourth, from rest) within 0.3 % of a converged
 //! reference or within its absolute floor (1e-5 body lengths, 1e-4 rad, 1e-6 W, 1e-6 N; the
-//! floors of MODEL.md §8). The reference is the same model at a 100x tighter
+//! floors of model page §8). The reference is the same model at a 100x tighter
 //! tolerance, whose automatic regularisation band is therefore 100x narrower. The full grid is
 //! `examples/accuracy_grid.rs`.
 

@@ -42,7 +42,7 @@ fn lead_measured_strides_are_reproduced() {
     );
     let m = *sand.run().unwrap().steady_metrics().unwrap();
     assert_relative_eq!(m.stride_m, 0.0533, max_relative = 3e-3);
-    // MODEL.md §6 item 4: of the order of the paper's 90-200 m/h.
+    // model page §6 item 4: of the order of the paper's 90-200 m/h.
     assert!(
         m.velocity_m_per_h() > 90.0 && m.velocity_m_per_h() < 300.0,
         "{}",
@@ -91,7 +91,7 @@ fn efficiency_and_velocity_follow_their_definitions() {
 
 #[test]
 fn power_bounds_the_dissipation_computed_independently() {
-    // Work-energy (MODEL.md §2): over a steady cycle the kinetic energy returns, so the signed
+    // Work-energy (model page §2): over a steady cycle the kinetic energy returns, so the signed
     // joint work equals the dissipation, which |tau phi'| can only exceed. Dissipation from the
     // link velocities and the law, by the midpoint rule on a fine grid.
     let chain = Chain::prototype_11_link();
@@ -190,7 +190,7 @@ fn cap_is_reported_never_a_transient() {
 
 #[test]
 fn paper_viscous_claims() {
-    // MODEL.md §6 items 1, 2 and 6 at A = 30 deg, differential 2.
+    // model page §6 items 1, 2 and 6 at A = 30 deg, differential 2.
     let run = |c_t, c_n| {
         *viscous(c_t, c_n, 30.0)
             .run()

@@ -77,7 +77,7 @@ fn close(a: f64, b: f64, atol: f64) -> bool {
 proptest! {
     #![proptest_config(ProptestConfig { cases: 8, ..ProptestConfig::default() })]
 
-    /// Viscous c_T = c_N: no net stride, whatever the gait (MODEL.md §6 item 1).
+    /// Viscous c_T = c_N: no net stride, whatever the gait (model page §6 item 1).
     #[test]
     fn isotropic_viscous_gives_zero_stride(a in 10.0..50.0f64, f in 0.5..1.5f64, n in odd_links(),
                                            lag in 0.2..1.5f64, c in 0.05..1.0f64) {

@@ -20,7 +20,7 @@ fn viscous_qs(links: usize, gait: GaitSpec) -> Scenario {
     s
 }
 
-/// MODEL.md §8's body axis at the default start (`heading = "mean-axis"`, pose 0): the
+/// model page §8's body axis at the default start (`heading = "mean-axis"`, pose 0): the
 /// forward gait moves along +x. Measured: 0.22 deg (viscous c_T = 2 c_N) and 0.21 deg (fine
 /// sand) off +x at the steady cycle; bound 0.5 deg. With the central link placed instead, the
 /// same runs move at 36.2 and 31.6 deg to x (the defect this fixes).

@@ -1,6 +1,6 @@
 //! End-to-end tests of the `nereis` program: the built binary run on scenario files, its JSON
 //! and CSV checked against expectations that do not come from the program itself (the physics
-//! of MODEL.md §6, the Maestro's wire format, files compared byte for byte).
+//! of model page §6, the Maestro's wire format, files compared byte for byte).
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -102,7 +102,7 @@ fn json_has_every_documented_key() {
 
 #[test]
 fn isotropic_viscous_friction_gives_zero_stride() {
-    // MODEL.md §6.1: with c_T = c_N the body undulates in place, whatever the amplitude.
+    // model page §6.1: with c_T = c_N the body undulates in place, whatever the amplitude.
     let v = simulate_json(&scenarios().join("viscous-isotropic.toml"));
     let body = 5.0 * 0.035;
     assert!(num(&v, "stride_m").abs() < 1e-9 * body, "{v}");
@@ -111,7 +111,7 @@ fn isotropic_viscous_friction_gives_zero_stride() {
 
 #[test]
 fn stride_sign_follows_the_friction_ratio() {
-    // MODEL.md §6.1: S_L > 0 (polychaete-like) for c_T/c_N > 1, S_L < 0 (eel-like) below 1;
+    // model page §6.1: S_L > 0 (polychaete-like) for c_T/c_N > 1, S_L < 0 (eel-like) below 1;
     // for both models.
     let dir = scratch("sign");
     for model in ["quasi-static", "dynamic"] {
@@ -508,7 +508,7 @@ fn presets_lists_table_i() {
 
 #[test]
 fn example_scenario_is_valid_and_polychaete_like() {
-    // MODEL.md §6.4: fine sand, blades transverse, A = 30 deg, f = 1 Hz: polychaete-like, of
+    // model page §6.4: fine sand, blades transverse, A = 30 deg, f = 1 Hz: polychaete-like, of
     // the order of the paper's 90-200 m/h.
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/forward-fine-sand.toml");
     let v = simulate_json(&path);

@@ -286,7 +286,7 @@ fn simulate_returns_metrics_animation_frames_and_joint_angles() {
     );
     assert_eq!(r.status, 200, "{}", r.body);
     let v = r.json();
-    // Viscous, c_T > c_N: the body moves along the wave (MODEL.md §6), stride > 0.
+    // Viscous, c_T > c_N: the body moves along the wave (model page §6), stride > 0.
     let stride = v["metrics"]["stride_m"].as_f64().unwrap();
     assert!(stride > 0.0, "{stride}");
     assert!(v["steady"].as_bool().unwrap());

@@ -53,7 +53,7 @@ fn library_scenario(amplitude_deg: f64) -> Scenario {
     s
 }
 
-/// The efficiency falls with A on the viscous law (MODEL.md §6 item 2), so the optimum over
+/// The efficiency falls with A on the viscous law (model page §6 item 2), so the optimum over
 /// [10, 50] deg is at 10 deg; its efficiency is the library's at that amplitude, and the
 /// search beats (to 0.5 %) every point of an 81-point grid run through the library.
 #[test]

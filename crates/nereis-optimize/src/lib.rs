@@ -47,6 +47,11 @@
 //! println!("best A = {} deg, f = {} Hz: {} m/s", result.best[0], result.best[1], result.objective);
 //! # Ok::<(), nereis_optimize::OptimizeError>(())
 //! ```
+//!
+//! ## The model page
+//! "Model page §N" refers to the workspace's page of conventions, equations and definitions:
+//! [`nereis::model`](https://docs.rs/nereis/latest/nereis/model/index.html) on docs.rs,
+//! `docs/model.md` in the repository.
 
 #![deny(missing_docs)]
 

@@ -33,7 +33,7 @@ pub struct MetricSet {
     pub heading_change_deg_per_cycle: f64,
     /// Lateral displacement per cycle (m, `> 0` to the left).
     pub lateral_m_per_cycle: f64,
-    /// Cost of transport `P / (M g |v|)` (MODEL.md §8; dimensionless; infinite when `v = 0`).
+    /// Cost of transport `P / (M g |v|)` (model page §8; dimensionless; infinite when `v = 0`).
     pub cost_of_transport: f64,
     /// Period `T` (s).
     pub period_s: f64,
@@ -165,7 +165,7 @@ impl MetricSet {
     }
 }
 
-/// Cost of transport `P / (M g |v|)` (MODEL.md §8): power `P` (W), total mass `M` (kg), mean
+/// Cost of transport `P / (M g |v|)` (model page §8): power `P` (W), total mass `M` (kg), mean
 /// velocity `v` (m/s); `g` = [`STANDARD_GRAVITY`]. Infinite when `v = 0`.
 pub fn cost_of_transport(power_w: f64, total_mass_kg: f64, velocity_m_per_s: f64) -> f64 {
     let denominator = total_mass_kg * STANDARD_GRAVITY * velocity_m_per_s.abs();

@@ -265,7 +265,7 @@ fn bad_inputs_are_typed_errors() {
 
 #[test]
 fn cost_of_transport_is_power_over_weight_times_speed() {
-    // MODEL.md §8 by hand: 11 links of 33 g, P = 1 mW, v = 1 cm/s.
+    // model page §8 by hand: 11 links of 33 g, P = 1 mW, v = 1 cm/s.
     let cot = nereis_optimize::cost_of_transport(1e-3, 11.0 * 0.033, -0.01);
     approx::assert_relative_eq!(cot, 1e-3 / (0.363 * 9.81 * 0.01), max_relative = 1e-12);
     assert!(nereis_optimize::cost_of_transport(1e-3, 0.363, 0.0).is_infinite());

@@ -11,6 +11,11 @@
 //! | [`plot`] | SVG figures (heat maps with contours, line plots, trajectories, body animations) from plain numbers |
 //!
 //! The root package's `examples/` (`cargo run --release --example reproduce_paper`) drive it.
+//!
+//! ## The model page
+//! "Model page §N" refers to the workspace's page of conventions, equations and definitions:
+//! [`nereis::model`](https://docs.rs/nereis/latest/nereis/model/index.html) on docs.rs,
+//! `docs/model.md` in the repository.
 
 #![deny(missing_docs)]
 

@@ -1,9 +1,9 @@
-//! The paper's experiments (MODEL.md §6) as reusable studies.
+//! The paper's experiments (model page §6) as reusable studies.
 //!
 //! Each study runs a grid of steady-state simulations through [`crate::metrics`] sweeps (in
 //! parallel, results in grid order), keeps the rows, writes them as CSV with units in the header,
 //! draws the paper's figures with [`crate::plot`], and feeds [`claims`], which checks every item
-//! of MODEL.md §6 against the numbers computed here.
+//! of model page §6 against the numbers computed here.
 //!
 //! | study | paper | what varies |
 //! |---|---|---|
@@ -460,7 +460,7 @@ impl SandStudy {
     }
 }
 
-/// Transverse versus longitudinal blades over amplitude (MODEL.md §6 item 5).
+/// Transverse versus longitudinal blades over amplitude (model page §6 item 5).
 #[derive(Clone, Debug)]
 pub struct BladeStudy {
     /// Amplitudes (deg).
@@ -538,7 +538,7 @@ impl BladeStudy {
     }
 }
 
-/// The turning, rotation and parking gaits on fine sand (Fig. 4, MODEL.md §6 item 8).
+/// The turning, rotation and parking gaits on fine sand (Fig. 4, model page §6 item 8).
 #[derive(Clone, Debug)]
 pub struct TurningStudy {
     /// `(psi in deg, heading change in deg per cycle)` of the turning gait, as sampled.
@@ -718,10 +718,10 @@ fn body_polyline(model: &dyn Locomotor) -> Vec<(f64, f64)> {
     out
 }
 
-/// One item of MODEL.md §6 with the figure computed here and the verdict.
+/// One item of model page §6 with the figure computed here and the verdict.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Claim {
-    /// Item number in MODEL.md §6 (1-8).
+    /// Item number in model page §6 (1-8).
     pub item: u8,
     /// Asserted (must hold) or only reported.
     pub asserted: bool,
@@ -743,7 +743,7 @@ fn frac((ok, n): (usize, usize)) -> String {
     format!("{ok}/{n}")
 }
 
-/// Check every item of MODEL.md §6 on the studies' numbers.
+/// Check every item of model page §6 on the studies' numbers.
 pub fn claims(
     viscous: &RatioStudy,
     coulomb: &RatioStudy,

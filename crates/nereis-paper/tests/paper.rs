@@ -1,4 +1,4 @@
-//! The paper's asserted claims (MODEL.md §6 items 1-6) hold on the coarse grids, and the reported
+//! The paper's asserted claims (model page §6 items 1-6) hold on the coarse grids, and the reported
 //! items are computed. This is the same code path as `reproduce_paper --fast`.
 
 use nereis_paper::paper::{

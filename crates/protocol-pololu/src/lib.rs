@@ -3,8 +3,9 @@
 //! The bytes that drive Pololu servo controllers, and the means to stream a gait through them.
 //! The paper's robot was driven by a Pololu Serial 16-Servo Controller receiving joint-angle
 //! trajectories over RS-232; today the Pololu Maestro family plays that role. This crate
-//! implements both byte for byte, following the workspace's specification
-//! (`protocol-pololu-spec.md`, cited below as "spec §n").
+//! implements both byte for byte, following the workspace's protocol page (`docs/protocol.md`
+//! in the repository, written from Pololu's Maestro User's Guide 0J40 and the old controllers'
+//! guide; cited below as "spec §n", numbered as that page).
 //!
 //! * **Sans-IO encoding and decoding** ([`ssc`], [`mini_ssc`], [`maestro`], [`reply`]):
 //!   encoders write into a caller's `&mut [u8]` and return the bytes used (or

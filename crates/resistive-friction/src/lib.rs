@@ -4,7 +4,7 @@
 //!
 //! Every simulation step asks each link "what force do you feel at this velocity?"; this crate
 //! answers it. The laws follow M. Sfakiotakis and D. P. Tsakiris, "Polychaete-like undulatory
-//! robotic locomotion in unstructured substrates", Section II-B, and the workspace's MODEL.md §3.
+//! robotic locomotion in unstructured substrates", Section II-B, and the workspace's model page §3.
 //!
 //! # Conventions
 //! - Each link has tangent `t` (along the link, towards link N) and normal `n` (`t` rotated by
@@ -12,7 +12,7 @@
 //!   force is returned as `(F_T, F_N)` (N), applied at the CoM, no torque. Component order is
 //!   always (tangential, normal): `Vector2::x` is `T`, `Vector2::y` is `N`.
 //! - `F` is the force *on the link*: it opposes the motion, `F . v <= 0` for every law
-//!   (dissipation, MODEL.md §2).
+//!   (dissipation, model page §2).
 //! - Coefficients `mu`, `sigma` are dimensionless; `c` is in kg/s; `v_b`, `eps` in m/s; mass
 //!   in kg; `m g` (N) with `g` = [`STANDARD_GRAVITY`] = 9.81 m/s^2 unless given.
 //!
@@ -40,7 +40,7 @@
 //!   per direction for (5); an ellipse for the circle and projected laws).
 //! - For ODE integrators: a regularised, single-valued form with a named velocity scale `eps`
 //!   ([`Regularization`], default [`Regularization::DEFAULT_VELOCITY_SCALE`] = 1e-5 m/s as in
-//!   MODEL.md §7). The form is linear saturation of the sign, `sgn(v) -> sat(v/eps) =
+//!   model page §7). The form is linear saturation of the sign, `sgn(v) -> sat(v/eps) =
 //!   clamp(v/eps, -1, 1)`:
 //!   - (5): `F(v) = -sat(v/eps) W (mu + (sigma - mu) exp(-|3v/(2 v_b)|^3)) - c v`, the side's
 //!     parameters chosen by the sign of `v` (`F(0) = 0`);
@@ -91,6 +91,11 @@
 //! (granular resistive force theory with intrusion depth, sand compaction); torques about the
 //! CoM; the dynamics that uses these forces (see the workspace's dynamics crate); set-valued
 //! solvers themselves (this crate provides their inputs).
+//!
+//! ## The model page
+//! "Model page §N" refers to the workspace's page of conventions, equations and definitions:
+//! [`nereis::model`](https://docs.rs/nereis/latest/nereis/model/index.html) on docs.rs,
+//! `docs/model.md` in the repository.
 
 #![deny(missing_docs)]
 
@@ -118,5 +123,5 @@ pub use tabulated::{
     TabulatedLaw,
 };
 
-/// Standard gravity used by MODEL.md, 9.81 m/s^2 (the paper's value, not the CGPM 9.80665).
+/// Standard gravity used by model page, 9.81 m/s^2 (the paper's value, not the CGPM 9.80665).
 pub const STANDARD_GRAVITY: f64 = 9.81;

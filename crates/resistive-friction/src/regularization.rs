@@ -33,7 +33,7 @@ pub struct Regularization {
 impl Regularization {
     /// The default velocity scale, 1e-5 m/s.
     ///
-    /// MODEL.md §7 quotes 1e-5 m/s for regularising `sgn`. The paper's link velocities are of
+    /// model page §7 quotes 1e-5 m/s for regularising `sgn`. The paper's link velocities are of
     /// the order of mm/s to cm/s (Table I's traction velocities are 5.8-18.2 mm/s; the break-away
     /// velocity of the fine-sand law is 1 mm/s), two to three decades above it, so outside brief
     /// velocity reversals the regularised law *is* the exact law.

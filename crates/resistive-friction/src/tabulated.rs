@@ -221,7 +221,7 @@ pub enum TableError {
 /// T. Zhang and D. I. Goldman, "A terradynamics of legged locomotion on granular media",
 /// *Science* 339, 2013). Table I of the paper shows the same for the SCMs on fine sand: the
 /// dynamic coefficients change by a few percent over a threefold range of traction speed
-/// (MODEL.md §3). Here the scale is the link's weight `W = m g`, as for the Coulomb-type laws.
+/// (model page §3). Here the scale is the link's weight `W = m g`, as for the Coulomb-type laws.
 ///
 /// With the link-frame velocity `v = (v_T, v_N) = |v| (cos a, sin a)` and the angle of attack
 /// folded into the first quadrant, `theta = atan2(|v_N|, |v_T|)` in `[0, 90 deg]`, the law is

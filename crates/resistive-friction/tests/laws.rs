@@ -95,7 +95,7 @@ fn mass() -> impl Strategy<Value = f64> {
 // ---------- dissipation ----------
 
 proptest! {
-    /// MODEL.md §2: friction dissipates, F . v <= 0, for every law, parameter set and velocity,
+    /// model page §2: friction dissipates, F . v <= 0, for every law, parameter set and velocity,
     /// both for the regularised and the exact law; separable laws dissipate per component.
     #[test]
     fn every_law_dissipates(
