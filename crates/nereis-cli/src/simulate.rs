@@ -116,8 +116,9 @@ fn verify_json(m: &CycleMetrics, reference: &Outcome, body_length: f64) -> serde
     })
 }
 
-/// The one JSON object of `simulate --json`.
-fn to_json(s: &Scenario, o: &Outcome, m: &CycleMetrics) -> serde_json::Value {
+/// The steady cycle's metrics under the names of `simulate --json` (also the console's
+/// `metrics` object).
+pub(crate) fn metrics_json(m: &CycleMetrics) -> serde_json::Value {
     serde_json::json!({
         "stride_m": m.stride_m,
         "stride_body_lengths": m.stride_body_lengths,
@@ -131,6 +132,13 @@ fn to_json(s: &Scenario, o: &Outcome, m: &CycleMetrics) -> serde_json::Value {
         "lateral_m_per_cycle": m.lateral_m,
         "displacement_m": m.displacement_m,
         "period_s": m.period_s,
+    })
+}
+
+/// The one JSON object of `simulate --json`: the metrics, then the run's state and settings.
+fn to_json(s: &Scenario, o: &Outcome, m: &CycleMetrics) -> serde_json::Value {
+    let mut value = metrics_json(m);
+    let run = serde_json::json!({
         "steady": o.state.steady,
         "cycles": o.state.cycles,
         "last_change": if o.state.last_change.is_finite() {
@@ -144,7 +152,11 @@ fn to_json(s: &Scenario, o: &Outcome, m: &CycleMetrics) -> serde_json::Value {
         "model": s.simulation.model.name(),
         "accuracy": o.accuracy,
         "coarse_fixed_step": o.state.coarse_fixed_step,
-    })
+    });
+    if let (Some(out), serde_json::Value::Object(extra)) = (value.as_object_mut(), run) {
+        out.extend(extra);
+    }
+    value
 }
 
 fn print_text(path: &Path, s: &Scenario, o: &Outcome, m: &CycleMetrics) {

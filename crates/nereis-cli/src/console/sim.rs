@@ -206,23 +206,6 @@ impl Locomotor for Capped<'_> {
     }
 }
 
-fn metrics_json(m: &CycleMetrics) -> serde_json::Value {
-    serde_json::json!({
-        "stride_m": m.stride_m,
-        "stride_body_lengths": m.stride_body_lengths,
-        "velocity_m_per_s": m.velocity_m_per_s(),
-        "velocity_m_per_h": m.velocity_m_per_h(),
-        "power_w": m.power_w,
-        "efficiency": m.efficiency,
-        "head_force_n": m.head_force_n,
-        "foremost_link": m.foremost_link,
-        "heading_change_deg_per_cycle": m.heading_change_deg(),
-        "lateral_m_per_cycle": m.lateral_m,
-        "displacement_m": m.displacement_m,
-        "period_s": m.period_s,
-    })
-}
-
 /// Runs to the steady state (as `nereis::metrics::run_to_steady`, checking the flag and the
 /// deadline between cycles), then samples `view.cycles` more cycles for the animation.
 fn run(
@@ -337,7 +320,7 @@ fn run(
     }
 
     Ok(serde_json::json!({
-        "metrics": metrics_json(&m),
+        "metrics": crate::simulate::metrics_json(&m),
         "steady": steady,
         "cycles": cycles,
         "last_change": if last_change.is_finite() { serde_json::json!(last_change) } else { serde_json::Value::Null },
