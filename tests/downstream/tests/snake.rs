@@ -103,9 +103,9 @@ fn user_law_runs_like_the_library_law_and_moves_the_snake_forward() {
 
 #[test]
 fn dynamic_model_tends_to_the_quasi_static_one_as_the_links_get_light() {
-    // At the 32 steps per cycle that `Accuracy::default()` gives viscous laws, this 20-link
-    // snake's stride is 1.2 % off (its stride is half a body length per cycle, far beyond the
-    // paper robot's on which that default was tuned); at 256 the two models agree.
+    // At the 32 steps per cycle that `Accuracy::default()` gives viscous laws, the two models'
+    // strides of this 20-link snake differ by 1.2 % (its stride is half a body length per
+    // cycle, far beyond the paper robot's on which that default was tuned); at 256 they agree.
     let fine = Accuracy {
         steps_per_cycle: Some(256),
         ..Accuracy::default()
