@@ -185,6 +185,11 @@ impl HeadingController {
         self.integral
     }
 
+    /// Clears the integral state (a new manoeuvre starts from the proportional term alone).
+    pub fn clear_integral(&mut self) {
+        self.integral = 0.0;
+    }
+
     /// One PI step at `time_s` with the measured heading; returns psi (rad).
     pub fn step(&mut self, time_s: f64, heading_rad: f64) -> f64 {
         let e = wrap(self.target_rad - heading_rad);
@@ -233,6 +238,16 @@ impl Controller for HeadingController {
 /// Follows a list of waypoints: the target heading of an inner [`HeadingController`] is the
 /// direction from the centre of mass to the current waypoint; a waypoint is reached when the
 /// centre of mass comes within `arrival_radius_m` of it, and the run is done after the last.
+///
+/// **Orbits.** A waypoint inside the robot's smallest turning circle (at the controller's
+/// `max_offset_rad`) cannot be reached by steering at it: the robot would circle it for ever.
+/// The follower counts how far the bearing from the centre of mass to the waypoint has turned
+/// since it began the approach; after a full revolution (2 pi) without arrival it **breaks
+/// off**: it holds the heading it has (target = the current heading, integral cleared) and goes
+/// straight until it is `2 d_max` from the waypoint, `d_max` being the largest distance over that
+/// last revolution (at least the orbit's radius, so the waypoint is then outside both turning
+/// circles), and then approaches again. [`escaping`](Self::escaping) says when it is breaking
+/// off.
 #[derive(Clone, Debug)]
 pub struct WaypointFollower {
     heading: HeadingController,
@@ -240,6 +255,42 @@ pub struct WaypointFollower {
     arrival_radius_m: f64,
     current: usize,
     reached_at: Vec<f64>,
+    orbit: OrbitWatch,
+}
+
+/// The bearing sweep of the current approach (see [`WaypointFollower`]).
+#[derive(Clone, Copy, Debug, Default)]
+struct OrbitWatch {
+    /// Bearing at the last tick (rad).
+    last_bearing: Option<f64>,
+    /// Bearing turned since the approach began (rad, signed).
+    swept: f64,
+    /// Half revolutions completed in `swept` (`floor(|swept| / pi)`).
+    halves: u32,
+    /// Largest distance (m) in the previous half revolution and in the current one.
+    previous_half_max: f64,
+    current_half_max: f64,
+    /// Breaking off: the heading held (rad) and the distance (m) to reach before approaching again.
+    escape: Option<(f64, f64)>,
+}
+
+impl OrbitWatch {
+    /// Records a tick at `bearing` and `distance`; returns the escape distance when this tick
+    /// completes a revolution.
+    fn observe(&mut self, bearing: f64, distance: f64) -> Option<f64> {
+        if let Some(last) = self.last_bearing {
+            self.swept += wrap(bearing - last);
+        }
+        self.last_bearing = Some(bearing);
+        let halves = (self.swept.abs() / core::f64::consts::PI).floor() as u32;
+        if halves != self.halves {
+            self.halves = halves;
+            self.previous_half_max = self.current_half_max;
+            self.current_half_max = 0.0;
+        }
+        self.current_half_max = self.current_half_max.max(distance);
+        (halves >= 2).then(|| 2.0 * self.previous_half_max.max(self.current_half_max))
+    }
 }
 
 impl WaypointFollower {
@@ -279,7 +330,14 @@ impl WaypointFollower {
             arrival_radius_m,
             current: 0,
             reached_at: Vec::with_capacity(n),
+            orbit: OrbitWatch::default(),
         })
+    }
+
+    /// Whether the follower is breaking off an orbit (going straight to approach again; see
+    /// [`WaypointFollower`]).
+    pub fn escaping(&self) -> bool {
+        self.orbit.escape.is_some()
     }
 
     /// Index of the waypoint being approached (`== len` when all are reached).
@@ -313,6 +371,7 @@ impl Controller for WaypointFollower {
             if (w - sensed.com_m).norm() <= self.arrival_radius_m {
                 self.reached_at.push(sensed.time_s);
                 self.current += 1;
+                self.orbit = OrbitWatch::default();
             } else {
                 break;
             }
@@ -324,8 +383,23 @@ impl Controller for WaypointFollower {
             };
         };
         let d = w - sensed.com_m;
-        // Keep the target near the unwrapped heading so that the error is the short way round.
+        let distance = d.norm();
         let bearing = d.y.atan2(d.x);
+        if let Some((held, escape_distance)) = self.orbit.escape {
+            if distance < escape_distance {
+                self.heading.set_target(held);
+                return self.heading.update(sensed);
+            }
+            // Far enough: approach again, with a fresh sweep.
+            self.orbit = OrbitWatch::default();
+        }
+        if let Some(escape_distance) = self.orbit.observe(bearing, distance) {
+            self.orbit.escape = Some((sensed.heading_rad, escape_distance));
+            self.heading.clear_integral();
+            self.heading.set_target(sensed.heading_rad);
+            return self.heading.update(sensed);
+        }
+        // Keep the target near the unwrapped heading so that the error is the short way round.
         let target = sensed.heading_rad + wrap(bearing - sensed.heading_rad);
         self.heading.set_target(target);
         self.heading.update(sensed)
