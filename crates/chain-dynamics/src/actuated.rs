@@ -4,7 +4,10 @@ use nalgebra::{Cholesky, DMatrix, DVector, Matrix2, Vector2, Vector3};
 use resistive_friction::Regularization;
 
 use crate::kinematics::{ChainData, cross, perp};
-use crate::sim::next_step;
+use crate::sim::{
+    BAND_FACTOR, BDF2_ESTIMATE, MAX_GROWTH, MAX_SWITCH_CUTS, MIN_SHRINK, SAFETY, SWITCH_LATE,
+    SWITCH_OVERSHOOT, Schedule, next_step,
+};
 use crate::{Accuracy, Chain, ChainError, Environment, RunStats};
 use lie_se2::{Pose, Twist};
 
@@ -152,6 +155,13 @@ impl JointActuation for TorqueFeed {
     }
 }
 
+/// Newton's iteration keeps the factored Newton matrix over iterations and steps (the same
+/// `beta h`) while it contracts well.
+const REUSE_FACTOR: bool = true;
+/// A kept factor is refreshed when the Newton update shrinks by less than this factor in an
+/// iteration.
+const REFRESH_RATE: f64 = 0.3;
+
 /// The starting state of an [`ActuatedSimulation`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct ActuatedStart {
@@ -239,8 +249,19 @@ struct Config {
 /// lagged at the previous step's velocities, so each step is a monotone problem. The step is
 /// [`Accuracy::steps_per_cycle`] of the given period, else [`Accuracy::time_step`], else the laws'
 /// automatic count [`Accuracy::steps_per_cycle_for`] per period (per second without a period).
-/// Error control ([`Accuracy::tolerance`] alone) is not implemented for this model: the tolerance
-/// is not used and the automatic fixed step is taken.
+///
+/// # Error control
+/// With [`Accuracy::tolerance`] alone (no fixed step set) the steps are error controlled with
+/// [`Simulation`](crate::Simulation)'s controller and its tolerance semantics: the local error
+/// of every velocity (the joint rates and the angular velocity scaled by the body length `L`)
+/// from the difference between the BDF2 corrector and a quadratic-extrapolation predictor
+/// (also Newton's first guess), relative to `tol` with the floor `tol L / T` (`T` the period,
+/// or 1 s without one); rejected steps are retried shorter, the next step follows `0.9
+/// err^(-1/3)`, a periodic input's cycles propose the previous cycle's steps, and a step is cut
+/// to end just past the first sign change of a link velocity component under a Coulomb-type
+/// law. The band is `1e-2 tol L / T` unless set, and with a velocity-weakening (Stribeck) law
+/// each step is solved twice, the level lagged at the predictor and then at the first solution,
+/// the change counted as error, so the level is implicit to within the tolerance.
 ///
 /// # Open-loop torque feeds are unstable
 /// Driven open loop (torques that do not depend on the state, e.g. a [`TorqueFeed`] of
@@ -293,6 +314,11 @@ pub struct ActuatedSimulation<A> {
     mass: DMatrix<f64>,
     jac: DMatrix<f64>,
     newton: DMatrix<f64>,
+    /// The Cholesky factor `L` of the last Newton matrix factored (lower triangle), kept for
+    /// the following iterations and steps while it contracts well.
+    factor: DMatrix<f64>,
+    /// The `beta h` the kept factor was made for (`NaN`: none kept).
+    factor_bh: f64,
     rhs: DVector<f64>,
     res: DVector<f64>,
     trial_res: DVector<f64>,
@@ -307,6 +333,28 @@ pub struct ActuatedSimulation<A> {
     lag: Vec<Vector2<f64>>,
     applied: Vec<f64>,
     stats: RunStats,
+    /// Error control: the relative tolerance (`None`: fixed steps).
+    tolerance: Option<f64>,
+    /// Error control: the velocity error floor `tol L / T` (m/s).
+    velocity_floor: f64,
+    /// Error control: the step to try next (s).
+    next_step: f64,
+    /// Error control: the smallest step allowed (s).
+    min_step: f64,
+    /// Error control with a period: the step schedule (shared with [`Simulation`](crate::Simulation)).
+    schedule: Schedule,
+    /// Whether a law has a velocity-weakening part (two passes per step under error control).
+    has_stiction: bool,
+    /// Per link: whether its law is set-valued at rest (error control ends a step at a switch).
+    set_valued: Vec<bool>,
+    /// The links' local velocities at the current state (the start of the next step).
+    start_velocities: Vec<Vector2<f64>>,
+    /// The accelerations `v'` of the current state.
+    accel: DVector<f64>,
+    /// Error control: the predictor of the step being tried.
+    guess: DVector<f64>,
+    /// Error control with stiction: the first pass's solution.
+    first: DVector<f64>,
 }
 
 impl<A: JointActuation> ActuatedSimulation<A> {
@@ -364,12 +412,35 @@ impl<A: JointActuation> ActuatedSimulation<A> {
         }
         let auto = accuracy.steps_per_cycle_for(&env);
         let scale = period.unwrap_or(1.0);
+        let adaptive = !accuracy.is_fixed_step();
+        let tolerance = accuracy.tolerance.unwrap_or(Accuracy::DEFAULT_TOLERANCE);
+        let velocity_scale = chain.body_length() / scale;
         let (step, coarse) = match (period, accuracy.steps_per_cycle, accuracy.time_step) {
             (Some(t), Some(n), _) => (t / n as f64, n < auto),
             (_, _, Some(h)) => (h, h > scale / auto as f64 * (1.0 + 1e-9)),
             _ => (scale / auto as f64, false),
         };
-        let regularization = accuracy.regularization.unwrap_or_default();
+        let regularization = match (accuracy.regularization, adaptive) {
+            (Some(r), _) => r,
+            (None, false) => Regularization::default(),
+            (None, true) => Regularization::new(BAND_FACTOR * tolerance * velocity_scale)?,
+        };
+        let has_stiction = env.links().iter().any(|l| l.law().stiction().is_some());
+        let set_valued = env
+            .links()
+            .iter()
+            .map(|l| l.law().is_set_valued_at_rest())
+            .collect();
+        // Error control: the Newton iteration also stops below 1e-3 of the velocity error
+        // floor and 1e-2 of the band, as in `Simulation`.
+        let newton_tolerance = if adaptive {
+            accuracy
+                .newton_tolerance
+                .min(1e-3 * tolerance * velocity_scale)
+                .min(1e-2 * regularization.velocity_scale())
+        } else {
+            accuracy.newton_tolerance
+        };
         let n = chain.link_count();
         let dof = m + 3;
         let q = Config {
@@ -400,6 +471,8 @@ impl<A: JointActuation> ActuatedSimulation<A> {
             mass: DMatrix::zeros(dof, dof),
             jac: DMatrix::zeros(dof, dof),
             newton: DMatrix::zeros(dof, dof),
+            factor: DMatrix::zeros(dof, dof),
+            factor_bh: f64::NAN,
             rhs: DVector::zeros(dof),
             res: DVector::zeros(dof),
             trial_res: DVector::zeros(dof),
@@ -419,19 +492,30 @@ impl<A: JointActuation> ActuatedSimulation<A> {
             period,
             regularization,
             step,
-            newton_tolerance: accuracy.newton_tolerance,
+            newton_tolerance,
             max_newton_iterations: accuracy.max_newton_iterations,
             time: 0.0,
             step_prev: 0.0,
             step_prev2: 0.0,
             steps: 0,
             stats: RunStats {
-                tolerance: None,
-                fixed_step: Some(step),
+                tolerance: adaptive.then_some(tolerance),
+                fixed_step: (!adaptive).then_some(step),
                 regularization: regularization.velocity_scale(),
-                coarse_fixed_step: coarse,
+                coarse_fixed_step: coarse && !adaptive,
                 ..RunStats::default()
             },
+            tolerance: adaptive.then_some(tolerance),
+            velocity_floor: tolerance * velocity_scale,
+            next_step: 1e-3 * scale * tolerance.sqrt(),
+            min_step: 1e-12 * scale,
+            schedule: Schedule::new(period.filter(|_| adaptive)),
+            has_stiction,
+            set_valued,
+            start_velocities: vec![Vector2::zeros(); n],
+            accel: DVector::zeros(dof),
+            guess: DVector::zeros(dof),
+            first: DVector::zeros(dof),
         };
         // The lagged velocities of the start state are its own.
         sim.trial.r.copy_from_slice(&sim.q.r);
@@ -626,6 +710,26 @@ impl<A: JointActuation> ActuatedSimulation<A> {
             .sqrt()
     }
 
+    /// Solves `L L^T dv = -res` with the kept factor `L` (forward and back substitution).
+    fn solve_with_factor(&mut self) {
+        let n = self.dv.len();
+        let l = &self.factor;
+        for i in 0..n {
+            let mut s = -self.res[i];
+            for j in 0..i {
+                s -= l[(i, j)] * self.dv[j];
+            }
+            self.dv[i] = s / l[(i, i)];
+        }
+        for i in (0..n).rev() {
+            let mut s = self.dv[i];
+            for j in i + 1..n {
+                s -= l[(j, i)] * self.dv[j];
+            }
+            self.dv[i] = s / l[(i, i)];
+        }
+    }
+
     /// Solves `newton dv = -res` in place (Cholesky of the symmetric positive definite Newton
     /// matrix, no allocation); `false` if the matrix is not positive definite.
     fn solve_newton(&mut self) -> bool {
@@ -646,24 +750,23 @@ impl<A: JointActuation> ActuatedSimulation<A> {
         }
     }
 
-    /// One step of `h` seconds (variable-step BDF2; the first step backward Euler in the
-    /// velocities and the trapezoidal rule in the configuration, see
-    /// [`end_config`](Self::end_config)); leaves the state untouched if Newton's iteration
-    /// fails.
-    fn try_step(&mut self, h: f64) -> Result<(), ChainError> {
-        let m = self.chain.joint_count();
-        let t1 = self.time + h;
-        let (a1, a0, beta) = if self.steps == 0 {
-            (1.0, 0.0, 1.0)
+    /// The BDF2 coefficients `(a1, a0, beta h)` of a step of `h` seconds from the current state
+    /// (`q_1 = a1 q + a0 q_prev + beta h q_1'`; backward Euler on the first step).
+    fn coefficients(&self, h: f64) -> (f64, f64, f64) {
+        if self.steps == 0 {
+            (1.0, 0.0, h)
         } else {
             let w = h / self.step_prev;
             let d = 1.0 + 2.0 * w;
-            ((1.0 + w) * (1.0 + w) / d, -w * w / d, (1.0 + w) / d)
-        };
-        let bh = beta * h;
-        self.v_hat.copy_from(&self.v);
-        self.v_hat *= a1;
-        self.v_hat.axpy(a0, &self.v_prev, 1.0);
+            ((1.0 + w) * (1.0 + w) / d, -w * w / d, (1.0 + w) / d * h)
+        }
+    }
+
+    /// One step of `h` seconds (variable-step BDF2; the first step backward Euler in the
+    /// velocities and the trapezoidal rule in the configuration, see
+    /// [`end_config`](Self::end_config)), committed; leaves the state untouched if Newton's
+    /// iteration fails.
+    fn try_step(&mut self, h: f64) -> Result<(), ChainError> {
         // Newton's first guess: quadratic extrapolation of the last three velocities (linear
         // of the last two on the second step). Measured on the HS-81 benchmark cases (the
         // nereis-servo `work_per_cycle` test): fine sand 3.07 -> 2.62 Newton iterations a step
@@ -684,32 +787,69 @@ impl<A: JointActuation> ActuatedSimulation<A> {
             self.x *= 1.0 + w;
             self.x.axpy(-w, &self.v_prev, 1.0);
         }
+        self.solve_step(h, self.newton_tolerance)?;
+        self.commit_step(h)
+    }
+
+    /// Newton's iteration for the end velocities of a step of `h` seconds from the guess in
+    /// `x`, to an update below `tolerance`; the solution is left in `x` and nothing of the state
+    /// changes. On return `v_trial` and `work` hold the last evaluation (within `tolerance` of
+    /// the solution).
+    fn solve_step(&mut self, h: f64, tolerance: f64) -> Result<(), ChainError> {
+        let m = self.chain.joint_count();
+        let t1 = self.time + h;
+        let (a1, a0, bh) = self.coefficients(h);
+        self.v_hat.copy_from(&self.v);
+        self.v_hat *= a1;
+        self.v_hat.axpy(a0, &self.v_prev, 1.0);
         self.v_trial.copy_from(&self.x);
         let mut norm = self.residual_at_trial(t1, a1, a0, bh)?;
         std::mem::swap(&mut self.res, &mut self.trial_res);
         let mut converged = false;
+        // The kept factor is used while the updates shrink by REFRESH_RATE an iteration and the
+        // full step is taken; otherwise the next iteration factors the matrix afresh.
+        let mut kept = REUSE_FACTOR && self.factor_bh == bh;
+        let mut previous = f64::INFINITY;
         for _ in 0..self.max_newton_iterations {
             self.stats.newton_iterations += 1;
-            // M - beta h (dF/dv + dtau/dphi' + beta h dtau/dphi).
-            self.newton.copy_from(&self.mass);
-            self.newton.zip_apply(&self.jac, |n, j| *n -= bh * j);
-            for k in 0..m {
-                self.newton[(3 + k, 3 + k)] -= bh * (self.damping[k] + bh * self.stiffness[k]);
+            if kept {
+                self.solve_with_factor();
+            } else {
+                // M - beta h (dF/dv + dtau/dphi' + beta h dtau/dphi).
+                self.newton.copy_from(&self.mass);
+                self.newton.zip_apply(&self.jac, |n, j| *n -= bh * j);
+                for k in 0..m {
+                    self.newton[(3 + k, 3 + k)] -= bh * (self.damping[k] + bh * self.stiffness[k]);
+                }
+                if !self.solve_newton() {
+                    self.factor_bh = f64::NAN;
+                    break;
+                }
+                if REUSE_FACTOR {
+                    self.factor.copy_from(&self.newton);
+                    self.factor_bh = bh;
+                    kept = true;
+                }
             }
-            if !self.solve_newton() {
-                break;
-            }
-            if self.update_norm(&self.dv) <= self.newton_tolerance {
+            let update = self.update_norm(&self.dv);
+            if update <= tolerance {
                 self.x += &self.dv;
                 converged = true;
                 break;
             }
+            if update > REFRESH_RATE * previous {
+                kept = false;
+            }
+            previous = update;
             let mut s = 1.0;
             loop {
                 self.v_trial.copy_from(&self.x);
                 self.v_trial.axpy(s, &self.dv, 1.0);
                 let trial = self.residual_at_trial(t1, a1, a0, bh)?;
                 if trial <= (1.0 - 1e-4 * s) * norm || s < 1e-8 {
+                    if s < 1.0 {
+                        kept = false;
+                    }
                     self.x.copy_from(&self.v_trial);
                     std::mem::swap(&mut self.res, &mut self.trial_res);
                     norm = trial;
@@ -727,7 +867,15 @@ impl<A: JointActuation> ActuatedSimulation<A> {
                 residual: norm,
             });
         }
-        // Accept: the end configuration and velocities.
+        Ok(())
+    }
+
+    /// Accepts the solution in `x` as the end of a step of `h` seconds: the end configuration
+    /// and velocities become the state, and the state's forces, torques, accelerations and
+    /// local velocities (the next step's lag) are evaluated there.
+    fn commit_step(&mut self, h: f64) -> Result<(), ChainError> {
+        let t1 = self.time + h;
+        let (a1, a0, bh) = self.coefficients(h);
         self.v_trial.copy_from(&self.x);
         self.end_config(a1, a0, bh);
         std::mem::swap(&mut self.q_prev, &mut self.q);
@@ -768,6 +916,8 @@ impl<A: JointActuation> ActuatedSimulation<A> {
             }
         }
         self.data.update(&self.chain);
+        self.accel.copy_from(&self.dv);
+        self.start_velocities.copy_from_slice(&self.lag);
         self.state_forces.copy_from_slice(&self.forces);
         self.state_torques.copy_from_slice(&self.applied);
         let ctx = ActuationContext {
@@ -779,9 +929,185 @@ impl<A: JointActuation> ActuatedSimulation<A> {
         Ok(())
     }
 
-    /// Advance by one fixed step.
+    /// Advance by one step: in error-controlled mode one accepted adaptive step, in fixed-step
+    /// mode one fixed step.
     pub fn step(&mut self) -> Result<(), ChainError> {
+        if self.tolerance.is_some() {
+            let h = self.proposal();
+            return self.adaptive_step(h).map(|_| ());
+        }
         self.step_with_retries(self.step, 0)
+    }
+
+    /// The step to try next under error control: the controller's proposal, or with a period
+    /// the schedule's.
+    fn proposal(&self) -> f64 {
+        self.schedule
+            .proposal(self.time, self.next_step)
+            .unwrap_or(self.next_step)
+    }
+
+    /// The predictor of error control, into `guess`: the velocities extrapolated to `time + h`
+    /// through the last three accepted values (quadratic), the last two (linear) after one step,
+    /// or with the start's accelerations (Euler) on the first step.
+    fn predict(&mut self, h: f64) {
+        self.guess.copy_from(&self.v);
+        match self.steps {
+            0 => self.guess.axpy(h, &self.accel, 1.0),
+            1 => {
+                let w = h / self.step_prev;
+                self.guess *= 1.0 + w;
+                self.guess.axpy(-w, &self.v_prev, 1.0);
+            }
+            _ => {
+                let (h1, h2) = (self.step_prev, self.step_prev2);
+                let l0 = (h + h1) * (h + h1 + h2) / (h1 * (h1 + h2));
+                let l1 = -h * (h + h1 + h2) / (h1 * h2);
+                let l2 = h * (h + h1) / ((h1 + h2) * h2);
+                self.guess *= l0;
+                self.guess.axpy(l1, &self.v_prev, 1.0);
+                self.guess.axpy(l2, &self.v_prev2, 1.0);
+            }
+        }
+    }
+
+    /// The links' local velocities at the end configuration of a step of `h` seconds for end
+    /// velocities `v_trial` (kinematics only, no forces) into `lag`.
+    fn lag_at_trial(&mut self, h: f64) {
+        let (a1, a0, bh) = self.coefficients(h);
+        self.end_config(a1, a0, bh);
+        {
+            let (r, rd, _) = self.work.shape_buffers();
+            r.copy_from_slice(&self.trial.r);
+            for (w, v) in rd.iter_mut().zip(self.v_trial.iter().skip(3)) {
+                *w = *v;
+            }
+        }
+        self.work.update(&self.chain);
+        self.local_velocities_into_lag();
+    }
+
+    /// The fraction of the step tried at which the first velocity component of a link with a
+    /// set-valued law changes sign (linear interpolation between `start_velocities` and the end
+    /// velocities in `lag`), if one does so before [`SWITCH_LATE`] of it: as
+    /// [`Simulation`](crate::Simulation)'s switch location.
+    fn first_switch(&self) -> Option<f64> {
+        let eps = self.regularization.velocity_scale();
+        let mut first: Option<f64> = None;
+        let links = self
+            .start_velocities
+            .iter()
+            .zip(&self.lag)
+            .zip(&self.set_valued);
+        for ((a, b), _) in links.filter(|(_, set_valued)| **set_valued) {
+            for (va, vb) in [(a.x, b.x), (a.y, b.y)] {
+                if va * vb < 0.0 && va.abs() > eps && vb.abs() > eps {
+                    let theta = va.abs() / (va.abs() + vb.abs());
+                    if theta < SWITCH_LATE {
+                        first = Some(first.map_or(theta, |f: f64| f.min(theta)));
+                    }
+                }
+            }
+        }
+        first
+    }
+
+    /// One accepted step of error-controlled integration, trying `h` first; returns the step
+    /// taken (s). The same control as [`Simulation`](crate::Simulation)'s (see
+    /// [`Accuracy`]): the local error of every velocity (the joint rates and the angular
+    /// velocity scaled by the body length) from the corrector - predictor difference, against
+    /// `floor + tol |v|`; the step-size rule, the schedule of a periodic input and the cut at
+    /// the first Coulomb switch are shared with it. With a velocity-weakening law the step is
+    /// solved twice (the Stribeck level at the predictor, then at the first solution) and the
+    /// change enters the error.
+    fn adaptive_step(&mut self, mut h: f64) -> Result<f64, ChainError> {
+        let l = self.chain.body_length();
+        let tol = self.tolerance.unwrap_or(Accuracy::DEFAULT_TOLERANCE);
+        let floor = self.velocity_floor;
+        let mut rejected_before = false;
+        let mut switch_cuts = 0;
+        loop {
+            if h < self.min_step {
+                return Err(ChainError::StepTooSmall {
+                    time: self.time,
+                    step: h,
+                });
+            }
+            self.predict(h);
+            if self.has_stiction {
+                self.v_trial.copy_from(&self.guess);
+                self.lag_at_trial(h);
+            } else {
+                // No velocity-weakening part: the lag is the start's (as in fixed steps).
+                self.lag.copy_from_slice(&self.start_velocities);
+            }
+            self.x.copy_from(&self.guess);
+            let mut outcome = self.solve_step(h, self.newton_tolerance);
+            let mut two_passes = false;
+            if outcome.is_ok() && self.has_stiction {
+                // Second pass with the Stribeck level at the first pass's solution.
+                self.first.copy_from(&self.x);
+                self.lag_at_trial(h);
+                two_passes = true;
+                outcome = self.solve_step(h, self.newton_tolerance);
+            }
+            match outcome {
+                Ok(()) => {}
+                Err(ChainError::NewtonDidNotConverge { .. }) => {
+                    self.stats.steps_rejected += 1;
+                    rejected_before = true;
+                    h *= 0.25;
+                    continue;
+                }
+                Err(e) => return Err(e),
+            }
+            let coefficient = match self.steps {
+                0 => 0.5,
+                1 => 1.0,
+                _ => BDF2_ESTIMATE,
+            };
+            let mut err: f64 = 0.0;
+            for k in 0..self.x.len() {
+                let w = if k < 2 { 1.0 } else { l };
+                let x = self.x[k];
+                let d = (x - self.guess[k]).abs() * w * coefficient;
+                let lagging = if two_passes {
+                    (x - self.first[k]).abs() * w
+                } else {
+                    0.0
+                };
+                let size = x.abs().max(self.v[k].abs()) * w;
+                err = err.max(d.max(lagging) / (floor + tol * size));
+            }
+            let order_exponent = if self.steps == 0 { 0.5 } else { 1.0 / 3.0 };
+            let factor = if err > 0.0 {
+                SAFETY * err.powf(-order_exponent)
+            } else {
+                MAX_GROWTH
+            };
+            if err <= 1.0 && switch_cuts < MAX_SWITCH_CUTS {
+                // End the step just past the first switch of a Coulomb-type force.
+                self.local_velocities_into_lag();
+                if let Some(theta) = self.first_switch() {
+                    self.stats.steps_rejected += 1;
+                    switch_cuts += 1;
+                    h *= (theta * SWITCH_OVERSHOOT).min(1.0);
+                    continue;
+                }
+            }
+            if err <= 1.0 {
+                let t0 = self.time;
+                self.commit_step(h)?;
+                self.stats.steps_accepted += 1;
+                let growth = if rejected_before { 1.0 } else { MAX_GROWTH };
+                self.next_step = h * factor.clamp(MIN_SHRINK, growth);
+                self.schedule.accepted(t0, self.time, err);
+                return Ok(h);
+            }
+            self.stats.steps_rejected += 1;
+            rejected_before = true;
+            h *= factor.clamp(MIN_SHRINK, SAFETY);
+        }
     }
 
     fn step_with_retries(&mut self, h: f64, depth: u32) -> Result<(), ChainError> {
@@ -801,6 +1127,16 @@ impl<A: JointActuation> ActuatedSimulation<A> {
 
     /// Advance by one step that does not pass `t_end` (s); nothing if `t_end <= time()`.
     pub fn step_towards(&mut self, t_end: f64) -> Result<(), ChainError> {
+        if self.tolerance.is_some() {
+            if let Some((h, last)) = next_step(self.time, t_end, self.proposal())? {
+                let taken = self.adaptive_step(h)?;
+                // Land on `t_end` only if the control did not shorten the last step.
+                if last && taken == h {
+                    self.time = t_end;
+                }
+            }
+            return Ok(());
+        }
         if let Some((h, last)) = next_step(self.time, t_end, self.step)? {
             self.step_with_retries(h, 0)?;
             if last {
@@ -826,9 +1162,14 @@ impl<A: JointActuation> ActuatedSimulation<A> {
     pub fn time(&self) -> f64 {
         self.time
     }
-    /// The fixed step (s).
+    /// The step (s) the next [`step`](Self::step) tries: the fixed step, or in error-controlled
+    /// mode the controller's proposal.
     pub fn nominal_step(&self) -> f64 {
-        self.step
+        if self.tolerance.is_some() {
+            self.next_step
+        } else {
+            self.step
+        }
     }
     /// The period given at construction (s).
     pub fn period(&self) -> Option<f64> {
@@ -958,7 +1299,7 @@ impl<A: JointActuation> crate::Locomotor for ActuatedSimulation<A> {
         self.time
     }
     fn nominal_step(&self) -> f64 {
-        self.step
+        ActuatedSimulation::nominal_step(self)
     }
     fn period(&self) -> Option<f64> {
         self.period

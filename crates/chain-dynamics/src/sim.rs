@@ -387,7 +387,7 @@ enum Lag {
 /// error below [`MERGE_ERROR`] may take two of the old steps at once, and steps never cross a
 /// period boundary. Once the state is periodic the steps repeat exactly, and so do the cycles.
 #[derive(Clone, Debug)]
-struct Schedule {
+pub(crate) struct Schedule {
     /// The period (s); `None`: no schedule.
     period: Option<f64>,
     /// End phases (s, in `(0, T]`) of the previous cycle's accepted steps, increasing.
@@ -407,7 +407,7 @@ const MERGE_ERROR: f64 = 0.125;
 const MAX_SCHEDULE: usize = 1 << 15;
 
 impl Schedule {
-    fn new(period: Option<f64>) -> Self {
+    pub(crate) fn new(period: Option<f64>) -> Self {
         let capacity = if period.is_some() { MAX_SCHEDULE } else { 0 };
         Self {
             period,
@@ -425,7 +425,7 @@ impl Schedule {
 
     /// The step to take at `time` given the controller's proposal `h`: up to the next point of
     /// the previous cycle's steps (or the one after, if merging), never across the period's end.
-    fn proposal(&self, time: f64, h: f64) -> Option<f64> {
+    pub(crate) fn proposal(&self, time: f64, h: f64) -> Option<f64> {
         let period = self.period?;
         let (k, phase) = Self::phase(time, period);
         let to_boundary = (k + 1.0) * period - time;
@@ -452,7 +452,7 @@ impl Schedule {
     }
 
     /// Records an accepted step from `t0` to `t1` with error `err`.
-    fn accepted(&mut self, t0: f64, t1: f64, err: f64) {
+    pub(crate) fn accepted(&mut self, t0: f64, t1: f64, err: f64) {
         let Some(period) = self.period else {
             return;
         };
@@ -477,23 +477,23 @@ impl Schedule {
 
 /// A switch (a link velocity component changing sign) later than this fraction of a step is
 /// taken as located; an earlier one cuts the step to just past it.
-const SWITCH_LATE: f64 = 0.95;
+pub(crate) const SWITCH_LATE: f64 = 0.95;
 /// The cut step ends this factor past the interpolated switch.
-const SWITCH_OVERSHOOT: f64 = 1.02;
+pub(crate) const SWITCH_OVERSHOOT: f64 = 1.02;
 /// Cuts at switches per step at most (then the error control alone decides).
-const MAX_SWITCH_CUTS: u32 = 4;
+pub(crate) const MAX_SWITCH_CUTS: u32 = 4;
 
 /// The regularisation half-width of error-controlled mode over `tolerance L / T`.
-const BAND_FACTOR: f64 = 1e-2;
+pub(crate) const BAND_FACTOR: f64 = 1e-2;
 
 /// Safety factor and bounds of the step-size controller.
-const SAFETY: f64 = 0.9;
-const MAX_GROWTH: f64 = 4.0;
-const MIN_SHRINK: f64 = 0.2;
+pub(crate) const SAFETY: f64 = 0.9;
+pub(crate) const MAX_GROWTH: f64 = 4.0;
+pub(crate) const MIN_SHRINK: f64 = 0.2;
 /// The local error of variable-step BDF2 over the difference between the corrector and the
 /// quadratic-extrapolation predictor: `(2/9) / (1 + 2/9)` at constant steps (the BDF2 error
 /// constant is `-(2/9) h^3 x'''`, the predictor's `h^3 x'''`).
-const BDF2_ESTIMATE: f64 = 2.0 / 11.0;
+pub(crate) const BDF2_ESTIMATE: f64 = 2.0 / 11.0;
 
 impl<G: ShapeTrajectory> Simulation<G> {
     /// A simulation starting at `t = 0` with the central link at `initial_pose` and the given

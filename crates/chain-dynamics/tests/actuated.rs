@@ -10,7 +10,7 @@ use chain_dynamics::{
 };
 use gaits::{PaperGait, ShapeTrajectory, one_wavelength_phase_lag};
 use lie_se2::{Pose, Twist};
-use resistive_friction::ContactLaw;
+use resistive_friction::{ContactLaw, Regularization};
 
 /// The inverse-dynamics torques of the prescribed gait (forward, A = 30 deg, f = 1 Hz, one
 /// wavelength, 11-link robot) over one cycle at every step of `accuracy`, as a feed (linearly
@@ -368,4 +368,85 @@ fn free_chain_conserves_momentum_and_energy() {
     assert!((p1.y - p0.y).abs() <= 1e-6 * scale);
     assert!((p1.z - p0.z).abs() <= 1e-6 * scale * l);
     assert_relative_eq!(e1, e0, max_relative = 1e-6);
+}
+
+/// The chain under a joint-space PD to the gait (no feed-forward; kp 0.5 N m/rad, kd 0.01 N m s/rad,
+/// the `FeedWithPd` gains) from the gait's start state, run to `t_end` at `accuracy`: the joint
+/// angles and the central link's position over the body length at the end, and the run's work.
+fn pd_run(law: ContactLaw, accuracy: Accuracy, t_end: f64) -> (Vec<f64>, chain_dynamics::RunStats) {
+    let chain = Chain::prototype_11_link();
+    let env = Environment::uniform(&chain, law).unwrap();
+    let gait = gait();
+    let m = chain.joint_count();
+    let (mut r, mut rd, mut rdd) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
+    gait.evaluate(0.0, &mut r, &mut rd, &mut rdd).unwrap();
+    let start = ActuatedStart {
+        pose: Pose::identity(),
+        body_velocity: Twist::new(0.0, 0.0, 0.0),
+        joint_angles: r,
+        joint_rates: rd,
+    };
+    let actuation = FeedWithPd {
+        feed: TorqueFeed::new(vec![0.0], vec![0.0; m], m, None).unwrap(),
+        gait,
+        kp: 0.5,
+        kd: 0.01,
+        buffers: RefCell::new((vec![0.0; m], vec![0.0; m], vec![0.0; m])),
+    };
+    let l = chain.body_length();
+    let mut sim =
+        ActuatedSimulation::new(chain, env, actuation, accuracy, Some(1.0), start).unwrap();
+    sim.advance_to(t_end).unwrap();
+    assert_eq!(sim.time(), t_end);
+    let mut out = sim.joint_angles().to_vec();
+    out.push(sim.pose().x() / l);
+    out.push(sim.pose().y() / l);
+    out.push(sim.heading());
+    (out, sim.run_stats())
+}
+
+fn largest_difference(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
+}
+
+/// Error control (`Accuracy::tolerance`) converges to the fixed-step solution: on the PD-driven
+/// chain (viscous 0.44/0.22 and Coulomb box 0.44/0.22, the same band of 1e-5 m/s in every
+/// run), the joint angles, heading and position (over the body length) after 0.25 s at
+/// tolerance 1e-6 are within 1e-5 of a 16000-steps-a-cycle fixed-step run, and the error falls
+/// with the tolerance (1e-4 -> 1e-6: more than 10x). Fails without error control, where the
+/// tolerance is not used: both tolerances then give the same run.
+#[test]
+fn error_controlled_runs_converge_to_the_fine_fixed_step_run() {
+    let band = Some(Regularization::new(1e-3).unwrap());
+    for law in [
+        ContactLaw::viscous(0.44, 0.22).unwrap(),
+        ContactLaw::coulomb_box(0.44, 0.22).unwrap(),
+    ] {
+        let t_end = 0.25;
+        let fixed = Accuracy {
+            regularization: band,
+            ..Accuracy::fixed_steps_per_cycle(16000)
+        };
+        let (reference, _) = pd_run(law, fixed, t_end);
+        let mut errors = Vec::new();
+        for tol in [1e-4, 1e-6] {
+            let accuracy = Accuracy {
+                regularization: band,
+                ..Accuracy::with_tolerance(tol)
+            };
+            let (state, stats) = pd_run(law, accuracy, t_end);
+            assert_eq!(stats.tolerance, Some(tol));
+            let err = largest_difference(&state, &reference);
+            eprintln!(
+                "{law:?} tol {tol:e}: {} accepted, {} rejected steps, {} Newton iterations, error {err:.2e}",
+                stats.steps_accepted, stats.steps_rejected, stats.newton_iterations
+            );
+            errors.push(err);
+        }
+        assert!(errors[1] < 1e-5, "{law:?}: {errors:?}");
+        assert!(errors[0] > 10.0 * errors[1], "{law:?}: {errors:?}");
+    }
 }

@@ -1,5 +1,6 @@
 //! The actuated model's hot path allocates nothing: a counting global allocator around
-//! `ActuatedSimulation::step` (viscous and fine sand, a torque feed), counting only the
+//! `ActuatedSimulation::step` (viscous and fine sand, a torque feed, fixed steps and error
+//! control), counting only the
 //! allocations of the stepping thread.
 #![allow(unsafe_code)] // a GlobalAlloc impl is unsafe by definition; it only forwards to System.
 
@@ -45,16 +46,25 @@ fn actuated_stepping_does_not_allocate() {
         .map(|i| 5e-3 * ((i / m) as f64 * 0.3 + (i % m) as f64).sin())
         .collect();
     let feed = TorqueFeed::new(times, torques, m, Some(1.0)).unwrap();
-    for law in [
+    let laws = [
         ContactLaw::viscous(0.44, 0.22).unwrap(),
         Preset::FineSandSingleBladeTransverse.contact_law(),
-    ] {
+    ];
+    // Fixed steps, and error control (its schedule and buffers are allocated at construction).
+    let accuracies = [
+        Accuracy::fixed_steps_per_cycle(400),
+        Accuracy::with_tolerance(1e-4),
+    ];
+    for (law, accuracy) in laws
+        .iter()
+        .flat_map(|l| accuracies.iter().map(move |a| (*l, *a)))
+    {
         let env = Environment::uniform(&chain, law).unwrap();
         let mut sim = ActuatedSimulation::new(
             chain.clone(),
             env,
             feed.clone(),
-            Accuracy::fixed_steps_per_cycle(400),
+            accuracy,
             Some(1.0),
             ActuatedStart::rest(&chain),
         )
@@ -66,6 +76,10 @@ fn actuated_stepping_does_not_allocate() {
             sim.step().unwrap();
         }
         COUNTING.with(|c| c.set(false));
-        assert_eq!(ALLOCATIONS.load(Ordering::SeqCst), 0, "{law:?}");
+        assert_eq!(
+            ALLOCATIONS.load(Ordering::SeqCst),
+            0,
+            "{law:?} {accuracy:?}"
+        );
     }
 }
