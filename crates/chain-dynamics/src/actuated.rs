@@ -155,12 +155,14 @@ impl JointActuation for TorqueFeed {
     }
 }
 
-/// Newton's iteration keeps the factored Newton matrix over iterations and steps (the same
-/// `beta h`) while it contracts well.
-const REUSE_FACTOR: bool = true;
-/// A kept factor is refreshed when the Newton update shrinks by less than this factor in an
-/// iteration.
-const REFRESH_RATE: f64 = 0.3;
+/// Newton's iteration keeps a step's factored Newton matrix over its iterations (and its
+/// evaluations after the first skip the matrices) while the update shrinks by this factor an
+/// iteration and the full step is taken; otherwise the next iteration evaluates and factors
+/// the matrix afresh. Measured (HS-81 benchmark cases, one cycle at the default fixed steps):
+/// Newton iterations viscous 236 -> 244, fine sand 16,756 -> 16,776, with one factorisation a
+/// step instead of one an iteration; keeping the factor over steps as well (the same `beta h`)
+/// raised them to 290 and 26,067 (the matrix moves with the configuration).
+const REFRESH_RATE: f64 = 0.5;
 
 /// The starting state of an [`ActuatedSimulation`].
 #[derive(Clone, Debug, PartialEq)]
@@ -314,11 +316,6 @@ pub struct ActuatedSimulation<A> {
     mass: DMatrix<f64>,
     jac: DMatrix<f64>,
     newton: DMatrix<f64>,
-    /// The Cholesky factor `L` of the last Newton matrix factored (lower triangle), kept for
-    /// the following iterations and steps while it contracts well.
-    factor: DMatrix<f64>,
-    /// The `beta h` the kept factor was made for (`NaN`: none kept).
-    factor_bh: f64,
     rhs: DVector<f64>,
     res: DVector<f64>,
     trial_res: DVector<f64>,
@@ -471,8 +468,6 @@ impl<A: JointActuation> ActuatedSimulation<A> {
             mass: DMatrix::zeros(dof, dof),
             jac: DMatrix::zeros(dof, dof),
             newton: DMatrix::zeros(dof, dof),
-            factor: DMatrix::zeros(dof, dof),
-            factor_bh: f64::NAN,
             rhs: DVector::zeros(dof),
             res: DVector::zeros(dof),
             trial_res: DVector::zeros(dof),
@@ -520,7 +515,7 @@ impl<A: JointActuation> ActuatedSimulation<A> {
         // The lagged velocities of the start state are its own.
         sim.trial.r.copy_from_slice(&sim.q.r);
         sim.v_trial.copy_from(&sim.v);
-        sim.evaluate(0.0)?;
+        sim.evaluate(0.0, true)?;
         sim.local_velocities_into_lag();
         sim.finish_state()?;
         Ok(sim)
@@ -541,8 +536,14 @@ impl<A: JointActuation> ActuatedSimulation<A> {
     /// into `work`, the partial velocities, `M` into `mass`, the right-hand side
     /// `sum_i W_i^T (F_i - m_i a0_i) + (0, tau)` into `rhs`, the friction Jacobian
     /// `sum_i W_i^T D_i W_i` into `jac`, the link forces (body frame) into `forces`, the applied
-    /// torques into `applied` and the actuator's derivatives into `stiffness` and `damping`.
-    fn evaluate(&mut self, t: f64) -> Result<(), ChainError> {
+    /// torques into `applied`, the actuator's derivatives into `stiffness` and `damping`, and
+    /// `M scratch` into `trial_res` (`M` times the step's velocity change, for the residual).
+    ///
+    /// With `matrices` false, `mass` and `jac` are left as they were: `M scratch` is then formed
+    /// link by link, `sum_i W_i^T diag(m_i, m_i, J_i) (W_i scratch)`, in O(N (N + 2)) instead of
+    /// the O(N (N + 2)^2) of the matrices (a Newton iteration that keeps its factor needs only
+    /// the residual).
+    fn evaluate(&mut self, t: f64, matrices: bool) -> Result<(), ChainError> {
         let chain = &self.chain;
         let m = chain.joint_count();
         let dof = m + 3;
@@ -559,9 +560,13 @@ impl<A: JointActuation> ActuatedSimulation<A> {
         self.work.update(chain);
         let data = &self.work;
         let xi = Vector3::new(v[0], v[1], v[2]);
-        self.mass.fill(0.0);
+        if matrices {
+            self.mass.fill(0.0);
+            self.jac.fill(0.0);
+        }
         self.rhs.fill(0.0);
-        self.jac.fill(0.0);
+        self.trial_res.fill(0.0);
+        let step_change = &self.scratch;
         let zero = Vector3::zeros();
         let links = chain.links();
         for (i, link) in links.iter().enumerate() {
@@ -609,9 +614,21 @@ impl<A: JointActuation> ActuatedSimulation<A> {
             // move link i (a contiguous run of joints): the other columns of W_i are zero.
             let (lo, hi) = if i > c { (c, i) } else { (i, c) };
             let moving = || (0..3).chain(3 + lo..3 + hi);
+            // Link i's velocity change over the step, W_i scratch.
+            let (mut sx, mut sy, mut so) = (0.0, 0.0, 0.0);
+            for a in moving() {
+                let sa = step_change[a];
+                sx += w[a] * sa;
+                sy += w[dof + a] * sa;
+                so += w[2 * dof + a] * sa;
+            }
             for a in moving() {
                 let (wxa, wya, woa) = (w[a], w[dof + a], w[2 * dof + a]);
                 self.rhs[a] += wxa * net.x + wya * net.y;
+                self.trial_res[a] += mi * (wxa * sx + wya * sy) + ji * woa * so;
+                if !matrices {
+                    continue;
+                }
                 let dwa = d * Vector2::new(wxa, wya);
                 for b in moving().take_while(|&b| b <= a) {
                     let (wxb, wyb, wob) = (w[b], w[dof + b], w[2 * dof + b]);
@@ -620,10 +637,12 @@ impl<A: JointActuation> ActuatedSimulation<A> {
                 }
             }
         }
-        for a in 0..dof {
-            for b in 0..a {
-                self.mass[(b, a)] = self.mass[(a, b)];
-                self.jac[(b, a)] = self.jac[(a, b)];
+        if matrices {
+            for a in 0..dof {
+                for b in 0..a {
+                    self.mass[(b, a)] = self.mass[(a, b)];
+                    self.jac[(b, a)] = self.jac[(a, b)];
+                }
             }
         }
         let ctx = ActuationContext {
@@ -679,15 +698,19 @@ impl<A: JointActuation> ActuatedSimulation<A> {
         }
     }
 
-    /// Evaluates at `v_trial` and writes the residual `M (v - v_hat) - beta h rhs` into
-    /// `trial_res`; returns its norm.
-    fn residual_at_trial(&mut self, t1: f64, a1: f64, a0: f64, bh: f64) -> Result<f64, ChainError> {
+    /// Evaluates at `v_trial` (the matrices too if `matrices`) and writes the residual
+    /// `M (v - v_hat) - beta h rhs` into `trial_res`; returns its norm.
+    fn residual_at_trial(
+        &mut self,
+        t1: f64,
+        (a1, a0, bh): (f64, f64, f64),
+        matrices: bool,
+    ) -> Result<f64, ChainError> {
         self.end_config(a1, a0, bh);
-        self.evaluate(t1)?;
-        self.stats.force_evaluations += 1;
         self.scratch.copy_from(&self.v_trial);
         self.scratch -= &self.v_hat;
-        self.mass.mul_to(&self.scratch, &mut self.trial_res);
+        self.evaluate(t1, matrices)?;
+        self.stats.force_evaluations += 1;
         self.trial_res.axpy(-bh, &self.rhs, 1.0);
         Ok(self.residual_norm(&self.trial_res))
     }
@@ -710,10 +733,11 @@ impl<A: JointActuation> ActuatedSimulation<A> {
             .sqrt()
     }
 
-    /// Solves `L L^T dv = -res` with the kept factor `L` (forward and back substitution).
+    /// Solves `L L^T dv = -res` with the factor `L` that [`solve_newton`](Self::solve_newton)
+    /// left in `newton` (forward and back substitution).
     fn solve_with_factor(&mut self) {
         let n = self.dv.len();
-        let l = &self.factor;
+        let l = &self.newton;
         for i in 0..n {
             let mut s = -self.res[i];
             for j in 0..i {
@@ -803,18 +827,27 @@ impl<A: JointActuation> ActuatedSimulation<A> {
         self.v_hat *= a1;
         self.v_hat.axpy(a0, &self.v_prev, 1.0);
         self.v_trial.copy_from(&self.x);
-        let mut norm = self.residual_at_trial(t1, a1, a0, bh)?;
+        let coefficients = (a1, a0, bh);
+        let mut norm = self.residual_at_trial(t1, coefficients, true)?;
+        // Whether `mass` and `jac` are those of `x` (else a fresh factor needs an evaluation).
+        let mut matrices_at_x = true;
         std::mem::swap(&mut self.res, &mut self.trial_res);
         let mut converged = false;
-        // The kept factor is used while the updates shrink by REFRESH_RATE an iteration and the
-        // full step is taken; otherwise the next iteration factors the matrix afresh.
-        let mut kept = REUSE_FACTOR && self.factor_bh == bh;
+        // The step's first factor (in `newton`) is kept while the updates shrink by
+        // REFRESH_RATE an iteration and the full step is taken; otherwise the next iteration
+        // factors the matrix afresh.
+        let mut kept = false;
         let mut previous = f64::INFINITY;
         for _ in 0..self.max_newton_iterations {
             self.stats.newton_iterations += 1;
             if kept {
                 self.solve_with_factor();
             } else {
+                if !matrices_at_x {
+                    self.v_trial.copy_from(&self.x);
+                    norm = self.residual_at_trial(t1, coefficients, true)?;
+                    std::mem::swap(&mut self.res, &mut self.trial_res);
+                }
                 // M - beta h (dF/dv + dtau/dphi' + beta h dtau/dphi).
                 self.newton.copy_from(&self.mass);
                 self.newton.zip_apply(&self.jac, |n, j| *n -= bh * j);
@@ -822,14 +855,9 @@ impl<A: JointActuation> ActuatedSimulation<A> {
                     self.newton[(3 + k, 3 + k)] -= bh * (self.damping[k] + bh * self.stiffness[k]);
                 }
                 if !self.solve_newton() {
-                    self.factor_bh = f64::NAN;
                     break;
                 }
-                if REUSE_FACTOR {
-                    self.factor.copy_from(&self.newton);
-                    self.factor_bh = bh;
-                    kept = true;
-                }
+                kept = true;
             }
             let update = self.update_norm(&self.dv);
             if update <= tolerance {
@@ -845,7 +873,7 @@ impl<A: JointActuation> ActuatedSimulation<A> {
             loop {
                 self.v_trial.copy_from(&self.x);
                 self.v_trial.axpy(s, &self.dv, 1.0);
-                let trial = self.residual_at_trial(t1, a1, a0, bh)?;
+                let trial = self.residual_at_trial(t1, coefficients, false)?;
                 if trial <= (1.0 - 1e-4 * s) * norm || s < 1e-8 {
                     if s < 1.0 {
                         kept = false;
@@ -853,6 +881,7 @@ impl<A: JointActuation> ActuatedSimulation<A> {
                     self.x.copy_from(&self.v_trial);
                     std::mem::swap(&mut self.res, &mut self.trial_res);
                     norm = trial;
+                    matrices_at_x = false;
                     break;
                 }
                 s *= 0.5;
@@ -888,18 +917,24 @@ impl<A: JointActuation> ActuatedSimulation<A> {
         self.step_prev = h;
         self.steps += 1;
         self.time = t1;
-        // The forces, torques and accelerations of the accepted state, and the next step's lag.
+        // The forces and torques of the accepted state (no matrices: the next step's first
+        // evaluation forms them), and the next step's lag.
         self.trial.r.copy_from_slice(&self.q.r);
         self.v_trial.copy_from(&self.v);
-        self.evaluate(t1)?;
+        self.evaluate(t1, false)?;
         self.local_velocities_into_lag();
-        self.finish_state()
+        // The accelerations: the BDF2 formula's own derivative, `v' = (v - v_hat) / (beta h)`
+        // (`M^-1 rhs` to within the Newton tolerance over `beta h`), without a solve.
+        self.dv.copy_from(&self.v);
+        self.dv -= &self.v_hat;
+        self.dv /= bh;
+        self.record_state();
+        Ok(())
     }
 
     /// After an evaluation at the current state: the accelerations `v' = M^-1 rhs` into the
     /// reported kinematics, the state's forces and torques, and the actuator's `accept`.
     fn finish_state(&mut self) -> Result<(), ChainError> {
-        let m = self.chain.joint_count();
         self.newton.copy_from(&self.mass);
         self.res.copy_from(&self.rhs);
         self.res.neg_mut();
@@ -907,6 +942,14 @@ impl<A: JointActuation> ActuatedSimulation<A> {
         if !self.solve_newton() {
             return Err(ChainError::Diverged { time: self.time });
         }
+        self.record_state();
+        Ok(())
+    }
+
+    /// After an evaluation at the current state, with its accelerations `v'` in `dv`: the
+    /// reported kinematics, the state's forces and torques, and the actuator's `accept`.
+    fn record_state(&mut self) {
+        let m = self.chain.joint_count();
         {
             let (r, rd, rdd) = self.data.shape_buffers();
             r.copy_from_slice(&self.q.r);
@@ -926,7 +969,6 @@ impl<A: JointActuation> ActuatedSimulation<A> {
             joint_rates: &self.data.rd,
         };
         self.actuation.accept(&ctx);
-        Ok(())
     }
 
     /// Advance by one step: in error-controlled mode one accepted adaptive step, in fixed-step
@@ -1411,6 +1453,55 @@ mod tests {
         }
     }
 
+    /// The accelerations a step reports (the BDF2 formula's derivative, no solve) are the
+    /// equations of motion's `M^-1 rhs` at the accepted state, to within the Newton tolerance
+    /// over `beta h` (viscous and Coulomb, a smooth torque input).
+    #[test]
+    fn reported_accelerations_are_the_equations_of_motion() {
+        use resistive_friction::ContactLaw;
+        struct Sines;
+        impl JointActuation for Sines {
+            fn torques(&self, ctx: &ActuationContext<'_>, t: &mut [f64]) -> Result<(), ChainError> {
+                for (k, t) in t.iter_mut().enumerate() {
+                    *t = 2e-3 * (6.0 * ctx.time + 0.6 * k as f64).sin();
+                }
+                Ok(())
+            }
+        }
+        for law in [
+            ContactLaw::viscous(0.44, 0.22).unwrap(),
+            ContactLaw::coulomb_box(0.44, 0.22).unwrap(),
+        ] {
+            let chain = Chain::prototype_11_link();
+            let env = Environment::uniform(&chain, law).unwrap();
+            let mut start = ActuatedStart::rest(&chain);
+            for (k, w) in start.joint_rates.iter_mut().enumerate() {
+                *w = 0.5 * (0.7 * k as f64).cos();
+            }
+            let mut sim = ActuatedSimulation::new(
+                chain,
+                env,
+                Sines,
+                Accuracy::fixed_steps_per_cycle(400),
+                Some(1.0),
+                start,
+            )
+            .unwrap();
+            sim.advance_to(0.3).unwrap();
+            let reported = sim.data.rdd.clone();
+            // M^-1 rhs at the state, with the state's own lag.
+            sim.trial.r.copy_from_slice(&sim.q.r);
+            let v = sim.v.clone();
+            sim.v_trial.copy_from(&v);
+            sim.evaluate(sim.time, true).unwrap();
+            sim.finish_state().unwrap();
+            let scale = 1.0 + reported.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+            for (a, b) in reported.iter().zip(&sim.data.rdd) {
+                assert_relative_eq!(*a, *b, epsilon = 1e-6 * scale);
+            }
+        }
+    }
+
     /// Forward dynamics of inverse dynamics is the identity: at states of the prescribed-shape
     /// model (viscous, Coulomb and fine sand), the actuated model's accelerations under the
     /// torques of `inverse_dynamics` are the gait's `r''` and the prescribed model's `xi'`.
@@ -1468,9 +1559,9 @@ mod tests {
                 act.trial.r.copy_from_slice(&act.q.r);
                 let v = act.v.clone();
                 act.v_trial.copy_from(&v);
-                act.evaluate(0.0).unwrap();
+                act.evaluate(0.0, true).unwrap();
                 act.local_velocities_into_lag();
-                act.evaluate(0.0).unwrap();
+                act.evaluate(0.0, true).unwrap();
                 act.finish_state().unwrap();
                 let scale = 1.0 + xd.vx.abs() + xd.vy.abs();
                 assert_relative_eq!(act.dv[0], xd.vx, epsilon = 1e-9 * scale);

@@ -196,3 +196,86 @@ fn work_per_cycle_of_the_benchmark_cases() {
         assert!(err < 1e-2, "{name}: {err}");
     }
 }
+
+/// The benchmark cases (HS-81 servos, 4.8 V, forward gait A 30 deg, f 1 Hz, 11 links) under
+/// error control: per cycle (t = 2 s to 3 s) the accepted and rejected steps, Newton
+/// iterations and force evaluations, and the distance the centre of mass moves, against a
+/// run at 100x the tolerance's accuracy (tolerance / 100) and the default fixed steps.
+///
+/// `cargo test -p nereis-servo --release --test chain -- --ignored --nocapture error_controlled_work`
+#[test]
+#[ignore = "a measurement (minutes in debug); run it by name, in release"]
+fn error_controlled_work_per_cycle_of_the_benchmark_cases() {
+    let chain = Chain::prototype_11_link();
+    let tolerances: Vec<f64> = std::env::var("NEREIS_TOLERANCES")
+        .map(|s| {
+            s.split(',')
+                .filter(|t| !t.is_empty())
+                .map(|t| t.parse().unwrap())
+                .collect()
+        })
+        .unwrap_or_else(|_| vec![1e-4, 1e-6]);
+    for (name, law) in [
+        ("viscous", ContactLaw::viscous(0.44, 0.22).unwrap()),
+        (
+            "fine sand",
+            Preset::FineSandSingleBladeTransverse.contact_law(),
+        ),
+    ] {
+        let env = Environment::uniform(&chain, law).unwrap();
+        let run = |accuracy: Accuracy| {
+            let gait = PaperGait::forward_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11)).unwrap();
+            let m = chain.joint_count();
+            let (mut r, mut rd, mut rdd) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
+            gait.evaluate(0.0, &mut r, &mut rd, &mut rdd).unwrap();
+            let start = ActuatedStart {
+                pose: Pose::identity(),
+                body_velocity: Twist::new(0.0, 0.0, 0.0),
+                joint_angles: r,
+                joint_rates: rd,
+            };
+            let servos =
+                ServoActuation::uniform(gait, ServoPreset::HitecHs81.params(Supply::V4_8)).unwrap();
+            let mut sim = ActuatedSimulation::new(
+                chain.clone(),
+                env.clone(),
+                servos,
+                accuracy,
+                Some(1.0),
+                start,
+            )
+            .unwrap();
+            sim.advance_to(2.0).unwrap();
+            let (before, c0) = (sim.run_stats(), sim.centre_of_mass());
+            sim.advance_to(3.0).unwrap();
+            let (after, c1) = (sim.run_stats(), sim.centre_of_mass());
+            let stride = (c1 - c0).norm();
+            let angles = sim.joint_angles().to_vec();
+            println!(
+                "{name}, {accuracy:?}: {} accepted, {} rejected, {} Newton iterations, \
+                 {} force evaluations; distance {stride:.6e} m",
+                after.steps_accepted - before.steps_accepted,
+                after.steps_rejected - before.steps_rejected,
+                after.newton_iterations - before.newton_iterations,
+                after.force_evaluations - before.force_evaluations,
+            );
+            (stride, angles)
+        };
+        let fixed = run(Accuracy::default());
+        for &tol in &tolerances {
+            let a = run(Accuracy::with_tolerance(tol));
+            let b = run(Accuracy::with_tolerance(tol / 100.0));
+            let shape =
+                a.1.iter()
+                    .zip(&b.1)
+                    .map(|(x, y)| (x - y).abs())
+                    .fold(0.0, f64::max);
+            println!(
+                "{name}, tolerance {tol:e}: distance {:.2e} relative off the run at tol / 100 \
+                 (the default fixed steps: {:.2e}), joint angles at 3 s {shape:.2e} rad off",
+                (a.0 - b.0).abs() / b.0,
+                (fixed.0 - b.0).abs() / b.0,
+            );
+        }
+    }
+}
