@@ -239,18 +239,27 @@ struct Config {
 /// is as dense as `M`, so a recursion would not remove the dense solve of the Newton iteration.
 ///
 /// # Scheme
-/// Fixed steps of the variable-step BDF2 formula (on the first step backward Euler in the
-/// velocities and the trapezoidal rule in the configuration) on all the state, `(x, y, th, r)` and `v`: per step Newton's method on the `N + 2` end velocities, with
+/// Steps of the variable-step BDF2 formula (on the first step backward Euler in the velocities
+/// and the trapezoidal rule in the configuration) on all the state, `(x, y, th, r)` and `v`
+/// (fixed steps, or error controlled, below): per step Newton's method on the `N + 2` end
+/// velocities, with
 /// the configuration at the end of the step a function of them (the BDF2 formula for `q' =
 /// Q(q) v`), the Jacobian `M - beta h (sum_i W_i^T D_i W_i + dtau/dr' + beta h dtau/dr)`
 /// (modified Newton: the derivatives of `M`, of the bias terms and of the forces through the
 /// configuration are left out; they are O(h) relative, so the iteration still converges to the
-/// BDF2 solution, which it checks), and a backtracking line search. As in [`Simulation`](crate::Simulation)'s
-/// fixed-step mode the Coulomb-type laws are regularised (a linear ramp of half-width
+/// BDF2 solution, which it checks), and a backtracking line search. The matrix is formed and
+/// factored at Newton's first guess and kept for the step's later iterations while they
+/// contract (at least 2x an iteration with full steps; else it is formed afresh), so those
+/// iterations evaluate only the residual, `M (v - v_hat)` link by link in O(N^2). The accepted
+/// state's reported accelerations are the BDF2 formula's own derivative `(v - v_hat) / (beta
+/// h)`, equal to `M^-1 rhs` there to within the Newton tolerance over `beta h`. As in
+/// [`Simulation`](crate::Simulation)'s fixed-step mode the Coulomb-type laws are regularised
+/// (a linear ramp of half-width
 /// [`Accuracy::regularization`], default 1e-5 m/s) and the velocity-weakening (Stribeck) part is
 /// lagged at the previous step's velocities, so each step is a monotone problem. The step is
 /// [`Accuracy::steps_per_cycle`] of the given period, else [`Accuracy::time_step`], else the laws'
-/// automatic count [`Accuracy::steps_per_cycle_for`] per period (per second without a period).
+/// automatic count [`Accuracy::steps_per_cycle_for`] per period (per second without a period),
+/// unless error control is asked for.
 ///
 /// # Error control
 /// With [`Accuracy::tolerance`] alone (no fixed step set) the steps are error controlled with
@@ -264,6 +273,18 @@ struct Config {
 /// law. The band is `1e-2 tol L / T` unless set, and with a velocity-weakening (Stribeck) law
 /// each step is solved twice, the level lagged at the predictor and then at the first solution,
 /// the change counted as error, so the level is implicit to within the tolerance.
+///
+/// What it costs, measured on the 11-link robot with HS-81 servos following the forward gait
+/// (A 30 deg, f 1 Hz), one cycle (2 s to 3 s; `nereis-servo`'s ignored test
+/// `error_controlled_work_per_cycle_of_the_benchmark_cases`): viscous (0.44/0.22) at 1e-4 925
+/// accepted and 234 rejected steps, at 1e-6 3,759 and 411 (the default 32 fixed steps are
+/// 7e-3 off in the distance travelled; 1e-4 is 1.8e-4 off); fine sand (single blade,
+/// transverse) at 1e-4 2,793 and 1,171 steps with 774,309 force evaluations, at 1e-6 14,754
+/// and 4,922 with 5.4 million (the default 6,400 fixed steps are 3.5e-4 off; 1e-4 is 8e-6
+/// off). On sand the backtracking line search is the cost: in the narrow band of error control
+/// a full Newton step overshoots and is halved about 15 times per iteration.
+/// [`Simulation`](crate::Simulation)'s exact line-search model is not implemented for this
+/// model.
 ///
 /// # Open-loop torque feeds are unstable
 /// Driven open loop (torques that do not depend on the state, e.g. a [`TorqueFeed`] of
