@@ -279,3 +279,37 @@ fn error_controlled_work_per_cycle_of_the_benchmark_cases() {
         }
     }
 }
+
+/// One cycle (t = 0 to 1 s, with the model's construction) of a benchmark case at the default
+/// accuracy, for instruction counts under callgrind: viscous, or fine sand with
+/// `NEREIS_SAND=1`; prints the run's work record.
+///
+/// `NEREIS_SAND=1 valgrind --tool=callgrind target/release/deps/chain-HASH --ignored --exact
+/// one_cycle_for_instruction_counts --nocapture --test-threads 1`
+#[test]
+#[ignore = "a probe for callgrind; run it by name, in release"]
+fn one_cycle_for_instruction_counts() {
+    let chain = Chain::prototype_11_link();
+    let law = if std::env::var_os("NEREIS_SAND").is_some() {
+        Preset::FineSandSingleBladeTransverse.contact_law()
+    } else {
+        ContactLaw::viscous(0.44, 0.22).unwrap()
+    };
+    let env = Environment::uniform(&chain, law).unwrap();
+    let gait = PaperGait::forward_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11)).unwrap();
+    let m = chain.joint_count();
+    let (mut r, mut rd, mut rdd) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
+    gait.evaluate(0.0, &mut r, &mut rd, &mut rdd).unwrap();
+    let start = ActuatedStart {
+        pose: Pose::identity(),
+        body_velocity: Twist::new(0.0, 0.0, 0.0),
+        joint_angles: r,
+        joint_rates: rd,
+    };
+    let servos =
+        ServoActuation::uniform(gait, ServoPreset::HitecHs81.params(Supply::V4_8)).unwrap();
+    let mut sim =
+        ActuatedSimulation::new(chain, env, servos, Accuracy::default(), Some(1.0), start).unwrap();
+    sim.advance_to(1.0).unwrap();
+    println!("{:?}", sim.run_stats());
+}
