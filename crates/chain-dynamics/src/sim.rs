@@ -324,6 +324,10 @@ pub struct Simulation<G> {
     /// Whether a law has a velocity-weakening part (two passes per step under error control).
     has_stiction: bool,
     data: ChainData,
+    /// The time (s) whose shape `data` holds (`NaN`: unknown, e.g. after `gait_mut`), so that
+    /// a step tried again at the same end time (the second pass of error control) does not
+    /// evaluate the gait and the kinematics again.
+    shape_time: f64,
     forces: Vec<Vector2<f64>>,
     scratch_forces: Vec<Vector2<f64>>,
     saved_forces: Vec<Vector2<f64>>,
@@ -585,6 +589,7 @@ impl<G: ShapeTrajectory> Simulation<G> {
             has_stiction,
             schedule,
             data,
+            shape_time: 0.0,
             forces,
             scratch_forces: vec![Vector2::zeros(); n],
             saved_forces: vec![Vector2::zeros(); n],
@@ -868,12 +873,17 @@ impl<G: ShapeTrajectory> Simulation<G> {
     fn try_step(&mut self, h: f64, lag: Lag, guess: Vector3<f64>) -> Result<(), ChainError> {
         let st = self.state;
         let t1 = st.time + h;
-        {
-            let (r, rd, rdd) = self.data.shape_buffers();
-            self.gait.evaluate(t1, r, rd, rdd)?;
+        if self.shape_time != t1 {
+            // Marked unknown first: if the gait fails, the buffers hold a partial shape.
+            self.shape_time = f64::NAN;
+            {
+                let (r, rd, rdd) = self.data.shape_buffers();
+                self.gait.evaluate(t1, r, rd, rdd)?;
+            }
+            self.data.check_finite(t1)?;
+            self.data.update(&self.chain);
+            self.shape_time = t1;
         }
-        self.data.check_finite(t1)?;
-        self.data.update(&self.chain);
         if lag == Lag::Predictor {
             local_velocities(&self.data, &guess, &mut self.lag);
         }
@@ -908,7 +918,9 @@ impl<G: ShapeTrajectory> Simulation<G> {
         let evaluations = std::cell::Cell::new(0u64);
         // The pose at the end of the step for end velocity x: heading by the trapezoidal rule on
         // omega, centre of mass by the trapezoidal rule on the world linear momentum, and the
-        // central link placed so that the chain's centre of mass is there.
+        // central link placed so that the chain's centre of mass is there. Returned as the
+        // central link's position, the heading's (cos, sin), the heading and the centre of mass
+        // (the `Pose` is built once, for the solution: it would take the same `sin_cos` again).
         let end_pose = move |x: &Vector3<f64>, p_body: &Vector3<f64>| {
             let heading = heading0 + 0.5 * h * (xi0.z + x.z);
             let (s, c) = heading.sin_cos();
@@ -918,15 +930,19 @@ impl<G: ShapeTrajectory> Simulation<G> {
                 c * com_body.x - s * com_body.y,
                 s * com_body.x + c * com_body.y,
             );
-            let t = com1 - offset;
-            (Pose::new(t.x, t.y, heading), heading, com1)
+            (com1 - offset, (c, s), heading, com1)
         };
         // Residual of the implicit step and its (approximate) Jacobian at body velocity x.
         let eval = |x: &Vector3<f64>, forces: &mut [Vector2<f64>]| {
             evaluations.set(evaluations.get() + 1);
             let p_body = inertia * x + b;
-            let (g1, _, _) = end_pose(x, &p_body);
-            let target = wrench_vec(&g1.inverse().transform_wrench(&vec_wrench(&mu_hat)));
+            let (pos1, (c, s), _, _) = end_pose(x, &p_body);
+            // The world momentum transported to the end frame, `g1^-1 . mu_hat`: the arithmetic
+            // of `Pose::inverse` and `Pose::transform_wrench`, without building the pose.
+            let (ix, iy) = (-(c * pos1.x + s * pos1.y), s * pos1.x - c * pos1.y);
+            let fx = c * mu_hat.x + s * mu_hat.y;
+            let fy = -s * mu_hat.x + c * mu_hat.y;
+            let target = Vector3::new(fx, fy, mu_hat.z + ix * fy - iy * fx);
             let (f, df) = wrench_and_jacobian_frozen(env, &reg, data, x, lag, frozen, forces);
             let residual = p_body - target - f * bh;
             // d target / dx: turning the end frame by d omega changes the transported momentum
@@ -938,7 +954,7 @@ impl<G: ShapeTrajectory> Simulation<G> {
                 -target.y, target.x, 0.0,
             );
             let jac: Matrix3<f64> = inertia - k * (0.5 * h) - df * bh;
-            (residual, jac, f, g1)
+            (residual, jac, f)
         };
         let norm = |r: &Vector3<f64>| Vector3::new(r.x, r.y, r.z / scale.z).norm();
         let newton_tolerance = if self.fixed_step.is_some() {
@@ -951,7 +967,7 @@ impl<G: ShapeTrajectory> Simulation<G> {
         };
 
         let mut x = guess;
-        let (mut res, mut jac, mut f, _) = eval(&x, &mut self.forces);
+        let (mut res, mut jac, mut f) = eval(&x, &mut self.forces);
         let mut converged = false;
         let mut iterations = 0;
         let mut line_evaluations = 0;
@@ -1001,7 +1017,7 @@ impl<G: ShapeTrajectory> Simulation<G> {
                 if accept {
                     std::mem::swap(&mut self.forces, &mut self.scratch_forces);
                     x = xt;
-                    (res, jac, f, _) = trial;
+                    (res, jac, f) = trial;
                     break;
                 }
                 match next {
@@ -1010,7 +1026,7 @@ impl<G: ShapeTrajectory> Simulation<G> {
                         let trial = eval(&xt, &mut self.scratch_forces);
                         std::mem::swap(&mut self.forces, &mut self.scratch_forces);
                         x = xt;
-                        (res, jac, f, _) = trial;
+                        (res, jac, f) = trial;
                         break;
                     }
                     None => s *= 0.5,
@@ -1030,7 +1046,8 @@ impl<G: ShapeTrajectory> Simulation<G> {
             });
         }
         let p1 = inertia * x + b;
-        let (g1, heading1, com1) = end_pose(&x, &p1);
+        let (pos1, _, heading1, com1) = end_pose(&x, &p1);
+        let g1 = Pose::new(pos1.x, pos1.y, heading1);
         let s = &mut self.state;
         s.xi_prev2 = s.xi_prev;
         s.xi_prev = s.xi;
@@ -1095,6 +1112,7 @@ impl<G: ShapeTrajectory> Simulation<G> {
     /// must keep the shape continuous (C2) at the current time, as `gaits`' online sources do:
     /// the integrator does not re-start.
     pub fn gait_mut(&mut self) -> &mut G {
+        self.shape_time = f64::NAN;
         &mut self.gait
     }
 
