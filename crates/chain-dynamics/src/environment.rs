@@ -173,7 +173,10 @@ pub(crate) fn freeze_levels(
 }
 
 /// [`wrench_and_jacobian_lagged`] with the lag `lag` whose frozen laws `frozen` were made by
-/// [`freeze_levels`] (the same numbers, the level computed once per step).
+/// [`freeze_levels`] (the same numbers, the level computed once per step). For every frozen
+/// law it also records the link's local velocity and link-frame force in `terms` (length `N`),
+/// which [`newton_step_length`] takes from there along a Newton direction from `xi`.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn wrench_and_jacobian_frozen(
     env: &Environment,
     reg: &Regularization,
@@ -182,6 +185,7 @@ pub(crate) fn wrench_and_jacobian_frozen(
     lag: &[Vector2<f64>],
     frozen: &[Option<FrozenLevelLaw>],
     forces: &mut [Vector2<f64>],
+    terms: &mut [LineTerm],
 ) -> (Vector3<f64>, Matrix3<f64>) {
     let mut f = Vector3::zeros();
     let mut jac = Matrix3::zeros();
@@ -191,6 +195,9 @@ pub(crate) fn wrench_and_jacobian_frozen(
         match &frozen[i] {
             Some(law) => {
                 let (fl, slope) = law.force_and_slopes(&local, reg);
+                let term = &mut terms[i];
+                term.velocity = local;
+                term.force = fl;
                 accumulate(data, i, &fl, &mut f, forces);
                 // Diagonal D: R^T D R = d_T t t^T + d_N n n^T.
                 add_diagonal_law_jacobian(&mut jac, &rows.tangent, &rows.normal, &slope);
@@ -231,7 +238,8 @@ fn add_diagonal_law_jacobian(
 
 /// One link of the line search of [`newton_step_length`]: its local velocity at the iterate
 /// (m/s), the velocity's rate along the Newton direction, and the link-frame force at the
-/// iterate (N).
+/// iterate (N). The velocity and the force are those [`wrench_and_jacobian_frozen`] computed
+/// at the iterate.
 #[derive(Clone, Copy, Debug, Default)]
 pub(crate) struct LineTerm {
     velocity: Vector2<f64>,
@@ -242,7 +250,8 @@ pub(crate) struct LineTerm {
 /// The Newton step's length `s` in `(0, 1]` along the direction `dx` from the iterate `x`
 /// (residual `res`, locked inertia `inertia`, `bh = beta h`), and the number of model
 /// evaluations it took; `None` when a link's law has no frozen form (the caller then
-/// backtracks on the residual).
+/// backtracks on the residual). `terms` holds the links' velocities and forces at `x`, as the
+/// evaluation of [`wrench_and_jacobian_frozen`] at `x` left them.
 ///
 /// With every law frozen (see [`freeze_levels`]) the step's residual `r(x) = I x + b - mu(x) -
 /// bh f(x)` is, apart from the small rotation of the transported momentum `mu(x)`, the
@@ -262,7 +271,6 @@ pub(crate) fn newton_step_length(
     data: &ChainData,
     frozen: &[Option<FrozenLevelLaw>],
     reg: &Regularization,
-    x: &Vector3<f64>,
     dx: &Vector3<f64>,
     res: &Vector3<f64>,
     inertia: &Matrix3<f64>,
@@ -270,14 +278,8 @@ pub(crate) fn newton_step_length(
     terms: &mut [LineTerm],
 ) -> Option<(f64, u64)> {
     for ((term, rows), law) in terms.iter_mut().zip(&data.rows).zip(frozen) {
-        let law = law.as_ref()?;
-        let velocity = rows.local_velocity(x);
-        let (force, _) = law.force_and_slopes(&velocity, reg);
-        *term = LineTerm {
-            velocity,
-            rate: Vector2::new(rows.tangent.dot(dx), rows.normal.dot(dx)),
-            force,
-        };
+        law.as_ref()?;
+        term.rate = Vector2::new(rows.tangent.dot(dx), rows.normal.dot(dx));
     }
     let a = dx.dot(res);
     let b = dx.dot(&(inertia * dx));

@@ -334,8 +334,10 @@ pub struct Simulation<G> {
     lag: Vec<Vector2<f64>>,
     /// The links' laws with their velocity-weakening level frozen at `lag` (per step).
     frozen: Vec<Option<FrozenLevelLaw>>,
-    /// The Newton line search's per-link terms.
+    /// The Newton line search's per-link terms at the iterate (velocities and forces written
+    /// by the evaluation there), and those of the trial point (swapped with `forces`).
     line_terms: Vec<LineTerm>,
+    scratch_line_terms: Vec<LineTerm>,
     /// Error control: the links' local velocities at the start of the step being tried.
     start_velocities: Vec<Vector2<f64>>,
     /// Per link: whether its law is set-valued at rest (its force jumps where a velocity
@@ -596,6 +598,7 @@ impl<G: ShapeTrajectory> Simulation<G> {
             lag,
             frozen: vec![None; n],
             line_terms: vec![LineTerm::default(); n],
+            scratch_line_terms: vec![LineTerm::default(); n],
             start_velocities: vec![Vector2::zeros(); n],
             set_valued,
             state: State {
@@ -933,7 +936,7 @@ impl<G: ShapeTrajectory> Simulation<G> {
             (com1 - offset, (c, s), heading, com1)
         };
         // Residual of the implicit step and its (approximate) Jacobian at body velocity x.
-        let eval = |x: &Vector3<f64>, forces: &mut [Vector2<f64>]| {
+        let eval = |x: &Vector3<f64>, forces: &mut [Vector2<f64>], terms: &mut [LineTerm]| {
             evaluations.set(evaluations.get() + 1);
             let p_body = inertia * x + b;
             let (pos1, (c, s), _, _) = end_pose(x, &p_body);
@@ -943,7 +946,8 @@ impl<G: ShapeTrajectory> Simulation<G> {
             let fx = c * mu_hat.x + s * mu_hat.y;
             let fy = -s * mu_hat.x + c * mu_hat.y;
             let target = Vector3::new(fx, fy, mu_hat.z + ix * fy - iy * fx);
-            let (f, df) = wrench_and_jacobian_frozen(env, &reg, data, x, lag, frozen, forces);
+            let (f, df) =
+                wrench_and_jacobian_frozen(env, &reg, data, x, lag, frozen, forces, terms);
             let residual = p_body - target - f * bh;
             // d target / dx: turning the end frame by d omega changes the transported momentum
             // by ad_d^T target, with d = (h / 2) dx for the rotation (the translation's share is
@@ -967,7 +971,7 @@ impl<G: ShapeTrajectory> Simulation<G> {
         };
 
         let mut x = guess;
-        let (mut res, mut jac, mut f) = eval(&x, &mut self.forces);
+        let (mut res, mut jac, mut f) = eval(&x, &mut self.forces, &mut self.line_terms);
         let mut converged = false;
         let mut iterations = 0;
         let mut line_evaluations = 0;
@@ -992,8 +996,7 @@ impl<G: ShapeTrajectory> Simulation<G> {
                 break;
             }
             let mut line = |terms: &mut [LineTerm]| {
-                let found =
-                    newton_step_length(data, frozen, &reg, &x, &dx, &res, &inertia, bh, terms);
+                let found = newton_step_length(data, frozen, &reg, &dx, &res, &inertia, bh, terms);
                 found.map(|(s, n)| {
                     line_evaluations += n;
                     s
@@ -1006,7 +1009,7 @@ impl<G: ShapeTrajectory> Simulation<G> {
             let r0 = norm(&res);
             loop {
                 let xt = x + dx * s;
-                let trial = eval(&xt, &mut self.scratch_forces);
+                let trial = eval(&xt, &mut self.scratch_forces, &mut self.scratch_line_terms);
                 let accept = model_first || norm(&trial.0) <= (1.0 - 1e-4 * s) * r0 || s < 1e-8;
                 // The full step does not reduce the residual: the model's step length, if the
                 // laws have one, else halving.
@@ -1016,6 +1019,7 @@ impl<G: ShapeTrajectory> Simulation<G> {
                 };
                 if accept {
                     std::mem::swap(&mut self.forces, &mut self.scratch_forces);
+                    std::mem::swap(&mut self.line_terms, &mut self.scratch_line_terms);
                     x = xt;
                     (res, jac, f) = trial;
                     break;
@@ -1023,8 +1027,10 @@ impl<G: ShapeTrajectory> Simulation<G> {
                 match next {
                     Some(length) => {
                         let xt = x + dx * length;
-                        let trial = eval(&xt, &mut self.scratch_forces);
+                        let trial =
+                            eval(&xt, &mut self.scratch_forces, &mut self.scratch_line_terms);
                         std::mem::swap(&mut self.forces, &mut self.scratch_forces);
+                        std::mem::swap(&mut self.line_terms, &mut self.scratch_line_terms);
                         x = xt;
                         (res, jac, f) = trial;
                         break;
