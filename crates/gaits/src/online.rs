@@ -328,6 +328,20 @@ impl Quintic {
     pub(crate) fn target(&self) -> f64 {
         self.q1
     }
+
+    /// Whether `q` at `t` is the target `q1` at rest, as [`eval`](Self::eval) gives it: past the
+    /// window's end (the same test as `eval`'s), or a retarget that moves nothing (all
+    /// coefficients zero and `q0 == q1`, so the polynomial is `q1` exactly at every `t`).
+    #[inline]
+    pub(crate) fn settled(&self, t: f64) -> bool {
+        let still = self.v == 0.0
+            && self.a == 0.0
+            && self.c3 == 0.0
+            && self.c4 == 0.0
+            && self.c5 == 0.0
+            && self.q0 == self.q1;
+        still || (t - self.t0) / self.w >= 1.0
+    }
 }
 
 /// The value of `target + 2 pi m` nearest `current`.
@@ -369,6 +383,8 @@ pub struct CommandedGait {
     amplitudes: Vec<Quintic>,
     phases: Vec<Quintic>,
     offsets: Vec<Quintic>,
+    /// Per joint: `(sin, cos)` of its target phase, for the settled phases' angle addition.
+    phase_sin_cos: Vec<(f64, f64)>,
     target: WaveCommand,
     params: GaitParams,
     kind: Option<GaitKind>,
@@ -393,6 +409,7 @@ impl CommandedGait {
             phase_at_t0: 0.0,
             frequency: Quintic::constant(0.0, command.frequency_hz),
             amplitudes,
+            phase_sin_cos: phases.iter().map(|p| p.target().sin_cos()).collect(),
             phases,
             offsets,
             params: GaitParams {
@@ -528,6 +545,7 @@ impl CommandedGait {
             let current = self.phases[k].eval(t);
             let goal = nearest_turn(current.0, target.phases[k]);
             self.phases[k] = Quintic::retarget(t, w, current, goal);
+            self.phase_sin_cos[k] = goal.sin_cos();
             self.offsets[k] = Quintic::retarget(t, w, self.offsets[k].eval(t), target.offsets[k]);
         }
         self.last_command_s = t;
@@ -538,6 +556,20 @@ impl CommandedGait {
         let (f, df, _) = self.frequency.eval(t);
         let theta = self.phase_at_t0 + TAU * self.frequency.integral(t);
         (theta, TAU * f, TAU * df)
+    }
+
+    /// `(sin, cos)` of `theta + p_k` for joint `k` at `t`, given `(sin, cos)` of `theta` and
+    /// `p_k(t)`: by angle addition with the target phase's precomputed `(sin, cos)` when the
+    /// phase is settled (the usual case: a paper command moves amplitudes and offsets, not the
+    /// phases), which agrees with `sin_cos(theta + p)` to rounding; else directly.
+    #[inline]
+    fn wave_sin_cos(&self, k: usize, t: f64, theta: f64, sc: (f64, f64), p: f64) -> (f64, f64) {
+        if self.phases[k].settled(t) {
+            let (sp, cp) = self.phase_sin_cos[k];
+            (sc.0 * cp + sc.1 * sp, sc.1 * cp - sc.0 * sp)
+        } else {
+            (theta + p).sin_cos()
+        }
     }
 }
 
@@ -567,11 +599,12 @@ impl ShapeTrajectory for CommandedGait {
     ) -> Result<(), GaitError> {
         check_args(self.joint_count(), t, angles, velocities, accelerations)?;
         let (theta, dtheta, ddtheta) = self.phase(t);
+        let sc = theta.sin_cos();
         for k in 0..self.amplitudes.len() {
             let (a, da, dda) = self.amplitudes[k].eval(t);
             let (p, dp, ddp) = self.phases[k].eval(t);
             let (o, d_o, dd_o) = self.offsets[k].eval(t);
-            let (s, c) = (theta + p).sin_cos();
+            let (s, c) = self.wave_sin_cos(k, t, theta, sc, p);
             let w = dtheta + dp;
             let dw = ddtheta + ddp;
             angles[k] = a * s + o;
@@ -585,10 +618,12 @@ impl ShapeTrajectory for CommandedGait {
         finite("t", t)?;
         crate::error::buffer(self.joint_count(), angles.len())?;
         let theta = self.phase(t).0;
+        let sc = theta.sin_cos();
         for (k, phi) in angles.iter_mut().enumerate() {
             let a = self.amplitudes[k].eval(t).0;
             let p = self.phases[k].eval(t).0;
-            *phi = a * (theta + p).sin() + self.offsets[k].eval(t).0;
+            let s = self.wave_sin_cos(k, t, theta, sc, p).0;
+            *phi = a * s + self.offsets[k].eval(t).0;
         }
         Ok(())
     }

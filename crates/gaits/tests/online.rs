@@ -342,3 +342,49 @@ fn forward_turning_parking_stays_under_the_stated_speed_limit() {
     eprintln!("peak joint speed {peak} rad/s, limit {TRANSITION_SPEED_LIMIT}");
     assert!(peak <= TRANSITION_SPEED_LIMIT, "peak {peak}");
 }
+
+/// A command that moves only the offset (the phases stay put, so evaluation takes their sines by
+/// angle addition) is, during its blend and after, the closed form from rest:
+/// `phi_k = A sin(2 pi f t + p_k) + psi0 + (psi1 - psi0) s(u)` with the quintic smoothstep `s`,
+/// and its rate and acceleration are that form's derivatives.
+#[test]
+fn an_offset_command_is_the_closed_form_blend_during_and_after_its_window() {
+    let (a, f, psi0, psi1) = (
+        30f64.to_radians(),
+        1.3,
+        4f64.to_radians(),
+        -9f64.to_radians(),
+    );
+    let start = params(30.0, f, 4.0);
+    let mut g = CommandedGait::paper(GaitKind::Turning, N, start).unwrap();
+    let (t_c, w) = (2.37, g.blend_s());
+    g.set_params(t_c, GaitKind::Turning, params(30.0, f, -9.0))
+        .unwrap();
+    let lag = one_wavelength_phase_lag(N);
+    for t in [
+        t_c,
+        t_c + 0.13 * w,
+        t_c + 0.5 * w,
+        t_c + 0.91 * w,
+        t_c + w,
+        t_c + 3.7,
+    ] {
+        let (p, v, acc) = eval(&g, t);
+        let (s, ds, dds) = smoothstep5(t, t_c, w);
+        let omega = TAU * f;
+        for k in 0..N - 1 {
+            let theta = omega * t + (N - 1 - k) as f64 * lag;
+            let expected = a * theta.sin() + psi0 + (psi1 - psi0) * s;
+            let rate = a * omega * theta.cos() + (psi1 - psi0) * ds;
+            let accel = -a * omega * omega * theta.sin() + (psi1 - psi0) * dds;
+            assert_relative_eq!(p[k], expected, epsilon = 1e-12);
+            assert_relative_eq!(v[k], rate, epsilon = 1e-11);
+            assert_relative_eq!(acc[k], accel, epsilon = 1e-10);
+        }
+        let mut only = vec![0.0; N - 1];
+        g.angles(t, &mut only).unwrap();
+        for k in 0..N - 1 {
+            assert_eq!(only[k], p[k], "angles() and evaluate() agree exactly");
+        }
+    }
+}
