@@ -341,7 +341,7 @@ fn frozen_directional(law: &DirectionalLaw, v_lag: f64, w: f64, k: &Rates) -> ([
                 w * (p.mu + (p.sigma - p.mu) * e)
             };
             let positive = level(&g.positive, k.positive);
-            let negative = if g.negative == g.positive && k.negative == k.positive {
+            let negative = if k.symmetric {
                 positive
             } else {
                 level(&g.negative, k.negative)

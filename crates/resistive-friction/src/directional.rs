@@ -121,6 +121,9 @@ impl StribeckParams {
 pub(crate) struct Rates {
     pub(crate) positive: f64,
     pub(crate) negative: f64,
+    /// The two sides are the same law (parameters and rates equal), so one side's Stribeck
+    /// level serves both.
+    pub(crate) symmetric: bool,
 }
 
 /// `exp(-k|v|^3)`, skipping `exp` past [`STRIBECK_EXP_CUTOFF`] (where it is exactly 0).
@@ -259,9 +262,11 @@ impl GeneralLaw {
     /// The Stribeck rates `k` of both sides, for evaluation with precomputed rates.
     #[inline]
     pub(crate) fn rates(&self) -> Rates {
+        let (positive, negative) = (self.positive.stribeck_rate(), self.negative.stribeck_rate());
         Rates {
-            positive: self.positive.stribeck_rate(),
-            negative: self.negative.stribeck_rate(),
+            positive,
+            negative,
+            symmetric: self.negative == self.positive && negative == positive,
         }
     }
 
