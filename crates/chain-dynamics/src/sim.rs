@@ -773,7 +773,9 @@ impl<G: ShapeTrajectory> Simulation<G> {
                 // Second pass with the Stribeck level at the first pass's velocities.
                 let first = self.state.xi;
                 first_pass = Some(first);
-                self.restore(saved);
+                // Restored without its lag: the second pass's lag is the first pass's solution.
+                self.state = saved;
+                std::mem::swap(&mut self.forces, &mut self.saved_forces);
                 local_velocities(&self.data, &first, &mut self.lag);
                 self.saved_forces.copy_from_slice(&self.forces);
                 outcome = self.try_step(h, Lag::Given, first);
