@@ -259,6 +259,9 @@ pub(crate) struct Quintic {
     c4: f64,
     c5: f64,
     q1: f64,
+    /// A retarget that moves nothing (`q0 == q1`, all coefficients zero): `q` is `q1` at
+    /// every `t`, at rest.
+    still: bool,
 }
 
 impl Quintic {
@@ -274,6 +277,7 @@ impl Quintic {
             c4: 0.0,
             c5: 0.0,
             q1: q,
+            still: true,
         }
     }
 
@@ -282,21 +286,32 @@ impl Quintic {
         let v = dq0 * w;
         let a = ddq0 * w * w;
         let d = q1 - q0;
+        let (c3, c4, c5) = (
+            10.0 * d - 6.0 * v - 1.5 * a,
+            -15.0 * d + 8.0 * v + 1.5 * a,
+            6.0 * d - 3.0 * v - 0.5 * a,
+        );
         Self {
             t0,
             w,
             q0,
             v,
             a,
-            c3: 10.0 * d - 6.0 * v - 1.5 * a,
-            c4: -15.0 * d + 8.0 * v + 1.5 * a,
-            c5: 6.0 * d - 3.0 * v - 0.5 * a,
+            c3,
+            c4,
+            c5,
             q1,
+            still: v == 0.0 && a == 0.0 && c3 == 0.0 && c4 == 0.0 && c5 == 0.0 && q0 == q1,
         }
     }
 
     /// `(q, q', q'')` at `t` (s).
+    #[inline]
     pub(crate) fn eval(&self, t: f64) -> (f64, f64, f64) {
+        if self.still {
+            // What the polynomial gives (`q0 + u 0`, `0 / w`), but for the sign of a zero.
+            return (self.q1, 0.0, 0.0);
+        }
         let u = (t - self.t0) / self.w;
         if u >= 1.0 {
             return (self.q1, 0.0, 0.0);
@@ -334,13 +349,7 @@ impl Quintic {
     /// coefficients zero and `q0 == q1`, so the polynomial is `q1` exactly at every `t`).
     #[inline]
     pub(crate) fn settled(&self, t: f64) -> bool {
-        let still = self.v == 0.0
-            && self.a == 0.0
-            && self.c3 == 0.0
-            && self.c4 == 0.0
-            && self.c5 == 0.0
-            && self.q0 == self.q1;
-        still || (t - self.t0) / self.w >= 1.0
+        self.still || (t - self.t0) / self.w >= 1.0
     }
 }
 
