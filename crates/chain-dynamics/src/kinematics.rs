@@ -217,20 +217,14 @@ impl ChainData {
             self.acc[j] =
                 self.acc[k] - (nk * ak - tk * (wk * wk)) * hk - (nj * aj - tj * (wj * wj)) * hj;
         }
-        // Reduced objects, and each link's rows, in one pass over the links (the sums in link
-        // order).
+        // Reduced objects.
         let mut inertia = Matrix3::zeros();
         let mut b = Vector3::zeros();
         let mut com = Vector2::zeros();
-        let per_link = links
-            .iter()
-            .zip(&self.tangent[..n])
-            .zip(&self.pos[..n])
-            .zip(&self.vel[..n])
-            .zip(&self.alpha_d[..n])
-            .zip(&mut self.rows[..n]);
-        for (((((link, t), &p), &pd), &wd), row) in per_link {
+        for (i, link) in links.iter().enumerate() {
             let m = link.mass();
+            let p = self.pos[i];
+            let pd = self.vel[i];
             inertia[(0, 0)] += m;
             inertia[(1, 1)] += m;
             inertia[(0, 2)] -= m * p.y;
@@ -238,20 +232,28 @@ impl ChainData {
             inertia[(2, 2)] += m * p.norm_squared() + link.inertia();
             b.x += m * pd.x;
             b.y += m * pd.y;
-            b.z += m * cross(p, pd) + link.inertia() * wd;
+            b.z += m * cross(p, pd) + link.inertia() * self.alpha_d[i];
             com += p * m;
-            let nrm = perp(*t);
-            *row = LinkRows {
-                tangent: Vector3::new(t.x, t.y, cross(p, *t)),
-                normal: Vector3::new(nrm.x, nrm.y, cross(p, nrm)),
-                offset: Vector2::new(t.dot(&pd), nrm.dot(&pd)),
-            };
         }
         self.com = com / inertia[(0, 0)];
         inertia[(2, 0)] = inertia[(0, 2)];
         inertia[(2, 1)] = inertia[(1, 2)];
         self.inertia = inertia;
         self.shape_momentum = b;
+        for (((row, t), p), pd) in self
+            .rows
+            .iter_mut()
+            .zip(&self.tangent)
+            .zip(&self.pos)
+            .zip(&self.vel)
+        {
+            let n = perp(*t);
+            *row = LinkRows {
+                tangent: Vector3::new(t.x, t.y, cross(*p, *t)),
+                normal: Vector3::new(n.x, n.y, cross(*p, n)),
+                offset: Vector2::new(t.dot(pd), n.dot(pd)),
+            };
+        }
     }
 
     /// Locked inertia tensor `I(r)` (3 x 3, symmetric positive definite; kg, kg m, kg m^2),
