@@ -200,8 +200,7 @@ pub(crate) fn wrench_and_jacobian_frozen(
                 term.force = fl;
                 accumulate(data, i, &fl, &mut f, forces);
                 // Diagonal D: R^T D R = d_T t t^T + d_N n n^T.
-                jac += rows.tangent * (rows.tangent * slope.x).transpose()
-                    + rows.normal * (rows.normal * slope.y).transpose();
+                add_diagonal_law_jacobian(&mut jac, &rows.tangent, &rows.normal, &slope);
             }
             None => {
                 let (fl, dl) = link.force_and_jacobian_lagged(&local, &lag[i], reg);
@@ -213,6 +212,28 @@ pub(crate) fn wrench_and_jacobian_frozen(
         }
     }
     (f, jac)
+}
+
+/// `jac += t (t d_T)^T + n (n d_N)^T` (`slope = (d_T, d_N)`), entry by entry: the products and
+/// sums of the outer products written with nalgebra, in the same order (the same numbers),
+/// without its generic matrix-product loops.
+#[inline(always)]
+fn add_diagonal_law_jacobian(
+    jac: &mut Matrix3<f64>,
+    t: &Vector3<f64>,
+    n: &Vector3<f64>,
+    slope: &Vector2<f64>,
+) {
+    let a = [t.x * slope.x, t.y * slope.x, t.z * slope.x];
+    let b = [n.x * slope.y, n.y * slope.y, n.z * slope.y];
+    let (t, n) = ([t.x, t.y, t.z], [n.x, n.y, n.z]);
+    let m = jac.as_mut_slice();
+    for j in 0..3 {
+        for i in 0..3 {
+            // Column-major storage: entry (i, j) at 3 j + i.
+            m[3 * j + i] += t[i] * a[j] + n[i] * b[j];
+        }
+    }
 }
 
 /// One link of the line search of [`newton_step_length`]: its local velocity at the iterate
