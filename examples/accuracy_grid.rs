@@ -11,18 +11,22 @@
 //!
 //! Writes `out/accuracy_grid/grid.csv`, `grid.svg` (error per case), `speed_accuracy.csv` and
 //! `speed_accuracy.svg` (error against time per cycle, tolerances 1e-2..1e-6, fine sand and
-//! Coulomb). `--fast` runs a quarter of the grid and three tolerances.
+//! Coulomb). `--fast` runs a quarter of the grid and three tolerances; `--part K/N` runs the
+//! cases whose index is K mod N and writes `grid_partKofN.csv` only (the grid in parts).
+//! `--diagnose NAME` splits the head-link force error of the cases whose name contains NAME
+//! into quadrature and state error (see [`diagnose`]).
 //!
-//! `cargo run --release --example accuracy_grid [-- --fast]`
+//! `cargo run --release --example accuracy_grid [-- --fast | --part K/N | --diagnose NAME]`
 
 use std::error::Error;
 use std::fmt::Write as _;
 use std::time::Instant;
 
-use nereis::dynamics::{Accuracy, Chain, Environment, InitialVelocity, Link, Simulation};
+use nereis::dynamics::{Accuracy, Chain, Environment, InitialVelocity, Link, RunStats, Simulation};
 use nereis::friction::{ContactLaw, Preset};
-use nereis::gaits::{PaperGait, one_wavelength_phase_lag};
+use nereis::gaits::{PaperGait, ShapeTrajectory, one_wavelength_phase_lag};
 use nereis::metrics::{CycleMeter, CycleMetrics, MetricDifferences};
+use nereis::nalgebra::Vector2;
 use nereis::se2::Pose;
 use nereis_paper::plot::{LineSpec, Series, line_plot};
 
@@ -167,6 +171,14 @@ fn grid() -> Result<Vec<Case>, Box<dyn Error>> {
 
 /// Cycle 3 of a run from rest, and the wall time per cycle (s).
 fn cycle3(c: &Case, accuracy: Accuracy) -> Result<(CycleMetrics, f64), Box<dyn Error>> {
+    cycle3_work(c, accuracy).map(|(m, t, _)| (m, t))
+}
+
+/// Cycle 3 of a run from rest, the wall time per cycle (s), and the run's work (4 cycles).
+fn cycle3_work(
+    c: &Case,
+    accuracy: Accuracy,
+) -> Result<(CycleMetrics, f64, RunStats), Box<dyn Error>> {
     let mut sim = Simulation::new(
         c.chain.clone(),
         c.env.clone(),
@@ -182,16 +194,30 @@ fn cycle3(c: &Case, accuracy: Accuracy) -> Result<(CycleMetrics, f64), Box<dyn E
         last = Some(meter.cycle(&mut sim, k)?);
     }
     let per_cycle = start.elapsed().as_secs_f64() / 4.0;
-    Ok((last.ok_or("no cycle")?, per_cycle))
+    Ok((last.ok_or("no cycle")?, per_cycle, sim.run_stats()))
 }
 
 fn main() -> Result<(), Box<dyn Error>> {
-    let fast = std::env::args().any(|a| a == "--fast");
+    let args: Vec<String> = std::env::args().collect();
+    let value = |flag: &str| {
+        args.iter()
+            .position(|a| a == flag)
+            .and_then(|i| args.get(i + 1))
+    };
+    if let Some(filter) = value("--diagnose") {
+        return diagnose(&grid()?, filter);
+    }
+    let fast = args.iter().any(|a| a == "--fast");
+    // `--part K/N`: only the cases whose index is K mod N (to run the grid in parts).
+    let part = value("--part").and_then(|p| {
+        let (k, n) = p.split_once('/')?;
+        Some((k.parse::<usize>().ok()?, n.parse::<usize>().ok()?.max(1)))
+    });
     let dir = std::path::Path::new("out/accuracy_grid");
     std::fs::create_dir_all(dir)?;
 
     let mut csv = String::from(
-        "case,allowance_ratio,max_error,stride_m,stride_err,power_w,power_err,head_force_n,head_err,heading_rad,heading_err,lateral_m,lateral_err,time_per_cycle_s\n",
+        "case,allowance_ratio,max_error,stride_m,stride_err,power_w,power_err,head_force_n,head_err,heading_rad,heading_err,lateral_m,lateral_err,time_per_cycle_s,steps_accepted,steps_rejected,force_evaluations\n",
     );
     let mut points = Vec::new();
     let cases = grid()?;
@@ -199,7 +225,10 @@ fn main() -> Result<(), Box<dyn Error>> {
     let mut worst: f64 = 0.0;
     for (i, c) in cases.iter().enumerate().step_by(step) {
         let acc = Accuracy::error_controlled();
-        let (m, time) = cycle3(c, acc)?;
+        if part.is_some_and(|(k, n)| i % n != k) {
+            continue;
+        }
+        let (m, time, work) = cycle3_work(c, acc)?;
         let (r, _) = cycle3(c, acc.tightened(100.0))?;
         let d = MetricDifferences::between(&m, &r);
         let l = c.chain.body_length();
@@ -210,7 +239,7 @@ fn main() -> Result<(), Box<dyn Error>> {
         worst = worst.max(ratio);
         writeln!(
             csv,
-            "\"{}\",{ratio:.3e},{err:.3e},{:.6e},{:.3e},{:.6e},{:.3e},{:.6e},{:.3e},{:.6e},{:.3e},{:.6e},{:.3e},{time:.4e}",
+            "\"{}\",{ratio:.3e},{err:.3e},{:.6e},{:.3e},{:.6e},{:.3e},{:.6e},{:.3e},{:.6e},{:.3e},{:.6e},{:.3e},{time:.4e},{},{},{}",
             c.name,
             r.stride_m,
             rel(d.stride_m, r.stride_m, 1e-5 * l),
@@ -222,6 +251,9 @@ fn main() -> Result<(), Box<dyn Error>> {
             rel(d.heading_change_rad, r.heading_change_rad, 1e-4),
             r.lateral_m,
             rel(d.lateral_m, r.lateral_m, 1e-5 * l),
+            work.steps_accepted,
+            work.steps_rejected,
+            work.force_evaluations,
         )?;
         println!(
             "{:<50} allowance ratio {ratio:.2e} (max error {err:.2e})",
@@ -229,11 +261,19 @@ fn main() -> Result<(), Box<dyn Error>> {
         );
         points.push((i as f64, ratio.max(1e-9).log10()));
     }
-    std::fs::write(dir.join("grid.csv"), &csv)?;
+    let grid_csv = match part {
+        Some((k, n)) => format!("grid_part{k}of{n}.csv"),
+        None => "grid.csv".into(),
+    };
+    std::fs::write(dir.join(grid_csv), &csv)?;
+    if part.is_some() {
+        println!("worst allowance ratio on this part: {worst:.2e} (<= 1 holds)");
+        return Ok(());
+    }
     line_plot(
         dir.join("grid.svg"),
         &LineSpec {
-            title: "Error of the worst metric per case at the default tolerance (1e-5)".into(),
+            title: "Error of the worst metric per case at the default tolerance (1e-6)".into(),
             x_label: "case (grid.csv row)".into(),
             y_label: "log10 error".into(),
             series: vec![
@@ -309,4 +349,262 @@ fn main() -> Result<(), Box<dyn Error>> {
         },
     )?;
     Ok(())
+}
+
+/// One sample of a run along cycle 3 (diagnosis).
+#[derive(Clone, Copy)]
+struct Point {
+    t: f64,
+    head: Vector2<f64>,
+    tail: Vector2<f64>,
+    power: f64,
+    /// Local (tangential, normal) velocity of the head and the tail link (m/s).
+    v_head: Vector2<f64>,
+    v_tail: Vector2<f64>,
+    /// The head link's force re-evaluated from its law at the step's final velocity (world, N).
+    head_re: Vector2<f64>,
+}
+
+fn point(sim: &Simulation<PaperGait>, torques: &mut [f64]) -> Result<Point, Box<dyn Error>> {
+    let n = sim.chain().link_count();
+    sim.joint_torques(torques)?;
+    let power = torques
+        .iter()
+        .zip(sim.data().joint_rates())
+        .map(|(tau, rate)| (tau * rate).abs())
+        .sum();
+    let local = |i: usize| -> Result<Vector2<f64>, Box<dyn Error>> {
+        let v = sim.link_velocity(i).ok_or("link")?;
+        let th = sim.link_pose(i).ok_or("link")?.theta();
+        let (s, c) = th.sin_cos();
+        Ok(Vector2::new(c * v.x + s * v.y, -s * v.x + c * v.y))
+    };
+    let v_head = local(n - 1)?;
+    let law = &sim.environment().links()[n - 1];
+    let fl = law.force(&v_head, sim.regularization());
+    let (s, c) = sim.link_pose(n - 1).ok_or("link")?.theta().sin_cos();
+    let head_re = Vector2::new(c * fl.x - s * fl.y, s * fl.x + c * fl.y);
+    Ok(Point {
+        head_re,
+        t: sim.time(),
+        head: sim.link_force(n - 1).ok_or("link")?,
+        tail: sim.link_force(0).ok_or("link")?,
+        power,
+        v_head: local(n - 1)?,
+        v_tail: local(0)?,
+    })
+}
+
+/// Cycles 0-2 of a run from rest with the meter, then cycle 3 sampled at every step; with
+/// `landings`, cycle 3's steps are also made to land on each of those times. Returns the meter's
+/// cycle 3 (without landings), the samples, and the run's work.
+fn trace(
+    c: &Case,
+    accuracy: Accuracy,
+    landings: Option<&[f64]>,
+) -> Result<(Option<CycleMetrics>, Vec<Point>, RunStats), Box<dyn Error>> {
+    let mk = || {
+        Simulation::new(
+            c.chain.clone(),
+            c.env.clone(),
+            c.gait.clone(),
+            accuracy,
+            Pose::identity(),
+            InitialVelocity::Rest,
+        )
+    };
+    let mut sim = mk()?;
+    let mut meter = CycleMeter::new(&sim, c.gait.wave_direction())?;
+    for k in 0..3 {
+        meter.cycle(&mut sim, k)?;
+    }
+    let mut torques = vec![0.0; c.chain.joint_count()];
+    let period = c.gait.period().ok_or("period")?;
+    let t0 = sim.time();
+    let t_end = t0 + period;
+    let mut points = vec![point(&sim, &mut torques)?];
+    let own = [t_end];
+    for &target in landings.unwrap_or(&own) {
+        while sim.time() < target {
+            let before = sim.time();
+            sim.step_towards(target)?;
+            if sim.time() <= before {
+                break;
+            }
+            points.push(point(&sim, &mut torques)?);
+        }
+    }
+    let metrics = if landings.is_none() {
+        // The meter's own cycle 3 of an identical run, to check the trace against.
+        let mut sim = mk()?;
+        let mut meter = CycleMeter::new(&sim, c.gait.wave_direction())?;
+        let mut last = None;
+        for k in 0..4 {
+            last = Some(meter.cycle(&mut sim, k)?);
+        }
+        last
+    } else {
+        None
+    };
+    Ok((metrics, points, sim.run_stats()))
+}
+
+/// Trapezoidal cycle means (head force, tail force, power) over `points`.
+fn trapezoid(points: &[Point]) -> (Vector2<f64>, Vector2<f64>, f64) {
+    let (mut h, mut t, mut p) = (Vector2::zeros(), Vector2::zeros(), 0.0);
+    for w in points.windows(2) {
+        let dt = w[1].t - w[0].t;
+        h += (0.5 * dt) * (w[0].head + w[1].head);
+        t += (0.5 * dt) * (w[0].tail + w[1].tail);
+        p += 0.5 * dt * (w[0].power + w[1].power);
+    }
+    let span = points.last().map_or(1.0, |l| l.t) - points[0].t;
+    (h / span, t / span, p / span)
+}
+
+/// Splits the head-link force error of the default tolerance into quadrature and state error
+/// for the cases whose name contains `filter`.
+///
+/// Runs D (default tolerance) and R (100x tighter): "total" is the meter's cycle-3 `F_h` of D
+/// minus R's. Cycle 3 of D is then also sampled at its own steps only (no quadrature control),
+/// and a run R' at R's tolerance is made to land on each of those times: "quadrature" is the
+/// trapezoid of R' over D's times minus R' over all its steps (the accurate trajectory, D's
+/// grid), "state" is D's trapezoid minus R' over D's times (the same grid, D's samples). The
+/// reference's own error is R minus the run at 1000x. The force re-evaluated from the law at
+/// each sample's final velocity tests whether the samples lag the Newton iteration. Then the
+/// intervals of D's grid with the largest quadrature error, with the head and tail links' local
+/// velocities (tangential, normal) at their ends.
+fn diagnose(cases: &[Case], filter: &str) -> Result<(), Box<dyn Error>> {
+    println!(
+        "case | F_h ref 100x (N) | total D-R | quadrature | state | ref 100x-1000x | power: total, quadrature, state | steps D, R' (shares of the reference)"
+    );
+    for c in cases.iter().filter(|c| c.name.contains(filter)) {
+        let acc = Accuracy::error_controlled();
+        let (dm, d, dstats) = trace(c, acc, None)?;
+        let dm = dm.ok_or("metrics")?;
+        let (rm, r, _) = trace(c, acc.tightened(100.0), None)?;
+        let rm = rm.ok_or("metrics")?;
+        let (r3m, _, _) = trace(c, acc.tightened(1000.0), None)?;
+        let r3m = r3m.ok_or("metrics")?;
+        let grid: Vec<f64> = d[1..].iter().map(|p| p.t).collect();
+        let (_, rl, _) = trace(c, acc.tightened(100.0), Some(&grid))?;
+        // R' at D's grid only (both lists are increasing).
+        let mut next = 0;
+        let mut on_grid = vec![rl[0]];
+        for p in &rl[1..] {
+            while next < grid.len() && grid[next] < p.t {
+                next += 1;
+            }
+            if grid.get(next) == Some(&p.t) {
+                on_grid.push(*p);
+            }
+        }
+        let n = c.chain.link_count();
+        let u = Vector2::from(rm.displacement_m).normalize();
+        let fore = |m: &(Vector2<f64>, Vector2<f64>, f64)| {
+            if rm.foremost_link == n - 1 {
+                m.0.dot(&u)
+            } else {
+                m.1.dot(&u)
+            }
+        };
+        let dd = trapezoid(&d);
+        let d_re: Vec<Point> = d
+            .iter()
+            .map(|p| Point {
+                head: p.head_re,
+                ..*p
+            })
+            .collect();
+        let dre = trapezoid(&d_re);
+        let rr = trapezoid(&r);
+        let rf = trapezoid(&rl);
+        let rg = trapezoid(&on_grid);
+        let fr = rm.head_force_n;
+        let rel = |x: f64| x / fr.abs();
+        let relp = |x: f64| x / rm.power_w.abs();
+        println!(
+            "{} | {:.6e} | {:+.3e} | {:+.3e} | {:+.3e} | {:+.3e} | {:+.2e} {:+.2e} {:+.2e} | {} {} (R {} pts, grid {} of {})",
+            c.name,
+            fr,
+            rel(dm.head_force_n - fr),
+            rel(fore(&rg) - fore(&rf)),
+            rel(fore(&dd) - fore(&rg)),
+            rel(fr - r3m.head_force_n),
+            relp(dm.power_w - rm.power_w),
+            relp(rg.2 - rf.2),
+            relp(dd.2 - rg.2),
+            d.len() - 1,
+            rl.len() - 1,
+            r.len() - 1,
+            on_grid.len() - 1,
+            grid.len(),
+        );
+        println!(
+            "    head force re-evaluated at D's final velocities: state error {:+.3e} (D {:.6e}); R' on grid re-evaluated {:+.3e}",
+            rel(fore(&dre) - fore(&rg)),
+            fore(&dre),
+            rel(fore(&trapezoid(
+                &on_grid
+                    .iter()
+                    .map(|p| Point {
+                        head: p.head_re,
+                        ..*p
+                    })
+                    .collect::<Vec<_>>()
+            )) - fore(&rg)),
+        );
+        println!(
+            "    check: meter D {:.6e} trace D {:.6e}; meter R {:.6e} trace R {:.6e} R' full {:.6e}; D steps rejected {} / accepted {}",
+            dm.head_force_n,
+            fore(&dd),
+            fr,
+            fore(&rr),
+            fore(&rf),
+            dstats.steps_rejected,
+            dstats.steps_accepted
+        );
+        // The largest per-interval quadrature errors on D's grid.
+        let mut contrib = Vec::new();
+        let mut j = 0;
+        for w in on_grid.windows(2) {
+            let start = j;
+            while rl[j].t < w[1].t {
+                j += 1;
+            }
+            let fine = trapezoid(&rl[start..=j]);
+            let coarse = trapezoid(w);
+            let span = w[1].t - w[0].t;
+            let e = (fore(&coarse) - fore(&fine)) * span / period_of(c);
+            contrib.push((e, w[0], w[1], j - start));
+        }
+        contrib.sort_by(|a, b| b.0.abs().total_cmp(&a.0.abs()));
+        let total: f64 = contrib.iter().map(|x| x.0).sum();
+        println!(
+            "    quadrature error by interval (share of F_h), sum {:+.3e}:",
+            rel(total)
+        );
+        for (e, a, b, pts) in contrib.iter().take(8) {
+            println!(
+                "      t {:.5} h {:.3e} ({} R' steps): {:+.3e}; head v (t,n) {:+.2e},{:+.2e} -> {:+.2e},{:+.2e}; tail v {:+.2e},{:+.2e} -> {:+.2e},{:+.2e}",
+                a.t,
+                b.t - a.t,
+                pts,
+                rel(*e),
+                a.v_head.x,
+                a.v_head.y,
+                b.v_head.x,
+                b.v_head.y,
+                a.v_tail.x,
+                a.v_tail.y,
+                b.v_tail.x,
+                b.v_tail.y
+            );
+        }
+    }
+    Ok(())
+}
+
+fn period_of(c: &Case) -> f64 {
+    c.gait.period().unwrap_or(1.0)
 }

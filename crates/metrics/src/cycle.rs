@@ -240,7 +240,44 @@ struct Sample {
     axis: Vector2<f64>,
 }
 
+/// The quadrature control of [`CycleMeter`] under error-controlled integration: the trapezoidal
+/// error per unit time of a cycle mean's integrand over the next interval, `h^2 |f''| / 12`, is
+/// kept below `QUADRATURE_FACTOR sqrt(tol)` times the integrand's size (`tol` the integration
+/// tolerance). The trapezoidal rule's error is second order in the interval, so its tolerance
+/// follows `sqrt(tol)`: a 100x tighter reference integrates its means 10x more accurately. (0.3
+/// also held the fine-sand cases, but cut steps so short that the light 15-link Coulomb robot's
+/// head-link force, a constraint force read off the implicit step, got 1.7 % off.)
+const QUADRATURE_FACTOR: f64 = 1.0;
+
+/// The quadrature control shortens the next interval to at least this fraction of the last.
+const QUADRATURE_MIN_SHRINK: f64 = 0.25;
+
+/// The quadrature control never asks for intervals shorter than this times its tolerance times
+/// the period: at a jump of an integrand (a stick-slip switch) its curvature estimate has no
+/// bound, and an interval of `0.1 q T` leaves at most `0.05 q` of the jump in the mean.
+const QUADRATURE_MIN_STEP: f64 = 0.1;
+
+/// The sample before the last one and the interval between them, for the quadrature control.
+#[derive(Clone, Copy, Debug)]
+struct History {
+    /// The sample before the last, and the interval (s) from it to the last sample.
+    before: Sample,
+    step: f64,
+}
+
 /// Measures whole cycles of a [`Locomotor`], reusing its buffers (no allocation per step).
+///
+/// # Quadrature
+/// The cycle means (power, head-link force, body axis) are trapezoidal sums over the model's
+/// steps. Under error-controlled integration (`chain-dynamics`' `Accuracy::tolerance`) the
+/// steps resolve the state, but not necessarily the means' integrands: while a link sticks its
+/// force is a constraint force that bends within steps the state's error control lets grow long
+/// (on fine sand at f 0.2 Hz, the paper's robot at A 30 deg, such steps left the head-link force
+/// 0.42 % off at tolerance 1e-6). So the meter controls its own quadrature error: after every step it estimates the integrands' second
+/// derivative from the last three samples and makes the next step end where the trapezoidal
+/// error per unit time, `h^2 |f''| / 12`, stays below `sqrt(tol)` times the integrand's size
+/// (floors 1e-6 N, 1e-6 W), shortening at most 4x per step. Fixed-step and quasi-static runs are
+/// sampled at their own steps, unchanged.
 #[derive(Clone, Debug)]
 pub struct CycleMeter {
     wave: Option<WaveDirection>,
@@ -252,6 +289,10 @@ pub struct CycleMeter {
     weight_per_period: f64,
     body_length: f64,
     last: Option<(f64, Sample)>,
+    /// The interval before the last sample (quadrature control).
+    history: Option<History>,
+    /// Steps the quadrature control cut short in the last cycle measured.
+    quadrature_cuts: usize,
 }
 
 impl CycleMeter {
@@ -279,6 +320,8 @@ impl CycleMeter {
             weight_per_period: chain.total_mass() * STANDARD_GRAVITY / period,
             body_length: chain.body_length(),
             last: None,
+            history: None,
+            quadrature_cuts: 0,
         })
     }
 
@@ -292,6 +335,12 @@ impl CycleMeter {
     /// model's nominal step (under error control the steps vary from cycle to cycle).
     pub fn steps_per_cycle(&self) -> usize {
         self.steps
+    }
+
+    /// Steps of the last cycle measured that the quadrature control ended early (see the type's
+    /// docs; 0 in fixed-step mode).
+    pub fn quadrature_cuts(&self) -> usize {
+        self.quadrature_cuts
     }
 
     /// The integrands at the model's current time; `step`: the step (s) since the previous
@@ -340,7 +389,10 @@ impl CycleMeter {
         let start = match self.last {
             // The previous cycle's last sample starts this one (the accumulators hold it).
             Some((t, s)) if t == t0 => s,
-            _ => self.sample(model, None)?,
+            _ => {
+                self.history = None;
+                self.sample(model, None)?
+            }
         };
         self.joints.restart();
         let com0 = model.centre_of_mass();
@@ -349,17 +401,37 @@ impl CycleMeter {
         let (mut power, mut tail, mut head, mut axis) =
             (0.0, Vector2::zeros(), Vector2::zeros(), Vector2::zeros());
         // Integrals by the trapezoidal rule over the model's own steps: under error control the
-        // steps are those the error control chose (short through stick-slip switches), so the
-        // cycle means are integrated on the grid that resolves the state.
+        // steps are those the error control chose (short through stick-slip switches), ended
+        // early where the integrands bend more than the quadrature tolerance allows.
         let t_end = t0 + self.period;
+        let quadrature_tol = model
+            .run_stats()
+            .filter(|s| s.fixed_step.is_none())
+            .and_then(|s| s.tolerance)
+            .map(|tol| QUADRATURE_FACTOR * tol.sqrt());
         let mut t_prev = t0;
         let mut steps = 0;
+        let mut cuts = 0;
+        let mut limit = f64::INFINITY;
         while model.time() < t_end {
-            model.step_towards(t_end)?;
+            let target = if t_prev + limit < t_end {
+                t_prev + limit
+            } else {
+                t_end
+            };
+            model.step_towards(target)?;
             let t = model.time();
             if t <= t_prev {
+                if target < t_end {
+                    // The cut was below the model's resolution: step freely.
+                    limit = f64::INFINITY;
+                    continue;
+                }
                 // No progress (the model is already at t_end to rounding).
                 break;
+            }
+            if target < t_end && t == target {
+                cuts += 1;
             }
             let h = t - t_prev;
             let s = self.sample(model, Some(h))?;
@@ -367,10 +439,23 @@ impl CycleMeter {
             tail += (0.5 * h) * (prev.tail_force + s.tail_force);
             head += (0.5 * h) * (prev.head_force + s.head_force);
             axis += (0.5 * h) * (prev.axis + s.axis);
+            if let Some(q) = quadrature_tol {
+                limit = match self.history {
+                    Some(hist) => quadrature_step(&hist.before, &prev, &s, hist.step, h, q)
+                        .max(QUADRATURE_MIN_SHRINK * h)
+                        .max(QUADRATURE_MIN_STEP * q * self.period),
+                    None => f64::INFINITY,
+                };
+                self.history = Some(History {
+                    before: prev,
+                    step: h,
+                });
+            }
             prev = s;
             t_prev = t;
             steps += 1;
         }
+        self.quadrature_cuts = cuts;
         self.steps = steps.max(1);
         self.last = Some((model.time(), prev));
         let t = self.period;
@@ -416,6 +501,41 @@ impl CycleMeter {
         })
     }
 }
+
+/// The longest next interval (s) over which the trapezoidal error per unit time of every cycle
+/// mean's integrand, `h^2 |f''| / 12`, stays below `q` times its size, `f''` from the samples
+/// `a`, `b`, `c` (intervals `h0`, `h1`; the second divided difference).
+fn quadrature_step(a: &Sample, b: &Sample, c: &Sample, h0: f64, h1: f64, q: f64) -> f64 {
+    let second = |fa: f64, fb: f64, fc: f64| 2.0 * ((fc - fb) / h1 - (fb - fa) / h0) / (h0 + h1);
+    let bound = |curvature: f64, size: f64| {
+        let curvature = curvature.abs();
+        if curvature > 0.0 {
+            (12.0 * q * size / curvature).sqrt()
+        } else {
+            f64::INFINITY
+        }
+    };
+    let vector = |fa: Vector2<f64>, fb: Vector2<f64>, fc: Vector2<f64>| {
+        let curvature = Vector2::new(second(fa.x, fb.x, fc.x), second(fa.y, fb.y, fc.y)).norm();
+        let size = fa.norm().max(fb.norm()).max(fc.norm()).max(FORCE_FLOOR);
+        bound(curvature, size)
+    };
+    let power = bound(
+        second(a.power, b.power, c.power),
+        a.power
+            .abs()
+            .max(b.power.abs())
+            .max(c.power.abs())
+            .max(POWER_FLOOR),
+    );
+    power
+        .min(vector(a.head_force, b.head_force, c.head_force))
+        .min(vector(a.tail_force, b.tail_force, c.tail_force))
+}
+
+/// The absolute floors of the quadrature control's integrand sizes (model page §8's floors).
+const FORCE_FLOOR: f64 = 1e-6;
+const POWER_FLOOR: f64 = 1e-6;
 
 /// Displacements per cycle below this fraction of the body length count as no motion when
 /// choosing the direction of motion for `F_h` (then the wave direction is used).

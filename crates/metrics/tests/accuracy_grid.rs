@@ -4,6 +4,8 @@
 //! floors of model page §8). The reference is the same model at a 100x tighter
 //! tolerance, whose automatic regularisation band is therefore 100x narrower. The full grid is
 //! `examples/accuracy_grid.rs`.
+//!
+//! Cheap enough for the debug test profile (about 5 s on a loaded 2-core machine).
 
 use chain_dynamics::{Accuracy, Chain, Environment, InitialVelocity, Link, Simulation};
 use gaits::{PaperGait, WaveDirection, one_wavelength_phase_lag};
@@ -64,6 +66,15 @@ fn sample() -> Vec<Case> {
             Chain::prototype_11_link(),
             vec![sand(Preset::FineSandSingleBladeTransverse)],
             PaperGait::forward_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11)).unwrap(),
+        ),
+        // The head-link force here was 0.42 % off with the trapezoidal rule on the integrator's
+        // steps alone (quadrature error: long steps through stick phases); the meter's
+        // quadrature control holds it.
+        case(
+            "paper robot, fine sand, A 30, f 0.2",
+            Chain::prototype_11_link(),
+            vec![sand(Preset::FineSandSingleBladeTransverse)],
+            PaperGait::forward_deg(11, 30.0, 0.2, one_wavelength_phase_lag(11)).unwrap(),
         ),
         case(
             "N 5, 1 kg links, multi-blade longitudinal sand, A 60, f 2",
