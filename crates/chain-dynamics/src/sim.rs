@@ -28,21 +28,29 @@ use crate::{Chain, ChainError, Environment};
 /// `1e-2 tol L / T`, so a tighter tolerance also narrows the band.
 ///
 /// A step ends just past any switch of a link velocity component (a sign change from outside
-/// the band to outside it), so no step integrates across a Coulomb force's jump, and the cycle
-/// means of `nereis-metrics` (trapezoidal rule over the steps) inherit the control.
+/// the band to outside it), so no step integrates across a Coulomb force's jump. Entering or
+/// leaving stick (the band) does not end a step, and the error control is on the velocity, so
+/// a sticking link's force (a constraint force) can bend, or jump when another link sticks or
+/// breaks away, within a step: the cycle means of `nereis-metrics`' `CycleMeter` therefore
+/// control their own quadrature error on top (they end steps early where the integrands bend;
+/// see its docs).
 ///
 /// Measured at [`DEFAULT_TOLERANCE`] (1e-6) on the sampled validation grid of issue 13
-/// (`nereis-metrics`' `accuracy_grid` test: the paper's robot on fine sand; 5 links of 1 kg on
-/// multi-blade sand at A 60 deg, f 2 Hz; the light 15-link robot of issue 13 on Coulomb
-/// 0.12/0.49 at f 0.2 Hz; 21 links on Coulomb 0.8/0.2; 41 links of 1 g on viscous c 0.01;
-/// viscous c 10 at A 5 deg, f 0.2 Hz; the turning gait at psi 20 deg; per-link laws with
+/// (`nereis-metrics`' `accuracy_grid` test: the paper's robot on fine sand at f 1 and 0.2 Hz; 5
+/// links of 1 kg on multi-blade sand at A 60 deg, f 2 Hz; the light 15-link robot of issue 13 on
+/// Coulomb 0.12/0.49 at f 0.2 Hz; 21 links on Coulomb 0.8/0.2; 41 links of 1 g on viscous c
+/// 0.01; viscous c 10 at A 5 deg, f 0.2 Hz; the turning gait at psi 20 deg; per-link laws with
 /// parallel parking): stride, power, head-link force, heading change and lateral displacement of
 /// cycle 4 within 0.3 % (or 1e-5 body lengths, 1e-4 rad, 1e-6 W, 1e-6 N) of the run at a 100x
 /// tighter tolerance. At 1e-5 the stride and power still hold there, but the head-link force
 /// (up to 4x the allowance) and heading change (1.5x) do not. It does not hold everywhere: on
-/// the wider grid of `examples/accuracy_grid.rs` (`--fast`, 9 of 35 cases) the head-link force
-/// of fine sand at f 0.2 Hz, at A 5 deg and on 5 links is 0.44-0.51 % off (1.5-1.7x the
-/// allowance); stride, power, heading and lateral displacement held there. Consecutive cycles of a periodic
+/// the full 35-case grid of `examples/accuracy_grid.rs` (debug build) stride, power, heading and
+/// lateral displacement hold in every case, and the head-link force in 32; it misses on the
+/// paper's robot on fine sand at A 50 deg (0.33 %, 1.1x the allowance), on 21 links on fine sand
+/// (4.9 % of a head-link force of 1.6e-3 N, 16x) and with parallel parking at psi 20 deg (1.6 %,
+/// 5.3x). On the last two the error is quadrature across a force jump inside one step (another
+/// link sticking or breaking away; a head-link switch located late in an 8 ms step); at A 50 deg
+/// quadrature and state error are of the same size (`accuracy_grid --diagnose`). Consecutive cycles of a periodic
 /// steady state differ by noise of the size of the error (on fine sand at 1e-5: about 1e-4 rad
 /// of heading and 1e-5 m laterally per cycle), since the stick-slip switches make the steps
 /// differ from cycle to cycle.
