@@ -45,12 +45,11 @@ use crate::{Chain, ChainError, Environment};
 /// tighter tolerance. At 1e-5 the stride and power still hold there, but the head-link force
 /// (up to 4x the allowance) and heading change (1.5x) do not. It does not hold everywhere: on
 /// the full 35-case grid of `examples/accuracy_grid.rs` (debug build) stride, power, heading and
-/// lateral displacement hold in every case, and the head-link force in 32; it misses on the
-/// paper's robot on fine sand at A 50 deg (0.33 %, 1.1x the allowance), on 21 links on fine sand
-/// (4.9 % of a head-link force of 1.6e-3 N, 16x) and with parallel parking at psi 20 deg (1.6 %,
-/// 5.3x). On the last two the error is quadrature across a force jump inside one step (another
-/// link sticking or breaking away; a head-link switch located late in an 8 ms step); at A 50 deg
-/// quadrature and state error are of the same size (`accuracy_grid --diagnose`). Consecutive cycles of a periodic
+/// lateral displacement hold in every case, and the head-link force in 33; it misses on the
+/// paper's robot on fine sand at A 50 deg (0.33 %, 1.1x the allowance; quadrature and state
+/// error of the same size, `accuracy_grid --diagnose`) and on 21 links on fine sand (4.9 % of a
+/// head-link force of 1.6e-3 N, 16x: quadrature across the jumps of the head link's force
+/// when the tail link sticks or breaks away inside a step, which no step end marks). Consecutive cycles of a periodic
 /// steady state differ by noise of the size of the error (on fine sand at 1e-5: about 1e-4 rad
 /// of heading and 1e-5 m laterally per cycle), since the stick-slip switches make the steps
 /// differ from cycle to cycle.

@@ -238,6 +238,87 @@ struct Sample {
     tail_force: Vector2<f64>,
     head_force: Vector2<f64>,
     axis: Vector2<f64>,
+    tail_link: LinkState,
+    head_link: LinkState,
+}
+
+/// A link's frame and velocity at a sample, to locate its switches.
+#[derive(Clone, Copy, Debug)]
+struct LinkState {
+    /// Unit tangent (world frame).
+    tangent: Vector2<f64>,
+    /// Velocity of the link's centre in its own frame, (tangential, normal) (m/s).
+    velocity: Vector2<f64>,
+}
+
+impl LinkState {
+    fn of<L: Locomotor + ?Sized>(model: &L, i: usize) -> Option<Self> {
+        let (s, c) = model.link_pose(i)?.theta().sin_cos();
+        let v = model.link_velocity(i)?;
+        Some(Self {
+            tangent: Vector2::new(c, s),
+            velocity: Vector2::new(c * v.x + s * v.y, -s * v.x + c * v.y),
+        })
+    }
+}
+
+/// Where, as a fraction of the interval from `a` to `b`, each local velocity component
+/// (tangential, normal) changes sign from outside the band `|v| <= band` to outside it (linear
+/// interpolation), if it does (a sticking link's velocity changes sign within the band by
+/// rounding, with no jump).
+fn crossings(a: &LinkState, b: &LinkState, band: f64) -> [Option<f64>; 2] {
+    let cross = |va: f64, vb: f64| {
+        (va * vb < 0.0 && va.abs() > band && vb.abs() > band)
+            .then(|| va.abs() / (va.abs() + vb.abs()))
+    };
+    [
+        cross(a.velocity.x, b.velocity.x),
+        cross(a.velocity.y, b.velocity.y),
+    ]
+}
+
+/// The correction to the trapezoid `h (f_a + f_b) / 2` of a link's force over an interval in
+/// which a local velocity component changes sign at fraction `theta` (the force component jumps
+/// there): the jump `J` is the change not explained by the previous interval's rate, and the
+/// trapezoid gives it half the interval where it acts for `1 - theta` of it, so the correction
+/// is `(1/2 - theta) h J` along that component's axis. `before`: the previous sample and
+/// interval (its rate is used only if no component switched in it).
+fn switch_correction(
+    band: f64,
+    before: Option<(&Sample, f64)>,
+    a: &Sample,
+    b: &Sample,
+    h: f64,
+    pick: impl Fn(&Sample) -> (Vector2<f64>, LinkState),
+) -> Vector2<f64> {
+    let ((fa, la), (fb, lb)) = (pick(a), pick(b));
+    let theta = crossings(&la, &lb, band);
+    if theta.iter().all(Option::is_none) {
+        return Vector2::zeros();
+    }
+    let rate = match before {
+        Some((p, h0)) => {
+            let (fp, lp) = pick(p);
+            if crossings(&lp, &la, band).iter().all(Option::is_none) && h0 > 0.0 {
+                (fa - fp) / h0
+            } else {
+                Vector2::zeros()
+            }
+        }
+        None => Vector2::zeros(),
+    };
+    let jump = fb - fa - rate * h;
+    let t = (la.tangent + lb.tangent)
+        .try_normalize(0.0)
+        .unwrap_or(lb.tangent);
+    let n = Vector2::new(-t.y, t.x);
+    let mut correction = Vector2::zeros();
+    for (axis, theta) in [t, n].into_iter().zip(theta) {
+        if let Some(theta) = theta {
+            correction += axis * ((0.5 - theta) * h * jump.dot(&axis));
+        }
+    }
+    correction
 }
 
 /// The quadrature control of [`CycleMeter`] under error-controlled integration: the trapezoidal
@@ -276,8 +357,14 @@ struct History {
 /// 0.42 % off at tolerance 1e-6). So the meter controls its own quadrature error: after every step it estimates the integrands' second
 /// derivative from the last three samples and makes the next step end where the trapezoidal
 /// error per unit time, `h^2 |f''| / 12`, stays below `sqrt(tol)` times the integrand's size
-/// (floors 1e-6 N, 1e-6 W), shortening at most 4x per step. Fixed-step and quasi-static runs are
-/// sampled at their own steps, unchanged.
+/// (floors 1e-6 N, 1e-6 W), shortening at most 4x per step. And where a velocity component of
+/// the head or tail link changes sign inside a step (from outside the sign-regularisation band
+/// to outside it), its force component jumps there: the meter locates the switch by linear
+/// interpolation of the velocity and credits the jump (the change not explained by the
+/// previous interval's rate) to the part of the step after it, instead of the trapezoid's half
+/// (parallel parking at psi 20 deg on fine sand: a switch located late in an 8 ms step had put
+/// the head-link force 1.6 % off). Fixed-step and quasi-static runs are sampled at their own
+/// steps, unchanged.
 #[derive(Clone, Debug)]
 pub struct CycleMeter {
     wave: Option<WaveDirection>,
@@ -371,6 +458,8 @@ impl CycleMeter {
             tail_force: model.link_force(0).ok_or_else(missing)?,
             head_force: model.link_force(n - 1).ok_or_else(missing)?,
             axis: head - tail,
+            tail_link: LinkState::of(model, 0).ok_or_else(missing)?,
+            head_link: LinkState::of(model, n - 1).ok_or_else(missing)?,
         })
     }
 
@@ -404,6 +493,7 @@ impl CycleMeter {
         // steps are those the error control chose (short through stick-slip switches), ended
         // early where the integrands bend more than the quadrature tolerance allows.
         let t_end = t0 + self.period;
+        let band = model.run_stats().map_or(0.0, |s| s.regularization);
         let quadrature_tol = model
             .run_stats()
             .filter(|s| s.fixed_step.is_none())
@@ -440,6 +530,12 @@ impl CycleMeter {
             head += (0.5 * h) * (prev.head_force + s.head_force);
             axis += (0.5 * h) * (prev.axis + s.axis);
             if let Some(q) = quadrature_tol {
+                // A head or tail link switch inside the step: the jump where it is.
+                let before = self.history.as_ref().map(|hist| (&hist.before, hist.step));
+                head +=
+                    switch_correction(band, before, &prev, &s, h, |x| (x.head_force, x.head_link));
+                tail +=
+                    switch_correction(band, before, &prev, &s, h, |x| (x.tail_force, x.tail_link));
                 limit = match self.history {
                     Some(hist) => quadrature_step(&hist.before, &prev, &s, hist.step, h, q)
                         .max(QUADRATURE_MIN_SHRINK * h)

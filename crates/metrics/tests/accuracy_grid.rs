@@ -112,6 +112,15 @@ fn sample() -> Vec<Case> {
             vec![sand(Preset::FineSandSingleBladeLongitudinal)],
             PaperGait::turning_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11), 20.0).unwrap(),
         ),
+        // A head-link switch located late in an 8 ms step put the head-link force 1.6 % off
+        // (trapezoid across the jump) before the meter placed the jump where it is.
+        case(
+            "parallel parking psi 20, single-blade transverse sand",
+            Chain::prototype_11_link(),
+            vec![sand(Preset::FineSandSingleBladeTransverse)],
+            PaperGait::parallel_parking_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11), 20.0)
+                .unwrap(),
+        ),
         case(
             "per-link laws (sand / Coulomb 4:1 / viscous), parallel parking psi 10",
             Chain::prototype_11_link(),
