@@ -395,14 +395,13 @@ fn point(sim: &Simulation<PaperGait>, torques: &mut [f64]) -> Result<Point, Box<
     })
 }
 
+/// A run's cycle 3 as metered (if measured), its samples, and the run's work.
+type Trace = (Option<CycleMetrics>, Vec<Point>, RunStats);
+
 /// Cycles 0-2 of a run from rest with the meter, then cycle 3 sampled at every step; with
 /// `landings`, cycle 3's steps are also made to land on each of those times. Returns the meter's
 /// cycle 3 (without landings), the samples, and the run's work.
-fn trace(
-    c: &Case,
-    accuracy: Accuracy,
-    landings: Option<&[f64]>,
-) -> Result<(Option<CycleMetrics>, Vec<Point>, RunStats), Box<dyn Error>> {
+fn trace(c: &Case, accuracy: Accuracy, landings: Option<&[f64]>) -> Result<Trace, Box<dyn Error>> {
     let mk = || {
         Simulation::new(
             c.chain.clone(),
