@@ -44,8 +44,8 @@ use crate::{Chain, ChainError, Environment};
 /// cycle 4 within 0.3 % (or 1e-5 body lengths, 1e-4 rad, 1e-6 W, 1e-6 N) of the run at a 100x
 /// tighter tolerance. At 1e-5 the stride and power still hold there, but the head-link force
 /// (up to 4x the allowance) and heading change (1.5x) do not. It does not hold everywhere: on
-/// the full 35-case grid of `examples/accuracy_grid.rs` (debug build) stride, power, heading and
-/// lateral displacement hold in every case, and the head-link force in 33; it misses on the
+/// the full 33-case grid of `examples/accuracy_grid.rs` stride, power, heading and lateral
+/// displacement hold in every case, and the head-link force in 31; it misses on the
 /// paper's robot on fine sand at A 50 deg (0.33 %, 1.1x the allowance; quadrature and state
 /// error of the same size, `accuracy_grid --diagnose`) and on 21 links on fine sand (4.9 % of a
 /// head-link force of 1.6e-3 N, 16x: quadrature across the jumps of the head link's force
