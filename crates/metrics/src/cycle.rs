@@ -380,6 +380,8 @@ pub struct CycleMeter {
     history: Option<History>,
     /// Steps the quadrature control cut short in the last cycle measured.
     quadrature_cuts: usize,
+    /// The model integrates under error control (the quadrature control is on).
+    error_controlled: bool,
 }
 
 impl CycleMeter {
@@ -409,6 +411,9 @@ impl CycleMeter {
             last: None,
             history: None,
             quadrature_cuts: 0,
+            error_controlled: model
+                .run_stats()
+                .is_some_and(|s| s.fixed_step.is_none() && s.tolerance.is_some()),
         })
     }
 
@@ -428,6 +433,19 @@ impl CycleMeter {
     /// docs; 0 in fixed-step mode).
     pub fn quadrature_cuts(&self) -> usize {
         self.quadrature_cuts
+    }
+
+    /// Link `i`'s state for the switch location (error-controlled runs only; zeros otherwise,
+    /// where it is not used).
+    fn link_state<L: Locomotor + ?Sized>(&self, model: &L, i: usize) -> Option<LinkState> {
+        if self.error_controlled {
+            LinkState::of(model, i)
+        } else {
+            Some(LinkState {
+                tangent: Vector2::zeros(),
+                velocity: Vector2::zeros(),
+            })
+        }
     }
 
     /// The integrands at the model's current time; `step`: the step (s) since the previous
@@ -458,8 +476,8 @@ impl CycleMeter {
             tail_force: model.link_force(0).ok_or_else(missing)?,
             head_force: model.link_force(n - 1).ok_or_else(missing)?,
             axis: head - tail,
-            tail_link: LinkState::of(model, 0).ok_or_else(missing)?,
-            head_link: LinkState::of(model, n - 1).ok_or_else(missing)?,
+            tail_link: self.link_state(model, 0).ok_or_else(missing)?,
+            head_link: self.link_state(model, n - 1).ok_or_else(missing)?,
         })
     }
 
