@@ -39,8 +39,8 @@ use crate::{Chain, ChainError, Environment};
 /// (`nereis-metrics`' `accuracy_grid` test: the paper's robot on fine sand at f 1 and 0.2 Hz; 5
 /// links of 1 kg on multi-blade sand at A 60 deg, f 2 Hz; the light 15-link robot of issue 13 on
 /// Coulomb 0.12/0.49 at f 0.2 Hz; 21 links on Coulomb 0.8/0.2; 41 links of 1 g on viscous c
-/// 0.01; viscous c 10 at A 5 deg, f 0.2 Hz; the turning gait at psi 20 deg; per-link laws with
-/// parallel parking): stride, power, head-link force, heading change and lateral displacement of
+/// 0.01; viscous c 10 at A 5 deg, f 0.2 Hz; the turning gait and parallel parking at psi 20
+/// deg; per-link laws with parallel parking): stride, power, head-link force, heading change and lateral displacement of
 /// cycle 4 within 0.3 % (or 1e-5 body lengths, 1e-4 rad, 1e-6 W, 1e-6 N) of the run at a 100x
 /// tighter tolerance. At 1e-5 the stride and power still hold there, but the head-link force
 /// (up to 4x the allowance) and heading change (1.5x) do not. It does not hold everywhere: on
@@ -49,8 +49,8 @@ use crate::{Chain, ChainError, Environment};
 /// paper's robot on fine sand at A 50 deg (0.33 %, 1.1x the allowance; quadrature and state
 /// error of the same size, `accuracy_grid --diagnose`) and on 21 links on fine sand (4.9 % of a
 /// head-link force of 1.6e-3 N, 16x: quadrature across the jumps of the head link's force
-/// when the tail link sticks or breaks away inside a step, which no step end marks). Consecutive cycles of a periodic
-/// steady state differ by noise of the size of the error (on fine sand at 1e-5: about 1e-4 rad
+/// when the tail link sticks or breaks away inside a step, which no step end marks); Coulomb
+/// 0.2/0.8 holds with no margin (0.99x). Consecutive cycles of a periodic steady state differ by noise of the size of the error (on fine sand at 1e-5: about 1e-4 rad
 /// of heading and 1e-5 m laterally per cycle), since the stick-slip switches make the steps
 /// differ from cycle to cycle.
 ///
