@@ -238,9 +238,133 @@ struct Sample {
     tail_force: Vector2<f64>,
     head_force: Vector2<f64>,
     axis: Vector2<f64>,
+    tail_link: LinkState,
+    head_link: LinkState,
+}
+
+/// A link's frame and velocity at a sample, to locate its switches.
+#[derive(Clone, Copy, Debug)]
+struct LinkState {
+    /// Unit tangent (world frame).
+    tangent: Vector2<f64>,
+    /// Velocity of the link's centre in its own frame, (tangential, normal) (m/s).
+    velocity: Vector2<f64>,
+}
+
+impl LinkState {
+    fn of<L: Locomotor + ?Sized>(model: &L, i: usize) -> Option<Self> {
+        let (s, c) = model.link_pose(i)?.theta().sin_cos();
+        let v = model.link_velocity(i)?;
+        Some(Self {
+            tangent: Vector2::new(c, s),
+            velocity: Vector2::new(c * v.x + s * v.y, -s * v.x + c * v.y),
+        })
+    }
+}
+
+/// Where, as a fraction of the interval from `a` to `b`, each local velocity component
+/// (tangential, normal) changes sign from outside the band `|v| <= band` to outside it (linear
+/// interpolation), if it does (a sticking link's velocity changes sign within the band by
+/// rounding, with no jump).
+fn crossings(a: &LinkState, b: &LinkState, band: f64) -> [Option<f64>; 2] {
+    let cross = |va: f64, vb: f64| {
+        (va * vb < 0.0 && va.abs() > band && vb.abs() > band)
+            .then(|| va.abs() / (va.abs() + vb.abs()))
+    };
+    [
+        cross(a.velocity.x, b.velocity.x),
+        cross(a.velocity.y, b.velocity.y),
+    ]
+}
+
+/// The correction to the trapezoid `h (f_a + f_b) / 2` of a link's force over an interval in
+/// which a local velocity component changes sign at fraction `theta` (the force component jumps
+/// there): the jump `J` is the change not explained by the previous interval's rate, and the
+/// trapezoid gives it half the interval where it acts for `1 - theta` of it, so the correction
+/// is `(1/2 - theta) h J` along that component's axis. `before`: the previous sample and
+/// interval (its rate is used only if no component switched in it).
+fn switch_correction(
+    band: f64,
+    before: Option<(&Sample, f64)>,
+    a: &Sample,
+    b: &Sample,
+    h: f64,
+    pick: impl Fn(&Sample) -> (Vector2<f64>, LinkState),
+) -> Vector2<f64> {
+    let ((fa, la), (fb, lb)) = (pick(a), pick(b));
+    let theta = crossings(&la, &lb, band);
+    if theta.iter().all(Option::is_none) {
+        return Vector2::zeros();
+    }
+    let rate = match before {
+        Some((p, h0)) => {
+            let (fp, lp) = pick(p);
+            if crossings(&lp, &la, band).iter().all(Option::is_none) && h0 > 0.0 {
+                (fa - fp) / h0
+            } else {
+                Vector2::zeros()
+            }
+        }
+        None => Vector2::zeros(),
+    };
+    let jump = fb - fa - rate * h;
+    let t = (la.tangent + lb.tangent)
+        .try_normalize(0.0)
+        .unwrap_or(lb.tangent);
+    let n = Vector2::new(-t.y, t.x);
+    let mut correction = Vector2::zeros();
+    for (axis, theta) in [t, n].into_iter().zip(theta) {
+        if let Some(theta) = theta {
+            correction += axis * ((0.5 - theta) * h * jump.dot(&axis));
+        }
+    }
+    correction
+}
+
+/// The quadrature control of [`CycleMeter`] under error-controlled integration: the trapezoidal
+/// error per unit time of a cycle mean's integrand over the next interval, `h^2 |f''| / 12`, is
+/// kept below `QUADRATURE_FACTOR sqrt(tol)` times the integrand's size (`tol` the integration
+/// tolerance). The trapezoidal rule's error is second order in the interval, so its tolerance
+/// follows `sqrt(tol)`: a 100x tighter reference integrates its means 10x more accurately. (0.3
+/// also held the fine-sand cases, but cut steps so short that the light 15-link Coulomb robot's
+/// head-link force, a constraint force read off the implicit step, got 1.7 % off.)
+const QUADRATURE_FACTOR: f64 = 1.0;
+
+/// The quadrature control shortens the next interval to at least this fraction of the last.
+const QUADRATURE_MIN_SHRINK: f64 = 0.25;
+
+/// The quadrature control never asks for intervals shorter than this times its tolerance times
+/// the period: at a jump of an integrand (a stick-slip switch) its curvature estimate has no
+/// bound, and an interval of `0.1 q T` leaves at most `0.05 q` of the jump in the mean.
+const QUADRATURE_MIN_STEP: f64 = 0.1;
+
+/// The sample before the last one and the interval between them, for the quadrature control.
+#[derive(Clone, Copy, Debug)]
+struct History {
+    /// The sample before the last, and the interval (s) from it to the last sample.
+    before: Sample,
+    step: f64,
 }
 
 /// Measures whole cycles of a [`Locomotor`], reusing its buffers (no allocation per step).
+///
+/// # Quadrature
+/// The cycle means (power, head-link force, body axis) are trapezoidal sums over the model's
+/// steps. Under error-controlled integration (`chain-dynamics`' `Accuracy::tolerance`) the
+/// steps resolve the state, but not necessarily the means' integrands: while a link sticks its
+/// force is a constraint force that bends within steps the state's error control lets grow long
+/// (on fine sand at f 0.2 Hz, the paper's robot at A 30 deg, such steps left the head-link force
+/// 0.42 % off at tolerance 1e-6). So the meter controls its own quadrature error: after every step it estimates the integrands' second
+/// derivative from the last three samples and makes the next step end where the trapezoidal
+/// error per unit time, `h^2 |f''| / 12`, stays below `sqrt(tol)` times the integrand's size
+/// (floors 1e-6 N, 1e-6 W), shortening at most 4x per step. And where a velocity component of
+/// the head or tail link changes sign inside a step (from outside the sign-regularisation band
+/// to outside it), its force component jumps there: the meter locates the switch by linear
+/// interpolation of the velocity and credits the jump (the change not explained by the
+/// previous interval's rate) to the part of the step after it, instead of the trapezoid's half
+/// (parallel parking at psi 20 deg on fine sand: a switch located late in an 8 ms step had put
+/// the head-link force 1.6 % off). Fixed-step and quasi-static runs are sampled at their own
+/// steps, unchanged.
 #[derive(Clone, Debug)]
 pub struct CycleMeter {
     wave: Option<WaveDirection>,
@@ -252,6 +376,12 @@ pub struct CycleMeter {
     weight_per_period: f64,
     body_length: f64,
     last: Option<(f64, Sample)>,
+    /// The interval before the last sample (quadrature control).
+    history: Option<History>,
+    /// Steps the quadrature control cut short in the last cycle measured.
+    quadrature_cuts: usize,
+    /// The model integrates under error control (the quadrature control is on).
+    error_controlled: bool,
 }
 
 impl CycleMeter {
@@ -279,6 +409,11 @@ impl CycleMeter {
             weight_per_period: chain.total_mass() * STANDARD_GRAVITY / period,
             body_length: chain.body_length(),
             last: None,
+            history: None,
+            quadrature_cuts: 0,
+            error_controlled: model
+                .run_stats()
+                .is_some_and(|s| s.fixed_step.is_none() && s.tolerance.is_some()),
         })
     }
 
@@ -292,6 +427,25 @@ impl CycleMeter {
     /// model's nominal step (under error control the steps vary from cycle to cycle).
     pub fn steps_per_cycle(&self) -> usize {
         self.steps
+    }
+
+    /// Steps of the last cycle measured that the quadrature control ended early (see the type's
+    /// docs; 0 in fixed-step mode).
+    pub fn quadrature_cuts(&self) -> usize {
+        self.quadrature_cuts
+    }
+
+    /// Link `i`'s state for the switch location (error-controlled runs only; zeros otherwise,
+    /// where it is not used).
+    fn link_state<L: Locomotor + ?Sized>(&self, model: &L, i: usize) -> Option<LinkState> {
+        if self.error_controlled {
+            LinkState::of(model, i)
+        } else {
+            Some(LinkState {
+                tangent: Vector2::zeros(),
+                velocity: Vector2::zeros(),
+            })
+        }
     }
 
     /// The integrands at the model's current time; `step`: the step (s) since the previous
@@ -322,6 +476,8 @@ impl CycleMeter {
             tail_force: model.link_force(0).ok_or_else(missing)?,
             head_force: model.link_force(n - 1).ok_or_else(missing)?,
             axis: head - tail,
+            tail_link: self.link_state(model, 0).ok_or_else(missing)?,
+            head_link: self.link_state(model, n - 1).ok_or_else(missing)?,
         })
     }
 
@@ -340,7 +496,10 @@ impl CycleMeter {
         let start = match self.last {
             // The previous cycle's last sample starts this one (the accumulators hold it).
             Some((t, s)) if t == t0 => s,
-            _ => self.sample(model, None)?,
+            _ => {
+                self.history = None;
+                self.sample(model, None)?
+            }
         };
         self.joints.restart();
         let com0 = model.centre_of_mass();
@@ -349,17 +508,38 @@ impl CycleMeter {
         let (mut power, mut tail, mut head, mut axis) =
             (0.0, Vector2::zeros(), Vector2::zeros(), Vector2::zeros());
         // Integrals by the trapezoidal rule over the model's own steps: under error control the
-        // steps are those the error control chose (short through stick-slip switches), so the
-        // cycle means are integrated on the grid that resolves the state.
+        // steps are those the error control chose (short through stick-slip switches), ended
+        // early where the integrands bend more than the quadrature tolerance allows.
         let t_end = t0 + self.period;
+        let band = model.run_stats().map_or(0.0, |s| s.regularization);
+        let quadrature_tol = model
+            .run_stats()
+            .filter(|s| s.fixed_step.is_none())
+            .and_then(|s| s.tolerance)
+            .map(|tol| QUADRATURE_FACTOR * tol.sqrt());
         let mut t_prev = t0;
         let mut steps = 0;
+        let mut cuts = 0;
+        let mut limit = f64::INFINITY;
         while model.time() < t_end {
-            model.step_towards(t_end)?;
+            let target = if t_prev + limit < t_end {
+                t_prev + limit
+            } else {
+                t_end
+            };
+            model.step_towards(target)?;
             let t = model.time();
             if t <= t_prev {
+                if target < t_end {
+                    // The cut was below the model's resolution: step freely.
+                    limit = f64::INFINITY;
+                    continue;
+                }
                 // No progress (the model is already at t_end to rounding).
                 break;
+            }
+            if target < t_end && t == target {
+                cuts += 1;
             }
             let h = t - t_prev;
             let s = self.sample(model, Some(h))?;
@@ -367,10 +547,29 @@ impl CycleMeter {
             tail += (0.5 * h) * (prev.tail_force + s.tail_force);
             head += (0.5 * h) * (prev.head_force + s.head_force);
             axis += (0.5 * h) * (prev.axis + s.axis);
+            if let Some(q) = quadrature_tol {
+                // A head or tail link switch inside the step: the jump where it is.
+                let before = self.history.as_ref().map(|hist| (&hist.before, hist.step));
+                head +=
+                    switch_correction(band, before, &prev, &s, h, |x| (x.head_force, x.head_link));
+                tail +=
+                    switch_correction(band, before, &prev, &s, h, |x| (x.tail_force, x.tail_link));
+                limit = match self.history {
+                    Some(hist) => quadrature_step(&hist.before, &prev, &s, hist.step, h, q)
+                        .max(QUADRATURE_MIN_SHRINK * h)
+                        .max(QUADRATURE_MIN_STEP * q * self.period),
+                    None => f64::INFINITY,
+                };
+                self.history = Some(History {
+                    before: prev,
+                    step: h,
+                });
+            }
             prev = s;
             t_prev = t;
             steps += 1;
         }
+        self.quadrature_cuts = cuts;
         self.steps = steps.max(1);
         self.last = Some((model.time(), prev));
         let t = self.period;
@@ -416,6 +615,41 @@ impl CycleMeter {
         })
     }
 }
+
+/// The longest next interval (s) over which the trapezoidal error per unit time of every cycle
+/// mean's integrand, `h^2 |f''| / 12`, stays below `q` times its size, `f''` from the samples
+/// `a`, `b`, `c` (intervals `h0`, `h1`; the second divided difference).
+fn quadrature_step(a: &Sample, b: &Sample, c: &Sample, h0: f64, h1: f64, q: f64) -> f64 {
+    let second = |fa: f64, fb: f64, fc: f64| 2.0 * ((fc - fb) / h1 - (fb - fa) / h0) / (h0 + h1);
+    let bound = |curvature: f64, size: f64| {
+        let curvature = curvature.abs();
+        if curvature > 0.0 {
+            (12.0 * q * size / curvature).sqrt()
+        } else {
+            f64::INFINITY
+        }
+    };
+    let vector = |fa: Vector2<f64>, fb: Vector2<f64>, fc: Vector2<f64>| {
+        let curvature = Vector2::new(second(fa.x, fb.x, fc.x), second(fa.y, fb.y, fc.y)).norm();
+        let size = fa.norm().max(fb.norm()).max(fc.norm()).max(FORCE_FLOOR);
+        bound(curvature, size)
+    };
+    let power = bound(
+        second(a.power, b.power, c.power),
+        a.power
+            .abs()
+            .max(b.power.abs())
+            .max(c.power.abs())
+            .max(POWER_FLOOR),
+    );
+    power
+        .min(vector(a.head_force, b.head_force, c.head_force))
+        .min(vector(a.tail_force, b.tail_force, c.tail_force))
+}
+
+/// The absolute floors of the quadrature control's integrand sizes (model page §8's floors).
+const FORCE_FLOOR: f64 = 1e-6;
+const POWER_FLOOR: f64 = 1e-6;
 
 /// Displacements per cycle below this fraction of the body length count as no motion when
 /// choosing the direction of motion for `F_h` (then the wave direction is used).

@@ -4,6 +4,8 @@
 //! floors of model page §8). The reference is the same model at a 100x tighter
 //! tolerance, whose automatic regularisation band is therefore 100x narrower. The full grid is
 //! `examples/accuracy_grid.rs`.
+//!
+//! Cheap enough for the debug test profile (about 5 s on a loaded 2-core machine).
 
 use chain_dynamics::{Accuracy, Chain, Environment, InitialVelocity, Link, Simulation};
 use gaits::{PaperGait, WaveDirection, one_wavelength_phase_lag};
@@ -65,6 +67,15 @@ fn sample() -> Vec<Case> {
             vec![sand(Preset::FineSandSingleBladeTransverse)],
             PaperGait::forward_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11)).unwrap(),
         ),
+        // The head-link force here was 0.42 % off with the trapezoidal rule on the integrator's
+        // steps alone (quadrature error: long steps through stick phases); the meter's
+        // quadrature control holds it.
+        case(
+            "paper robot, fine sand, A 30, f 0.2",
+            Chain::prototype_11_link(),
+            vec![sand(Preset::FineSandSingleBladeTransverse)],
+            PaperGait::forward_deg(11, 30.0, 0.2, one_wavelength_phase_lag(11)).unwrap(),
+        ),
         case(
             "N 5, 1 kg links, multi-blade longitudinal sand, A 60, f 2",
             chain(5, 0.1, 1.0),
@@ -100,6 +111,15 @@ fn sample() -> Vec<Case> {
             Chain::prototype_11_link(),
             vec![sand(Preset::FineSandSingleBladeLongitudinal)],
             PaperGait::turning_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11), 20.0).unwrap(),
+        ),
+        // A head-link switch located late in an 8 ms step put the head-link force 1.6 % off
+        // (trapezoid across the jump) before the meter placed the jump where it is.
+        case(
+            "parallel parking psi 20, single-blade transverse sand",
+            Chain::prototype_11_link(),
+            vec![sand(Preset::FineSandSingleBladeTransverse)],
+            PaperGait::parallel_parking_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11), 20.0)
+                .unwrap(),
         ),
         case(
             "per-link laws (sand / Coulomb 4:1 / viscous), parallel parking psi 10",
