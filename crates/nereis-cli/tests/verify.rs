@@ -2,7 +2,7 @@
 //!
 //! What makes these tests able to fail: a deliberately coarse fixed step (4 steps per cycle on
 //! a viscous 5-link robot) must be reported as far off (and flagged as coarser than the laws'
-//! choice), error control at 1e-6 must be reported within 0.3 %, and the reported difference
+//! choice), error control at 1e-6 must be reported within 0.3 % (or the metric's absolute floor), and the reported difference
 //! must be the tighter run's value minus this run's, for a tighter run that is an independent
 //! simulation with 10x the steps.
 
@@ -44,6 +44,43 @@ fn simulate(path: &PathBuf, args: &[&str]) -> (serde_json::Value, String) {
     (value, String::from_utf8(out.stderr).unwrap())
 }
 
+/// The largest reported difference of a `simulate --json --verify` object in units of issue
+/// 13's allowance: 0.3 % of the reference value, or the metric's absolute floor (model page §8:
+/// 1e-5 body lengths, 1e-4 rad, 1e-6 W, 1e-6 N) when that is larger: the criterion of the
+/// sampled grid test (`nereis_metrics::MetricDifferences::worst_ratio`). The body length is the
+/// run's stride over its stride in body lengths.
+fn worst_ratio(run: &serde_json::Value) -> f64 {
+    let num = |v: &serde_json::Value, key: &str| {
+        v[key]
+            .as_f64()
+            .unwrap_or_else(|| panic!("no number at {key}: {v}"))
+    };
+    let body_length = num(run, "stride_m") / num(run, "stride_body_lengths");
+    assert!(
+        body_length.is_finite() && body_length > 0.0,
+        "{body_length}"
+    );
+    let len = 1e-5 * body_length;
+    let d = &run["verify"]["differences"];
+    let r = &run["verify"]["reference"];
+    [
+        (num(d, "stride_m"), num(r, "stride_m"), len),
+        (num(d, "lateral_m"), num(r, "lateral_m_per_cycle"), len),
+        (num(d, "power_w"), num(r, "power_w"), 1e-6),
+        (num(d, "head_force_n"), num(r, "head_force_n"), 1e-6),
+        (
+            num(d, "heading_change_rad"),
+            num(r, "heading_change_deg_per_cycle").to_radians(),
+            1e-4,
+        ),
+    ]
+    .into_iter()
+    .map(|(diff, reference, floor): (f64, f64, f64)| {
+        diff.abs() / (3e-3 * reference.abs()).max(floor)
+    })
+    .fold(0.0, f64::max)
+}
+
 #[test]
 fn verify_reports_error_control_within_and_a_coarse_step_outside_the_tolerance() {
     // Error control at 1e-6: every metric within 0.3 % (or its floor) of the 10x tighter run.
@@ -54,8 +91,11 @@ fn verify_reports_error_control_within_and_a_coarse_step_outside_the_tolerance()
     let v = &good["verify"];
     assert_eq!(v["factor"], 10.0);
     assert_eq!(v["steady"], true);
-    let err = v["max_error"].as_f64().unwrap();
-    assert!(err < 3e-3, "tolerance 1e-6 reported {err:.2e} off");
+    let ratio = worst_ratio(&good);
+    assert!(
+        ratio <= 1.0,
+        "tolerance 1e-6 reported {ratio:.2} x the allowance"
+    );
     assert_eq!(good["accuracy"]["tolerance"], 1e-6);
     assert_eq!(v["accuracy"]["tolerance"], 1e-7);
     let steps = good["accuracy"]["steps_accepted"].as_u64().unwrap();
@@ -70,8 +110,11 @@ fn verify_reports_error_control_within_and_a_coarse_step_outside_the_tolerance()
         &scenario("coarse.toml", "steps_per_cycle = 4"),
         &["--json", "--verify"],
     );
-    let err = bad["verify"]["max_error"].as_f64().unwrap();
-    assert!(err > 3e-3, "4 steps per cycle reported only {err:.2e} off");
+    let ratio = worst_ratio(&bad);
+    assert!(
+        ratio > 1.0,
+        "4 steps per cycle reported only {ratio:.2} x the allowance"
+    );
     assert_eq!(bad["coarse_fixed_step"], true);
     assert!(stderr.contains("coarser"), "{stderr}");
 }
