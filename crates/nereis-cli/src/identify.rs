@@ -3,9 +3,11 @@
 //!
 //! RUNS.toml:
 //! ```toml
-//! skip_cycles = 1                  # optional (default 1)
+//! residuals = "positions"          # optional: positions (default) or metrics
 //! confidence = 0.95                # optional (default 0.95)
-//! metrics = ["stride", "lateral"]  # optional: stride, lateral, heading
+//! tolerance = 1e-8                 # optional: error control of the fit's simulations (default 1e-8)
+//! skip_cycles = 1                  # metrics only, optional (default 1)
+//! metrics = ["stride", "lateral"]  # metrics only, optional: stride, lateral, heading
 //! [[fit]]                          # one per fitted key
 //! key = "substrate.tangential.mu"
 //! initial = 0.8
@@ -19,7 +21,8 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use nereis_optimize::{
-    FitMetric, FitOptions, FitParameter, MarkerTracks, MeasuredRun, fit_substrate,
+    FitMetric, FitOptions, FitParameter, FitResiduals, MarkerTracks, MeasuredRun, ResidualSource,
+    fit_substrate,
 };
 use serde::Deserialize;
 
@@ -43,6 +46,10 @@ pub struct IdentifyArgs {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RunsFile {
+    #[serde(default)]
+    residuals: FitResiduals,
+    #[serde(default)]
+    tolerance: Option<f64>,
     #[serde(default = "one")]
     skip_cycles: usize,
     #[serde(default = "ninety_five")]
@@ -189,14 +196,17 @@ pub fn run(args: &IdentifyArgs) -> Result<(), CliError> {
             tracks: read_markers(&markers)?,
         });
     }
+    let defaults = FitOptions::default();
     let options = FitOptions {
+        residuals: file.residuals,
+        tolerance: file.tolerance.or(defaults.tolerance),
         skip_cycles: file.skip_cycles,
         confidence: file.confidence,
         metrics: file
             .metrics
             .clone()
-            .unwrap_or_else(|| FitOptions::default().metrics),
-        ..FitOptions::default()
+            .unwrap_or_else(|| defaults.metrics.clone()),
+        ..defaults
     };
     let params: Vec<FitParameter> = file
         .fit
@@ -237,10 +247,29 @@ pub fn run(args: &IdentifyArgs) -> Result<(), CliError> {
         let residuals: Vec<serde_json::Value> = result
             .residuals
             .iter()
-            .map(|r| {
-                serde_json::json!({
-                    "run": r.run, "cycle": r.cycle, "metric": r.metric.name(),
+            .map(|r| match r.source {
+                ResidualSource::Position {
+                    link,
+                    time_s,
+                    coordinate,
+                } => serde_json::json!({
+                    "run": r.run, "link": link, "time_s": time_s,
+                    "coordinate": coordinate.name(),
                     "measured": r.measured, "fitted": r.fitted, "residual": r.residual(),
+                }),
+                ResidualSource::Metric { cycle, metric } => serde_json::json!({
+                    "run": r.run, "cycle": cycle, "metric": metric.name(),
+                    "measured": r.measured, "fitted": r.fitted, "residual": r.residual(),
+                }),
+            })
+            .collect();
+        let frames: Vec<serde_json::Value> = result
+            .frames
+            .iter()
+            .zip(&runs)
+            .map(|(f, run)| {
+                serde_json::json!({
+                    "run": run.name, "angle_rad": f.angle_rad, "x_m": f.x_m, "y_m": f.y_m,
                 })
             })
             .collect();
@@ -248,22 +277,29 @@ pub fn run(args: &IdentifyArgs) -> Result<(), CliError> {
             "{}",
             serde_json::json!({
                 "parameters": params,
+                "residual_kind": result.kind.name(),
                 "confidence": result.confidence,
                 "rss": result.rss,
                 "dof": result.dof,
+                "noise_m": result.noise_m,
                 "simulations": result.simulations,
+                "steps": result.steps,
+                "newton_iterations": result.newton_iterations,
+                "frames": frames,
                 "residuals": residuals,
             })
         );
     } else {
         println!(
-            "{}: {} runs, {} residuals, {:.0} % intervals (t = {:.4}, {} dof)",
+            "{}: {} runs, {} {} residuals, {:.0} % intervals (t = {:.4}, {} dof), noise {:.3e} m",
             path.display(),
             runs.len(),
             result.residuals.len(),
+            result.kind.name(),
             100.0 * result.confidence,
             result.t_quantile,
-            result.dof
+            result.dof,
+            result.noise_m
         );
         for (i, key) in keys.iter().enumerate() {
             println!(
@@ -271,17 +307,35 @@ pub fn run(args: &IdentifyArgs) -> Result<(), CliError> {
                 key, result.estimate[i], result.std_error[i], result.ci_low[i], result.ci_high[i]
             );
         }
-        println!("  run,cycle,metric,measured_m,fitted_m,residual_m");
-        for r in &result.residuals {
+        for (f, run) in result.frames.iter().zip(&runs) {
             println!(
-                "  {},{},{},{:.6e},{:.6e},{:.3e}",
-                r.run,
-                r.cycle,
-                r.metric.name(),
-                r.measured,
-                r.fitted,
-                r.residual()
+                "  camera frame of {}: angle {:.6} rad, shift ({:.6}, {:.6}) m",
+                run.name, f.angle_rad, f.x_m, f.y_m
             );
+        }
+        match result.kind {
+            FitResiduals::Metrics => {
+                println!("  run,cycle,metric,measured_m,fitted_m,residual_m");
+                for r in &result.residuals {
+                    if let ResidualSource::Metric { cycle, metric } = r.source {
+                        println!(
+                            "  {},{},{},{:.6e},{:.6e},{:.3e}",
+                            r.run,
+                            cycle,
+                            metric.name(),
+                            r.measured,
+                            r.fitted,
+                            r.residual()
+                        );
+                    }
+                }
+            }
+            FitResiduals::Positions if args.residuals.is_none() => {
+                println!(
+                    "  (--residuals FILE.csv writes the residual table: one row per residual)"
+                );
+            }
+            FitResiduals::Positions => {}
         }
     }
     Ok(())

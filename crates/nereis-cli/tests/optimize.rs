@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use nereis::metrics::{GaitSpec, Law, ModelKind, Scenario};
-use nereis_optimize::simulate_tracks;
+use nereis_optimize::{FitOptions, sample_tracks};
 
 const BIN: &str = env!("CARGO_BIN_EXE_nereis");
 
@@ -180,13 +180,17 @@ fn optimize_rejects_bad_arguments_with_status_2() {
     }
 }
 
-/// Synthetic run made by the library with c_T = 0.44 kg/s; the file starts from 0.3: the fit
-/// recovers 0.44 to 1e-6 (zero noise) and reports a residual table.
+/// Synthetic run made by the library with c_T = 0.44 kg/s (three markers at 25 frames/s for
+/// 5 s); the file starts from 0.3: the positions fit recovers 0.44 to 1e-6 (zero noise) and
+/// writes one residual row per marker coordinate per frame; the metrics fit does as well.
 #[test]
 fn identify_recovers_the_tangential_coefficient_of_a_synthetic_run() {
     let dir = scratch("identify");
     let mut csv = String::from("time_s,link,x_m,y_m\n");
-    let (tracks, _, _) = simulate_tracks(&library_scenario(30.0), &[0, 2, 4], 5).unwrap();
+    let mut s = library_scenario(30.0);
+    s.simulation.tolerance = FitOptions::default().tolerance;
+    let times: Vec<f64> = (0..=125).map(|k| k as f64 / 25.0).collect();
+    let tracks = sample_tracks(&s, &[0, 2, 4], &times).unwrap();
     for k in 0..tracks.times.len() {
         for (m, link) in tracks.links.iter().enumerate() {
             let p = tracks.xy[m][k];
@@ -195,11 +199,7 @@ fn identify_recovers_the_tangential_coefficient_of_a_synthetic_run() {
     }
     std::fs::write(dir.join("run.csv"), csv).unwrap();
     std::fs::copy(scenario(), dir.join("run.toml")).unwrap();
-    std::fs::write(
-        dir.join("runs.toml"),
-        r#"
-skip_cycles = 1
-metrics = ["stride", "lateral", "heading"]
+    let runs = r#"
 [[fit]]
 key = "substrate.tangential.c"
 initial = 0.3
@@ -207,9 +207,8 @@ initial = 0.3
 name = "A30"
 scenario = "run.toml"
 markers = "run.csv"
-"#,
-    )
-    .unwrap();
+"#;
+    std::fs::write(dir.join("runs.toml"), runs).unwrap();
     let residuals = dir.join("residuals.csv");
     let o = nereis(&[
         "identify",
@@ -222,12 +221,47 @@ markers = "run.csv"
     let p = &v["parameters"][0];
     assert_eq!(p["key"], "substrate.tangential.c");
     approx::assert_relative_eq!(p["estimate"].as_f64().unwrap(), 0.44, max_relative = 1e-6);
+    assert_eq!(v["residual_kind"], "positions");
+    // 126 frames x 3 markers x 2 coordinates; 1 parameter and 3 for the camera frame.
+    assert_eq!(v["residuals"].as_array().unwrap().len(), 126 * 3 * 2);
+    assert_eq!(v["dof"], 126 * 3 * 2 - 1 - 3);
+    assert_eq!(v["residuals"][3]["link"], 2);
+    assert_eq!(v["residuals"][3]["coordinate"], "y");
+    assert_eq!(v["frames"].as_array().unwrap().len(), 1);
+    let table = std::fs::read_to_string(&residuals).unwrap();
+    assert!(
+        table.starts_with("run,link,time_s,coordinate,measured_m,fitted_m,residual_m\nA30,0,0,x,")
+    );
+    assert_eq!(table.lines().count(), 1 + 126 * 3 * 2);
+
+    std::fs::write(
+        dir.join("metrics.toml"),
+        format!("residuals = \"metrics\"\nskip_cycles = 1\nmetrics = [\"stride\", \"lateral\", \"heading\"]\n{runs}"),
+    )
+    .unwrap();
+    let v = json(&nereis(&[
+        "identify",
+        dir.join("metrics.toml").to_str().unwrap(),
+        "--json",
+    ]));
+    approx::assert_relative_eq!(
+        v["parameters"][0]["estimate"].as_f64().unwrap(),
+        0.44,
+        max_relative = 1e-6
+    );
     // Cycles 1 and 3 of 5, three metrics.
     assert_eq!(v["residuals"].as_array().unwrap().len(), 6);
-    let table = std::fs::read_to_string(residuals).unwrap();
-    assert!(table.starts_with("run,cycle,metric,measured,fitted,residual\n"));
+    assert_eq!(v["residuals"][2]["metric"], "heading");
 
     std::fs::write(dir.join("bad.toml"), "[[fit]]\nkey = \"x\"\n").unwrap();
     let o = nereis(&["identify", dir.join("bad.toml").to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));
+    std::fs::write(
+        dir.join("bad-kind.toml"),
+        format!("residuals = \"pixels\"\n{runs}"),
+    )
+    .unwrap();
+    let o = nereis(&["identify", dir.join("bad-kind.toml").to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("positions"));
 }

@@ -1,16 +1,21 @@
 //! Least-squares identification of substrate parameters from tracked runs.
 
 use std::fmt::Display;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 
 use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt};
 use nalgebra_lm::{DMatrix, DVector, Dyn, Owned};
+use nereis::dynamics::RunStats;
+use nereis::gaits::WaveDirection;
 use nereis::metrics::Scenario;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use rand_xoshiro::rand_core::{RngCore, SeedableRng};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::{KinematicMetrics, MarkerTracks, OptimizeError, measure_cycles, simulate_tracks};
+use crate::kinematics::sample_tracks_counted;
+use crate::{KinematicMetrics, MarkerTracks, OptimizeError, measure_cycles};
 
 /// One measured run: marker tracks recorded while the robot executed the gait of its
 /// scenario (the scenario the builder makes for it; time 0 = the gait's start from rest).
@@ -31,7 +36,33 @@ pub struct FitParameter {
     pub initial: f64,
 }
 
-/// Which per-cycle metrics enter the residuals.
+/// What the residuals of a fit are.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FitResiduals {
+    /// Every coordinate of every marker at every sample (the default): measured minus the
+    /// simulation sampled at the same times and mapped into the camera's frame by a rigid
+    /// motion fitted per run ([`rigid_alignment`], 3 degrees of freedom per run). For
+    /// independent Gaussian marker noise this is the maximum-likelihood fit.
+    #[default]
+    Positions,
+    /// The per-cycle metrics [`FitOptions::metrics`] of alternate cycles from
+    /// [`FitOptions::skip_cycles`] on (stride, lateral motion, heading: fewer, derived
+    /// residuals; kept for comparison).
+    Metrics,
+}
+
+impl FitResiduals {
+    /// `positions` or `metrics`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            FitResiduals::Positions => "positions",
+            FitResiduals::Metrics => "metrics",
+        }
+    }
+}
+
+/// Which per-cycle metrics enter the residuals of a [`FitResiduals::Metrics`] fit.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum FitMetric {
@@ -58,43 +89,96 @@ impl FitMetric {
 /// How a fit runs.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct FitOptions {
-    /// Cycles skipped at the start of each run (default 1).
+    /// What the residuals are (default [`FitResiduals::Positions`]).
+    pub residuals: FitResiduals,
+    /// [`FitResiduals::Metrics`] only: cycles skipped at the start of each run (default 1).
     pub skip_cycles: usize,
-    /// The metrics in the residuals (default stride and lateral displacement).
+    /// [`FitResiduals::Metrics`] only: the metrics in the residuals (default stride and
+    /// lateral displacement).
     pub metrics: Vec<FitMetric>,
     /// Confidence level of the intervals (default 0.95).
     pub confidence: f64,
-    /// Relative step of the forward-difference Jacobian (default 1e-3; the step is this times
-    /// `max(|x|, 1e-3)`). Not finer by default: where the links stick and slip irregularly
-    /// (e.g. fine sand at A = 30 deg with the tangential mu near 0.8) the per-cycle metrics
-    /// are rough at the 1e-6 scale (lateral displacements jump by 1e-5 m) and a finer
-    /// difference quotient is noise.
+    /// Relative step of the central-difference Jacobian (default [`FitOptions::DEFAULT_STEP`];
+    /// the step is this times `max(|x|, 1e-3)`).
     pub relative_step: f64,
+    /// The relative tolerance of error control that the fit's simulations run at, replacing
+    /// the scenarios' fixed-step settings (default [`FitOptions::DEFAULT_TOLERANCE`]; `None`:
+    /// the scenarios' own settings). See [`fit_substrate`] for why.
+    pub tolerance: Option<f64>,
+}
+
+impl FitOptions {
+    /// The default error-control tolerance of the fit's simulations, 1e-8.
+    pub const DEFAULT_TOLERANCE: f64 = 1e-8;
+    /// The default relative step of the Jacobian, 1e-4.
+    pub const DEFAULT_STEP: f64 = 1e-4;
 }
 
 impl Default for FitOptions {
     fn default() -> Self {
         Self {
+            residuals: FitResiduals::Positions,
             skip_cycles: 1,
             metrics: vec![FitMetric::Stride, FitMetric::Lateral],
             confidence: 0.95,
-            relative_step: 1e-3,
+            relative_step: Self::DEFAULT_STEP,
+            tolerance: Some(Self::DEFAULT_TOLERANCE),
         }
     }
 }
 
-/// One residual: run, cycle, metric, measured and fitted value (m).
+/// A coordinate of a marker position.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Coordinate {
+    /// The camera frame's x.
+    X,
+    /// The camera frame's y.
+    Y,
+}
+
+impl Coordinate {
+    /// `x` or `y`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Coordinate::X => "x",
+            Coordinate::Y => "y",
+        }
+    }
+}
+
+/// What one residual compares.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ResidualSource {
+    /// A marker coordinate at a sample ([`FitResiduals::Positions`]).
+    Position {
+        /// The marker's link.
+        link: usize,
+        /// The sample's time (s).
+        time_s: f64,
+        /// The coordinate.
+        coordinate: Coordinate,
+    },
+    /// A per-cycle metric ([`FitResiduals::Metrics`]).
+    Metric {
+        /// The cycle.
+        cycle: usize,
+        /// The metric.
+        metric: FitMetric,
+    },
+}
+
+/// One residual: run, what it compares, measured and fitted value (m).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Residual {
     /// The run's name.
     pub run: String,
-    /// The cycle.
-    pub cycle: usize,
-    /// The metric.
-    pub metric: FitMetric,
-    /// Measured value.
+    /// The marker coordinate or metric.
+    pub source: ResidualSource,
+    /// Measured value (m).
     pub measured: f64,
-    /// Model value at the fit.
+    /// Model value at the fit (m; for positions, in the camera frame).
     pub fitted: f64,
 }
 
@@ -105,6 +189,68 @@ impl Residual {
     }
 }
 
+/// A rigid motion of the plane, `p -> R(angle) p + (x, y)`: the map from the simulation's
+/// frame to a run's camera frame.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CameraFrame {
+    /// Rotation (rad, counter-clockwise).
+    pub angle_rad: f64,
+    /// Translation x (m).
+    pub x_m: f64,
+    /// Translation y (m).
+    pub y_m: f64,
+}
+
+impl CameraFrame {
+    /// `R(angle) p + (x, y)`.
+    pub fn act(&self, p: [f64; 2]) -> [f64; 2] {
+        let (s, c) = self.angle_rad.sin_cos();
+        [
+            c * p[0] - s * p[1] + self.x_m,
+            s * p[0] + c * p[1] + self.y_m,
+        ]
+    }
+}
+
+/// The rigid motion `T` minimising `sum_k |to_k - T from_k|^2` (2-D Procrustes without
+/// scaling, in closed form): with the centroids `f`, `t` and the centred points `a_k`, `b_k`,
+/// the angle is `atan2(sum a_k x b_k, sum a_k . b_k)` and the translation `t - R f` (Kabsch's
+/// solution, W. Kabsch, *Acta Cryst.* A32, 1976, specialised to the plane). Pairs beyond the
+/// shorter slice are ignored; empty input gives the identity.
+pub fn rigid_alignment(from: &[[f64; 2]], to: &[[f64; 2]]) -> CameraFrame {
+    let n = from.len().min(to.len());
+    if n == 0 {
+        return CameraFrame {
+            angle_rad: 0.0,
+            x_m: 0.0,
+            y_m: 0.0,
+        };
+    }
+    let mean = |p: &[[f64; 2]]| {
+        let mut c = [0.0, 0.0];
+        for q in &p[..n] {
+            c[0] += q[0];
+            c[1] += q[1];
+        }
+        [c[0] / n as f64, c[1] / n as f64]
+    };
+    let (f, t) = (mean(from), mean(to));
+    let (mut dot, mut cross) = (0.0, 0.0);
+    for (a, b) in from[..n].iter().zip(&to[..n]) {
+        let a = [a[0] - f[0], a[1] - f[1]];
+        let b = [b[0] - t[0], b[1] - t[1]];
+        dot += a[0] * b[0] + a[1] * b[1];
+        cross += a[0] * b[1] - a[1] * b[0];
+    }
+    let angle_rad = cross.atan2(dot);
+    let (s, c) = angle_rad.sin_cos();
+    CameraFrame {
+        angle_rad,
+        x_m: t[0] - (c * f[0] - s * f[1]),
+        y_m: t[1] - (s * f[0] + c * f[1]),
+    }
+}
+
 /// The result of [`fit_substrate`].
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct FitResult {
@@ -112,36 +258,63 @@ pub struct FitResult {
     pub names: Vec<String>,
     /// The estimates.
     pub estimate: Vec<f64>,
-    /// Standard errors `sqrt(s^2 (J^T J)^-1_ii)`, `s^2 = RSS / (m - p)`.
+    /// Standard errors `sqrt(s^2 (J^T J)^-1_ii)`, `s^2 = RSS / dof`.
     pub std_error: Vec<f64>,
     /// Lower ends of the confidence intervals (`estimate - t std_error`).
     pub ci_low: Vec<f64>,
     /// Upper ends.
     pub ci_high: Vec<f64>,
-    /// The Student-t quantile `t_{(1 + confidence) / 2, m - p}` used.
+    /// The Student-t quantile `t_{(1 + confidence) / 2, dof}` used.
     pub t_quantile: f64,
     /// The confidence level.
     pub confidence: f64,
+    /// What the residuals are.
+    pub kind: FitResiduals,
     /// Residual sum of squares (m^2).
     pub rss: f64,
-    /// Degrees of freedom `m - p`.
+    /// Degrees of freedom: residuals minus parameters, minus 3 per run for the camera frames
+    /// of a [`FitResiduals::Positions`] fit.
     pub dof: usize,
+    /// The estimated marker noise `s = sqrt(RSS / dof)` (m).
+    pub noise_m: f64,
     /// Every residual at the estimate.
     pub residuals: Vec<Residual>,
+    /// [`FitResiduals::Positions`]: each run's fitted camera frame (empty otherwise).
+    pub frames: Vec<CameraFrame>,
     /// Simulations run.
     pub simulations: usize,
+    /// Integration steps accepted over all simulations (dynamic model; 0 where the model keeps
+    /// no record).
+    pub steps: u64,
+    /// Newton iterations over all simulations (dynamic model).
+    pub newton_iterations: u64,
 }
 
 impl FitResult {
-    /// The residual table as CSV text: `run,cycle,metric,measured,fitted,residual`.
+    /// The residual table as CSV text, one row per residual: for positions
+    /// `run,link,time_s,coordinate,measured_m,fitted_m,residual_m`, for metrics
+    /// `run,cycle,metric,measured,fitted,residual`.
     pub fn residual_csv(&self) -> String {
-        let mut s = String::from("run,cycle,metric,measured,fitted,residual\n");
+        let mut s = String::from(match self.kind {
+            FitResiduals::Positions => {
+                "run,link,time_s,coordinate,measured_m,fitted_m,residual_m\n"
+            }
+            FitResiduals::Metrics => "run,cycle,metric,measured,fitted,residual\n",
+        });
         for r in &self.residuals {
+            let what = match r.source {
+                ResidualSource::Position {
+                    link,
+                    time_s,
+                    coordinate,
+                } => format!("{link},{time_s},{}", coordinate.name()),
+                ResidualSource::Metric { cycle, metric } => {
+                    format!("{cycle},{}", metric.name())
+                }
+            };
             s.push_str(&format!(
-                "{},{},{},{},{},{}\n",
+                "{},{what},{},{},{}\n",
                 r.run,
-                r.cycle,
-                r.metric.name(),
                 r.measured,
                 r.fitted,
                 r.residual()
@@ -151,14 +324,71 @@ impl FitResult {
     }
 }
 
-/// The per-run data the residuals use: the measured cycles (alternate ones, see
-/// [`fit_substrate`]) and the marker baseline.
+/// The per-run data the residuals use.
 struct Prepared {
     name: String,
     links: Vec<usize>,
+    /// The sample times (s) the simulation is sampled at.
+    times: Vec<f64>,
+    /// Metrics: the gait's period (s) and wave direction.
+    period_s: f64,
+    wave: Option<WaveDirection>,
+    /// Positions: the measured points, sample-major (`k * markers + m`).
+    points: Vec<[f64; 2]>,
+    /// Metrics: the measured cycles and the last one, and the marker baseline.
     cycles: Vec<KinematicMetrics>,
     last_cycle: usize,
     baseline_m: f64,
+}
+
+impl Prepared {
+    fn len(&self, kind: FitResiduals, metrics: usize) -> usize {
+        match kind {
+            FitResiduals::Positions => 2 * self.points.len(),
+            FitResiduals::Metrics => self.cycles.len() * metrics,
+        }
+    }
+
+    /// The measured values in residual order.
+    fn measured(&self, kind: FitResiduals, metrics: &[FitMetric]) -> Vec<f64> {
+        match kind {
+            FitResiduals::Positions => self.points.iter().flat_map(|p| [p[0], p[1]]).collect(),
+            FitResiduals::Metrics => self
+                .cycles
+                .iter()
+                .flat_map(|k| metrics.iter().map(|&m| metric_value(k, m, self.baseline_m)))
+                .collect(),
+        }
+    }
+
+    /// What each residual compares, in residual order.
+    fn sources(&self, kind: FitResiduals, metrics: &[FitMetric]) -> Vec<ResidualSource> {
+        match kind {
+            FitResiduals::Positions => {
+                let markers = self.links.len();
+                (0..self.points.len())
+                    .flat_map(|i| {
+                        let (k, m) = (i / markers, i % markers);
+                        [Coordinate::X, Coordinate::Y].map(|coordinate| ResidualSource::Position {
+                            link: self.links[m],
+                            time_s: self.times[k],
+                            coordinate,
+                        })
+                    })
+                    .collect()
+            }
+            FitResiduals::Metrics => self
+                .cycles
+                .iter()
+                .flat_map(|k| {
+                    metrics.iter().map(|&metric| ResidualSource::Metric {
+                        cycle: k.cycle,
+                        metric,
+                    })
+                })
+                .collect(),
+        }
+    }
 }
 
 fn metric_value(k: &KinematicMetrics, m: FitMetric, baseline: f64) -> f64 {
@@ -174,30 +404,70 @@ type RunBuilder<'a> = dyn Fn(&[f64], usize) -> Result<Scenario, String> + Sync +
 struct Problem<'a> {
     runs: &'a [Prepared],
     build: &'a RunBuilder<'a>,
+    kind: FitResiduals,
     metrics: &'a [FitMetric],
+    tolerance: Option<f64>,
+    measured: Vec<f64>,
     x: DVector<f64>,
     residuals: Option<DVector<f64>>,
     step: f64,
-    simulations: std::sync::atomic::AtomicUsize,
-    last_error: std::sync::Mutex<Option<String>>,
+    simulations: AtomicUsize,
+    steps: AtomicU64,
+    newton_iterations: AtomicU64,
+    last_error: Mutex<Option<String>>,
 }
 
 impl Problem<'_> {
-    /// Model values (in residual order) at `x`: every run simulated, measured by the same
-    /// function as the data.
-    fn model(&self, x: &[f64]) -> Result<Vec<f64>, String> {
-        let per_run: Vec<Result<Vec<f64>, String>> = self
-            .runs
-            .par_iter()
-            .enumerate()
-            .map(|(r, run)| {
-                let scenario = (self.build)(x, r)?;
-                self.simulations
-                    .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                let (tracks, period, wave) =
-                    simulate_tracks(&scenario, &run.links, run.last_cycle + 1)
-                        .map_err(|e| e.to_string())?;
-                let sim = measure_cycles(&tracks, period, wave, 0).map_err(|e| e.to_string())?;
+    /// Run `r`'s scenario at `x`, with the fit's accuracy.
+    fn scenario(&self, x: &[f64], r: usize) -> Result<Scenario, String> {
+        let mut s = (self.build)(x, r)?;
+        if let Some(tol) = self.tolerance {
+            s.simulation.tolerance = Some(tol);
+            s.simulation.steps_per_cycle = None;
+            s.simulation.time_step = None;
+        }
+        Ok(s)
+    }
+
+    fn count(&self, stats: Option<RunStats>) {
+        if let Some(st) = stats {
+            self.steps.fetch_add(st.steps_accepted, Ordering::Relaxed);
+            self.newton_iterations
+                .fetch_add(st.newton_iterations, Ordering::Relaxed);
+        }
+    }
+
+    /// Run `r`'s model values (in residual order) at `x`, and its camera frame (positions).
+    fn run_model(&self, x: &[f64], r: usize) -> Result<(Vec<f64>, Option<CameraFrame>), String> {
+        let run = &self.runs[r];
+        let scenario = self.scenario(x, r)?;
+        self.simulations.fetch_add(1, Ordering::Relaxed);
+        match self.kind {
+            FitResiduals::Positions => {
+                let (tracks, stats) = sample_tracks_counted(&scenario, &run.links, &run.times)
+                    .map_err(|e| e.to_string())?;
+                self.count(stats);
+                let markers = run.links.len();
+                let sim: Vec<[f64; 2]> = (0..run.points.len())
+                    .map(|i| tracks.xy[i % markers][i / markers])
+                    .collect();
+                let frame = rigid_alignment(&sim, &run.points);
+                Ok((
+                    sim.iter()
+                        .flat_map(|&p| {
+                            let q = frame.act(p);
+                            [q[0], q[1]]
+                        })
+                        .collect(),
+                    Some(frame),
+                ))
+            }
+            FitResiduals::Metrics => {
+                let (tracks, stats) = sample_tracks_counted(&scenario, &run.links, &run.times)
+                    .map_err(|e| e.to_string())?;
+                self.count(stats);
+                let sim = measure_cycles(&tracks, run.period_s, run.wave, 0)
+                    .map_err(|e| e.to_string())?;
                 let mut out = Vec::new();
                 for k in &run.cycles {
                     let s = sim.get(k.cycle).ok_or("the simulation is short")?;
@@ -205,37 +475,35 @@ impl Problem<'_> {
                         out.push(metric_value(s, m, run.baseline_m));
                     }
                 }
-                Ok(out)
-            })
-            .collect();
-        let mut all = Vec::new();
-        for r in per_run {
-            all.extend(r?);
-        }
-        Ok(all)
-    }
-
-    fn measured(&self) -> Vec<f64> {
-        let mut out = Vec::new();
-        for run in self.runs {
-            for k in &run.cycles {
-                for &m in self.metrics {
-                    out.push(metric_value(k, m, run.baseline_m));
-                }
+                Ok((out, None))
             }
         }
-        out
     }
 
+    /// Model values (in residual order) at `x` and the camera frames: every run simulated
+    /// (in parallel).
+    fn model(&self, x: &[f64]) -> Result<(Vec<f64>, Vec<CameraFrame>), String> {
+        let per_run: Vec<Result<(Vec<f64>, Option<CameraFrame>), String>> = (0..self.runs.len())
+            .into_par_iter()
+            .map(|r| self.run_model(x, r))
+            .collect();
+        let mut all = Vec::with_capacity(self.measured.len());
+        let mut frames = Vec::new();
+        for r in per_run {
+            let (values, frame) = r?;
+            all.extend(values);
+            frames.extend(frame);
+        }
+        Ok((all, frames))
+    }
+
+    /// `model - measured` at `x` (`None` if a simulation fails; the error is kept).
     fn residuals_at(&self, x: &[f64]) -> Option<DVector<f64>> {
         match self.model(x) {
-            Ok(model) => {
-                let meas = self.measured();
-                Some(DVector::from_iterator(
-                    meas.len(),
-                    meas.iter().zip(&model).map(|(m, f)| f - m),
-                ))
-            }
+            Ok((model, _)) => Some(DVector::from_iterator(
+                model.len(),
+                model.iter().zip(&self.measured).map(|(f, m)| f - m),
+            )),
             Err(e) => {
                 *self.last_error.lock().unwrap_or_else(|e| e.into_inner()) = Some(e);
                 None
@@ -243,20 +511,30 @@ impl Problem<'_> {
         }
     }
 
-    /// Forward-difference Jacobian of the residuals at `x` (columns computed in parallel).
-    fn jacobian_at(&self, x: &[f64], r0: &DVector<f64>) -> Option<DMatrix<f64>> {
+    /// Central-difference Jacobian of the residuals at `x` (columns computed in parallel).
+    fn jacobian_at(&self, x: &[f64]) -> Option<DMatrix<f64>> {
         let cols: Vec<Option<DVector<f64>>> = (0..x.len())
             .into_par_iter()
             .map(|j| {
                 let h = self.step * x[j].abs().max(1e-3);
-                let mut xp = x.to_vec();
+                let (mut xp, mut xm) = (x.to_vec(), x.to_vec());
                 xp[j] += h;
-                let rp = self.residuals_at(&xp)?;
-                Some((rp - r0) / h)
+                xm[j] -= h;
+                let (rp, rm) = rayon::join(|| self.residuals_at(&xp), || self.residuals_at(&xm));
+                Some((rp? - rm?) / (2.0 * h))
             })
             .collect();
         let cols: Option<Vec<DVector<f64>>> = cols.into_iter().collect();
         Some(DMatrix::from_columns(&cols?))
+    }
+
+    fn error_text(&self) -> String {
+        self.last_error
+            .lock()
+            .map(|e| e.clone())
+            .ok()
+            .flatten()
+            .unwrap_or_default()
     }
 }
 
@@ -279,31 +557,55 @@ impl LeastSquaresProblem<f64, Dyn, Dyn> for Problem<'_> {
     }
 
     fn jacobian(&self) -> Option<DMatrix<f64>> {
-        let r0 = self.residuals.as_ref()?;
-        self.jacobian_at(self.x.as_slice(), r0)
+        self.residuals.as_ref()?;
+        self.jacobian_at(self.x.as_slice())
     }
 }
 
 /// Fits `parameters` so that simulated runs match `runs` in least squares.
 ///
 /// `build(x, r)` makes the scenario of run `r` (the commanded gait, the robot, the substrate
-/// with the fitted values `x` in the order of `parameters`). For each run, the measured
-/// cycles from [`FitOptions::skip_cycles`] on, every other one (cycles `skip, skip + 2, ...`,
-/// so that no two residuals share a marker sample and independent marker noise gives
-/// independent residuals), are compared with the same cycles of a simulation of the run's
-/// scenario from rest, both measured by [`crate::cycle_kinematics`] on the same markers; the
-/// residuals are the chosen [`FitMetric`]s. The minimiser is the `levenberg-marquardt` crate
-/// (a MINPACK-style Levenberg-Marquardt) with a forward-difference Jacobian.
+/// with the fitted values `x` in the order of `parameters`).
 ///
-/// Confidence intervals: with `J` the Jacobian at the estimate, `s^2 = RSS / (m - p)`,
-/// covariance `s^2 (J^T J)^-1`, interval `estimate +- t_{(1+c)/2, m-p} std_error` (the usual
-/// linearised intervals; e.g. Seber and Wild, *Nonlinear Regression*, 1989, §5.1).
+/// # Residuals
+/// * [`FitResiduals::Positions`] (the default): each run's scenario is simulated from rest
+///   and sampled at the run's sample times (s, from 0; [`crate::sample_tracks`]); the
+///   simulated markers are mapped onto the measured ones by the rigid motion that fits them
+///   best ([`rigid_alignment`]: the camera's frame is unknown), and every coordinate of every
+///   marker at every sample is a residual. With independent Gaussian marker noise of one
+///   standard deviation these are the maximum-likelihood residuals; the frame is eliminated in
+///   closed form (variable projection, G. H. Golub and V. Pereyra, *SIAM J. Numer. Anal.* 10,
+///   1973), so the Jacobian of the projected residuals gives the parameters' covariance with
+///   the frames' uncertainty accounted for, and the frames take 3 degrees of freedom per run.
+/// * [`FitResiduals::Metrics`]: the measured cycles from [`FitOptions::skip_cycles`] on,
+///   every other one (so that no two residuals share a marker sample), compared with the same
+///   cycles of a simulation from rest sampled at the run's times, both measured by
+///   [`crate::cycle_kinematics`]; the residuals are the chosen [`FitMetric`]s.
+///
+/// # Accuracy of the simulations
+/// By default the fit simulates with error control at [`FitOptions::DEFAULT_TOLERANCE`],
+/// whatever the scenarios say. A fixed-step simulation of stick-slip (the Stribeck laws) is
+/// not a smooth function of the friction parameters: which step a link sticks or slips in
+/// changes discretely as a parameter moves, so the marker positions jump, and a
+/// finite-difference Jacobian across such jumps, and the intervals built on it, are wrong
+/// (measured on fine sand: see the crate's `tests/identify.rs`). Under error control every
+/// step ends just past a stick-slip switch and the positions follow the parameters to about
+/// the tolerance, well below the Jacobian's step.
+///
+/// The minimiser is the `levenberg-marquardt` crate (a MINPACK-style Levenberg-Marquardt)
+/// with a central-difference Jacobian.
+///
+/// # Confidence intervals
+/// With `J` the Jacobian at the estimate, `s^2 = RSS / dof`, covariance `s^2 (J^T J)^-1`,
+/// interval `estimate +- t_{(1+c)/2, dof} std_error` (the usual linearised intervals; e.g.
+/// Seber and Wild, *Nonlinear Regression*, 1989, §5.1).
 ///
 /// # Errors
-/// [`OptimizeError::InvalidOption`] for no parameter, a bad confidence or step, or too few
-/// residuals (`m <= p`); [`OptimizeError::TooShort`] / [`OptimizeError::InvalidTracks`] for
-/// unusable tracks; [`OptimizeError::Fit`] when the simulation fails at some parameter values
-/// or `J^T J` is singular (a parameter the data do not determine).
+/// [`OptimizeError::InvalidOption`] for no parameter, a bad confidence, step or tolerance, or
+/// too few residuals (`dof = 0`); [`OptimizeError::TooShort`] / [`OptimizeError::InvalidTracks`]
+/// for unusable tracks (negative sample times included); [`OptimizeError::Fit`] when the
+/// simulation fails at some parameter values or `J^T J` is singular (a parameter the data do
+/// not determine).
 pub fn fit_substrate<F, E>(
     runs: &[MeasuredRun],
     parameters: &[FitParameter],
@@ -343,7 +645,17 @@ where
             allowed: "in (0, 0.1)",
         });
     }
-    if options.metrics.is_empty() {
+    if let Some(tol) = options.tolerance
+        && !(1e-10..=0.1).contains(&tol)
+    {
+        return Err(OptimizeError::InvalidOption {
+            name: "tolerance",
+            value: tol,
+            allowed: "from 1e-10 to 0.1 (or none: the scenarios' own settings)",
+        });
+    }
+    let kind = options.residuals;
+    if kind == FitResiduals::Metrics && options.metrics.is_empty() {
         return Err(OptimizeError::InvalidOption {
             name: "metrics",
             value: 0.0,
@@ -360,99 +672,130 @@ where
     let build_dyn = |x: &[f64], r: usize| build(x, r).map_err(|e| e.to_string());
     let mut prepared = Vec::new();
     for (r, run) in runs.iter().enumerate() {
+        run.tracks.validate()?;
         let scenario = build_dyn(&x0, r).map_err(|message| OptimizeError::Scenario {
             point: x0.clone(),
             message,
         })?;
-        let gait = scenario.gait.gait(scenario.robot.links)?;
-        let period = 1.0 / scenario.gait.frequency_hz;
-        let all = measure_cycles(
-            &run.tracks,
-            period,
-            gait.wave_direction(),
-            options.skip_cycles,
-        )?;
-        let cycles: Vec<KinematicMetrics> = all.into_iter().step_by(2).collect();
-        let last_cycle = cycles.last().map_or(0, |k| k.cycle);
-        let (lo, hi) = (
-            run.tracks.links.iter().min().copied().unwrap_or(0),
-            run.tracks.links.iter().max().copied().unwrap_or(0),
-        );
-        // Distance between the centres of links `lo` and `hi` of the straight chain.
-        let chain = scenario.robot.chain()?;
-        let baseline_m: f64 = (lo..hi)
-            .map(|k| 0.5 * (chain.links()[k].length() + chain.links()[k + 1].length()))
-            .sum();
-        prepared.push(Prepared {
+        let mut prep = Prepared {
             name: run.name.clone(),
             links: run.tracks.links.clone(),
-            cycles,
-            last_cycle,
-            baseline_m,
-        });
+            times: run.tracks.times.clone(),
+            period_s: 0.0,
+            wave: None,
+            points: Vec::new(),
+            cycles: Vec::new(),
+            last_cycle: 0,
+            baseline_m: 0.0,
+        };
+        if let Some(t) = run.tracks.times.iter().find(|t| **t < 0.0) {
+            return Err(OptimizeError::InvalidTracks(format!(
+                "run `{}`: sample time {t} s is before the gait's start (time 0)",
+                run.name
+            )));
+        }
+        match kind {
+            FitResiduals::Positions => {
+                let markers = run.tracks.links.len();
+                prep.points = (0..prep.times.len() * markers)
+                    .map(|i| run.tracks.xy[i % markers][i / markers])
+                    .collect();
+            }
+            FitResiduals::Metrics => {
+                let gait = scenario.gait.gait(scenario.robot.links)?;
+                let period = 1.0 / scenario.gait.frequency_hz;
+                let all = measure_cycles(
+                    &run.tracks,
+                    period,
+                    gait.wave_direction(),
+                    options.skip_cycles,
+                )?;
+                prep.cycles = all.into_iter().step_by(2).collect();
+                prep.period_s = period;
+                prep.wave = gait.wave_direction();
+                prep.last_cycle = prep.cycles.last().map_or(0, |k| k.cycle);
+                let (lo, hi) = (
+                    run.tracks.links.iter().min().copied().unwrap_or(0),
+                    run.tracks.links.iter().max().copied().unwrap_or(0),
+                );
+                // Distance between the centres of links `lo` and `hi` of the straight chain.
+                let chain = scenario.robot.chain()?;
+                prep.baseline_m = (lo..hi)
+                    .map(|k| 0.5 * (chain.links()[k].length() + chain.links()[k + 1].length()))
+                    .sum();
+            }
+        }
+        prepared.push(prep);
     }
     let m: usize = prepared
         .iter()
-        .map(|r| r.cycles.len() * options.metrics.len())
+        .map(|r| r.len(kind, options.metrics.len()))
         .sum();
-    if m <= p {
+    let frame_dof = match kind {
+        FitResiduals::Positions => 3 * prepared.len(),
+        FitResiduals::Metrics => 0,
+    };
+    if m <= p + frame_dof {
         return Err(OptimizeError::InvalidOption {
             name: "residuals",
             value: m as f64,
-            allowed: "more residuals than parameters: record more cycles or runs",
+            allowed: "more residuals than parameters (and 3 per run for the camera frames of a \
+                      positions fit): record more samples or runs",
         });
     }
+    let measured: Vec<f64> = prepared
+        .iter()
+        .flat_map(|r| r.measured(kind, &options.metrics))
+        .collect();
     let mut problem = Problem {
         runs: &prepared,
         build: &build_dyn,
+        kind,
         metrics: &options.metrics,
+        tolerance: options.tolerance,
+        measured,
         x: DVector::from_vec(x0.clone()),
         residuals: None,
         step: options.relative_step,
-        simulations: std::sync::atomic::AtomicUsize::new(0),
-        last_error: std::sync::Mutex::new(None),
+        simulations: AtomicUsize::new(0),
+        steps: AtomicU64::new(0),
+        newton_iterations: AtomicU64::new(0),
+        last_error: Mutex::new(None),
     };
     problem.set_params(&DVector::from_vec(x0));
     if problem.residuals.is_none() {
         return Err(OptimizeError::Fit(format!(
             "the model fails at the initial values: {}",
-            problem
-                .last_error
-                .lock()
-                .map(|e| e.clone())
-                .ok()
-                .flatten()
-                .unwrap_or_default()
+            problem.error_text()
         )));
     }
     let (problem, report) = LevenbergMarquardt::new().minimize(problem);
     if !report.termination.was_successful() {
-        let detail = problem
-            .last_error
-            .lock()
-            .map(|e| e.clone())
-            .ok()
-            .flatten()
-            .unwrap_or_default();
         return Err(OptimizeError::Fit(format!(
-            "Levenberg-Marquardt stopped: {:?} {detail}",
-            report.termination
+            "Levenberg-Marquardt stopped: {:?} {}",
+            report.termination,
+            problem.error_text()
         )));
     }
     let x = problem.x.clone();
-    let r = problem
-        .residuals
-        .clone()
-        .ok_or_else(|| OptimizeError::Fit("no residuals at the estimate".into()))?;
-    let j = problem
-        .jacobian_at(x.as_slice(), &r)
-        .ok_or_else(|| OptimizeError::Fit("no Jacobian at the estimate".into()))?;
-    let rss = r.norm_squared();
-    let dof = m - p;
+    let (model, frames) = problem
+        .model(x.as_slice())
+        .map_err(|e| OptimizeError::Fit(format!("no residuals at the estimate: {e}")))?;
+    let j = problem.jacobian_at(x.as_slice()).ok_or_else(|| {
+        OptimizeError::Fit(format!(
+            "no Jacobian at the estimate: {}",
+            problem.error_text()
+        ))
+    })?;
+    let rss: f64 = model
+        .iter()
+        .zip(&problem.measured)
+        .map(|(f, m)| (f - m) * (f - m))
+        .sum();
+    let dof = m - p - frame_dof;
     let s2 = rss / dof as f64;
     let jtj = j.transpose() * &j;
     let inv = jtj
-        .clone()
         .try_inverse()
         .filter(|i| i.iter().all(|v| v.is_finite()))
         .ok_or_else(|| {
@@ -465,21 +808,17 @@ where
     let t = student_t_quantile(0.5 * (1.0 + options.confidence), dof);
     let std_error: Vec<f64> = (0..p).map(|i| (s2 * inv[(i, i)]).max(0.0).sqrt()).collect();
     let estimate: Vec<f64> = x.iter().copied().collect();
-    let meas = problem.measured();
     let mut residuals = Vec::with_capacity(m);
     let mut idx = 0;
     for run in &prepared {
-        for k in &run.cycles {
-            for &metric in &options.metrics {
-                residuals.push(Residual {
-                    run: run.name.clone(),
-                    cycle: k.cycle,
-                    metric,
-                    measured: meas[idx],
-                    fitted: meas[idx] + r[idx],
-                });
-                idx += 1;
-            }
+        for source in run.sources(kind, &options.metrics) {
+            residuals.push(Residual {
+                run: run.name.clone(),
+                source,
+                measured: problem.measured[idx],
+                fitted: model[idx],
+            });
+            idx += 1;
         }
     }
     Ok(FitResult {
@@ -498,12 +837,15 @@ where
         std_error,
         t_quantile: t,
         confidence: options.confidence,
+        kind,
         rss,
         dof,
+        noise_m: s2.sqrt(),
         residuals,
-        simulations: problem
-            .simulations
-            .load(std::sync::atomic::Ordering::Relaxed),
+        frames,
+        simulations: problem.simulations.load(Ordering::Relaxed),
+        steps: problem.steps.load(Ordering::Relaxed),
+        newton_iterations: problem.newton_iterations.load(Ordering::Relaxed),
     })
 }
 

@@ -1,7 +1,7 @@
 //! Per-cycle metrics from tracked marker positions: the one function that measures a
 //! simulation and a robot run alike.
 
-use nereis::dynamics::Locomotor;
+use nereis::dynamics::{Locomotor, RunStats};
 use nereis::gaits::WaveDirection;
 use nereis::metrics::{CycleMeter, Scenario};
 use serde::{Deserialize, Serialize};
@@ -317,5 +317,65 @@ pub fn simulate_tracks(
         },
         period,
         wave,
+    ))
+}
+
+/// A simulated run of `scenario` from rest as marker tracks sampled at `times` (s, from 0,
+/// strictly increasing; e.g. a camera's frame times): a marker at the centre of each of
+/// `links`. The model advances to each time exactly (a fixed step is cut short there; under
+/// error control the step controller lands on it).
+///
+/// # Errors
+/// [`OptimizeError::InvalidTracks`] for no, negative, non-finite or non-increasing times or a
+/// link index out of range; [`OptimizeError::Simulation`] for an invalid scenario or a failed
+/// step.
+pub fn sample_tracks(
+    scenario: &Scenario,
+    links: &[usize],
+    times: &[f64],
+) -> Result<MarkerTracks, OptimizeError> {
+    sample_tracks_counted(scenario, links, times).map(|(tracks, _)| tracks)
+}
+
+/// [`sample_tracks`] and the model's work record.
+pub(crate) fn sample_tracks_counted(
+    scenario: &Scenario,
+    links: &[usize],
+    times: &[f64],
+) -> Result<(MarkerTracks, Option<RunStats>), OptimizeError> {
+    if times.is_empty()
+        || times.iter().any(|t| !(t.is_finite() && *t >= 0.0))
+        || times.windows(2).any(|w| w[1] <= w[0])
+    {
+        return Err(OptimizeError::InvalidTracks(
+            "the sample times must be finite, >= 0 s and strictly increasing".to_owned(),
+        ));
+    }
+    let (mut model, _) = scenario.build()?;
+    let n = model.chain().link_count();
+    if let Some(&bad) = links.iter().find(|&&l| l >= n) {
+        return Err(OptimizeError::InvalidTracks(format!(
+            "marker link {bad} does not exist: the robot has links 0 to {}",
+            n - 1
+        )));
+    }
+    let mut xy = vec![Vec::with_capacity(times.len()); links.len()];
+    for &t in times {
+        model.advance_to(t)?;
+        for (m, &l) in links.iter().enumerate() {
+            let p = model
+                .link_pose(l)
+                .ok_or_else(|| OptimizeError::Simulation(format!("no link {l}")))?
+                .translation();
+            xy[m].push([p.x, p.y]);
+        }
+    }
+    Ok((
+        MarkerTracks {
+            links: links.to_vec(),
+            times: times.to_vec(),
+            xy,
+        },
+        model.run_stats(),
     ))
 }

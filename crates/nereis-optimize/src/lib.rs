@@ -12,7 +12,8 @@
 //!   seeded, logged to CSV, resumable.
 //! * **Which substrate** made the robot move as it did? [`fit_substrate`] fits named
 //!   parameters by least squares (Levenberg-Marquardt) so that simulations match tracked
-//!   marker positions ([`MarkerTracks`]) per cycle, with confidence intervals from the
+//!   marker positions ([`MarkerTracks`]) sample by sample, each run's camera frame fitted as
+//!   a rigid motion (or, as an option, per-cycle metrics), with confidence intervals from the
 //!   Jacobian and a residual table.
 //!
 //! Measurements and simulations are measured by one function, [`cycle_kinematics`]: a
@@ -63,11 +64,13 @@ mod search;
 
 pub use error::OptimizeError;
 pub use identify::{
-    FitMetric, FitOptions, FitParameter, FitResult, MeasuredRun, Residual, add_marker_noise,
-    fit_substrate, normal_quantile, student_t_quantile,
+    CameraFrame, Coordinate, FitMetric, FitOptions, FitParameter, FitResiduals, FitResult,
+    MeasuredRun, Residual, ResidualSource, add_marker_noise, fit_substrate, normal_quantile,
+    rigid_alignment, student_t_quantile,
 };
 pub use kinematics::{
-    KinematicMetrics, MarkerTracks, cycle_kinematics, measure_cycles, simulate_tracks,
+    KinematicMetrics, MarkerTracks, cycle_kinematics, measure_cycles, sample_tracks,
+    simulate_tracks,
 };
 pub use objective::{Bound, Constraint, MetricSet, Objective, cost_of_transport};
 pub use search::{

@@ -1,20 +1,20 @@
 //! Identification: synthetic runs made by nereis with known parameters are recovered.
 //!
 //! Two parameter sets, each validated as the issue asks (zero noise: to 1e-6; 0.5 mm marker
-//! noise: the 95 % interval holds the true value in at least 95 of 100 seeded trials):
-//! the tangential kinetic coefficient `mu_t` of the Table I fine-sand law (single blade,
+//! noise: the 95 % interval holds the true value in at least 95 of 100 seeded trials): the
+//! tangential kinetic coefficient `mu_t` of the Table I fine-sand law (single blade,
 //! transverse; the paper's 11-link robot, dynamic model), and the normal coefficient `c_n` of
-//! the viscous law (5 links, quasi-static model, `c_t` known). The fine-sand checks take
-//! minutes in debug and are `#[ignore]`d; the viscous ones run always (seconds).
-//!
-//! Measured (2026-12-15): zero noise recovers both to 1e-6; the 95 % coverage is NOT met:
-//! `mu_t` 89 of 100 trials, `c_n` 92 of 100 (939 of 1000).
+//! the viscous law (5 links, quasi-static model, `c_t` known). The synthetic camera samples
+//! three markers at 50 frames/s from the gait's start; the fit is the default positions fit
+//! (every marker coordinate at every frame, each run's camera frame fitted). The fine-sand
+//! checks take minutes and are `#[ignore]`d; the viscous ones run always (seconds).
 
 use approx::assert_relative_eq;
 use nereis::metrics::{DirectionLaw, GaitSpec, ModelKind, Scenario, Substrate};
 use nereis_optimize::{
-    FitOptions, FitParameter, FitResult, MeasuredRun, OptimizeError, add_marker_noise,
-    fit_substrate, normal_quantile, simulate_tracks, student_t_quantile,
+    CameraFrame, FitOptions, FitParameter, FitResiduals, FitResult, MeasuredRun, OptimizeError,
+    ResidualSource, add_marker_noise, fit_substrate, normal_quantile, rigid_alignment,
+    sample_tracks, student_t_quantile,
 };
 
 /// Table I single blade, transverse (`mu_t = 0.88`, `sigma_t = 1.18`, `mu_n = 0.73`,
@@ -64,6 +64,9 @@ fn viscous(c_n: f64, gait: (f64, f64)) -> Result<Scenario, String> {
 const TRUE_C_T: f64 = 0.22;
 const TRUE_C_N: f64 = 0.44;
 
+/// The synthetic camera's frame rate (frames/s).
+const FPS: f64 = 50.0;
+
 /// Which coefficient is fitted.
 #[derive(Clone, Copy)]
 enum Fitted {
@@ -78,10 +81,18 @@ struct Case {
     fitted: Fitted,
     /// (A deg, f Hz) of each run.
     gaits: &'static [(f64, f64)],
-    /// Cycles recorded per run.
-    cycles: usize,
+    /// Seconds recorded per run (from the gait's start).
+    duration_s: f64,
     /// The marker links.
     markers: &'static [usize],
+}
+
+/// The fit's options of a case: the defaults, or the metrics fit.
+fn options(kind: FitResiduals) -> FitOptions {
+    FitOptions {
+        residuals: kind,
+        ..FitOptions::default()
+    }
 }
 
 impl Case {
@@ -99,23 +110,28 @@ impl Case {
         }
     }
 
+    fn times(&self) -> Vec<f64> {
+        let frames = (self.duration_s * FPS).round() as usize;
+        (0..=frames).map(|k| k as f64 / FPS).collect()
+    }
+
+    /// The true runs, simulated with the accuracy the fit uses (error control at the
+    /// default tolerance), sampled by the camera.
     fn clean_runs(&self) -> Vec<MeasuredRun> {
         let truth = self.truth();
         (0..self.gaits.len())
-            .map(|r| MeasuredRun {
-                name: format!("A{}f{}", self.gaits[r].0, self.gaits[r].1),
-                tracks: simulate_tracks(
-                    &self.scenario(&truth, r).unwrap(),
-                    self.markers,
-                    self.cycles,
-                )
-                .unwrap()
-                .0,
+            .map(|r| {
+                let mut s = self.scenario(&truth, r).unwrap();
+                s.simulation.tolerance = FitOptions::default().tolerance;
+                MeasuredRun {
+                    name: format!("A{}f{}", self.gaits[r].0, self.gaits[r].1),
+                    tracks: sample_tracks(&s, self.markers, &self.times()).unwrap(),
+                }
             })
             .collect()
     }
 
-    fn fit(&self, runs: &[MeasuredRun]) -> Result<FitResult, OptimizeError> {
+    fn fit(&self, runs: &[MeasuredRun], options: &FitOptions) -> Result<FitResult, OptimizeError> {
         let (name, initial) = match self.fitted {
             Fitted::SandMuT => ("substrate.tangential.mu", 0.8),
             Fitted::ViscousCN => ("substrate.normal.c", 0.3),
@@ -127,16 +143,19 @@ impl Case {
                 initial,
             }],
             |x: &[f64], r: usize| self.scenario(x, r),
-            &FitOptions::default(),
+            options,
         )
     }
 
-    /// Fits `trials` seeded noisy copies of the clean runs (`noise_m` per coordinate per
-    /// sample) and counts the trials whose intervals hold every true value.
-    fn coverage(&self, noise_m: f64, trials: u64) -> u64 {
+    /// Fits `trials` seeded noisy copies (seeds `0..trials`) of the clean runs (`noise_m`
+    /// per coordinate per sample) and counts the trials whose intervals hold every true
+    /// value; also returns the standardised errors `(estimate - truth) / std_error` of the
+    /// first parameter.
+    fn coverage(&self, noise_m: f64, trials: u64, options: &FitOptions) -> (u64, Vec<f64>) {
         let clean = self.clean_runs();
         let truth = self.truth();
         let mut inside = 0;
+        let mut z = Vec::new();
         for seed in 0..trials {
             let noisy: Vec<MeasuredRun> = clean
                 .iter()
@@ -146,97 +165,328 @@ impl Case {
                     tracks: add_marker_noise(&run.tracks, noise_m, 1000 * seed + r as u64).unwrap(),
                 })
                 .collect();
-            let result = self.fit(&noisy).unwrap();
+            let result = self.fit(&noisy, options).unwrap();
             let holds = (0..truth.len())
                 .all(|i| result.ci_low[i] <= truth[i] && truth[i] <= result.ci_high[i]);
             inside += u64::from(holds);
+            z.push((result.estimate[0] - truth[0]) / result.std_error[0]);
             eprintln!(
-                "trial {seed}: estimate {:?} +- {:?}{}",
+                "trial {seed}: estimate {:?} +- {:?}, noise {:.3e} m, {} simulations{}",
                 result.estimate,
                 result.std_error,
+                result.noise_m,
+                result.simulations,
                 if holds { "" } else { "  (interval misses)" }
             );
         }
-        inside
+        let n = z.len() as f64;
+        let mean = z.iter().sum::<f64>() / n;
+        let sd = (z.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / (n - 1.0)).sqrt();
+        eprintln!(
+            "{inside} of {trials} intervals hold the truth; standardised errors: mean {mean:.3}, \
+             sd {sd:.3}"
+        );
+        (inside, z)
     }
 }
 
-/// `mu_t`: two forward gaits at 1 Hz, 4 cycles each (residuals from cycles 1 and 3).
+/// `mu_t`: two forward gaits at 1 Hz, 4 s each.
 const MU_T: Case = Case {
     fitted: Fitted::SandMuT,
     gaits: &[(20.0, 1.0), (30.0, 1.0)],
-    cycles: 4,
+    duration_s: 4.0,
     markers: &[0, 5, 10],
 };
 
-/// `c_n`: two forward gaits at 1 Hz, 8 cycles each (residuals from cycles 1, 3, 5, 7).
+/// `c_n`: two forward gaits at 1 Hz, 4 s each.
 const C_N: Case = Case {
     fitted: Fitted::ViscousCN,
     gaits: &[(20.0, 1.0), (30.0, 1.0)],
-    cycles: 8,
+    duration_s: 4.0,
     markers: &[0, 2, 4],
 };
 
 const NOISE_M: f64 = 5e-4;
 
-/// ```text
-/// cargo test --release -p nereis-optimize --test identify -- --ignored
-/// ```
 #[test]
-#[ignore = "a minute in debug (fine sand, 11 links); run with --release -- --ignored"]
-fn zero_noise_recovers_the_sand_tangential_coefficient_to_1e_6() {
-    let result = MU_T.fit(&MU_T.clean_runs()).unwrap();
-    assert_relative_eq!(result.estimate[0], TRUE_MU_T, max_relative = 1e-6);
-    assert!(result.rss < 1e-16, "{}", result.rss);
-    assert_eq!(result.residuals.len(), 2 * 2 * 2); // 2 runs x cycles 1, 3 x 2 metrics
+fn rigid_alignment_recovers_a_known_motion_and_is_optimal() {
+    let from: Vec<[f64; 2]> = (0..20)
+        .map(|k| {
+            let t = k as f64 * 0.37;
+            [t.cos() + 0.1 * t, 0.5 * (2.0 * t).sin()]
+        })
+        .collect();
+    let known = CameraFrame {
+        angle_rad: 2.5,
+        x_m: -0.3,
+        y_m: 1.7,
+    };
+    let to: Vec<[f64; 2]> = from.iter().map(|&p| known.act(p)).collect();
+    let f = rigid_alignment(&from, &to);
+    assert_relative_eq!(f.angle_rad, known.angle_rad, epsilon = 1e-12);
+    assert_relative_eq!(f.x_m, known.x_m, epsilon = 1e-12);
+    assert_relative_eq!(f.y_m, known.y_m, epsilon = 1e-12);
+    // With perturbed targets, no nearby motion fits better (a brute-force check of the
+    // closed form).
+    let noisy: Vec<[f64; 2]> = to
+        .iter()
+        .enumerate()
+        .map(|(k, p)| {
+            [
+                p[0] + 0.01 * (k as f64).sin(),
+                p[1] + 0.01 * (3.0 * k as f64).cos(),
+            ]
+        })
+        .collect();
+    let best = rigid_alignment(&from, &noisy);
+    let ssr = |g: &CameraFrame| -> f64 {
+        from.iter()
+            .zip(&noisy)
+            .map(|(&a, b)| {
+                let q = g.act(a);
+                (q[0] - b[0]).powi(2) + (q[1] - b[1]).powi(2)
+            })
+            .sum()
+    };
+    let s0 = ssr(&best);
+    for d in [[1e-4, 0.0, 0.0], [0.0, 1e-4, 0.0], [0.0, 0.0, 1e-4]] {
+        for sign in [-1.0, 1.0] {
+            let g = CameraFrame {
+                angle_rad: best.angle_rad + sign * d[0],
+                x_m: best.x_m + sign * d[1],
+                y_m: best.y_m + sign * d[2],
+            };
+            assert!(ssr(&g) > s0, "{d:?} {sign}");
+        }
+    }
 }
 
-/// The issue's criterion for `mu_t`: 100 seeded trials with 0.5 mm marker noise, the 95 %
-/// interval holds the true value in at least 95.
+/// How far the marker positions of the A = 30 deg sand run (3 markers, 50 frames/s, 4 s,
+/// each track aligned onto the central one as the fit does) are from a smooth function of
+/// `mu_t` on the grid `0.88 + k d`, `k = -5..5`: the largest deviation from the best
+/// `k a + k^2 b`, over the linear change per grid step `|a|`. Also prints the
+/// central-difference slope's norm at steps `d` and `5 d`.
+fn roughness(tolerance: Option<f64>, d: f64) -> f64 {
+    use rayon::prelude::*;
+    let times = MU_T.times();
+    let tracks: Vec<Vec<[f64; 2]>> = (-5..=5)
+        .into_par_iter()
+        .map(|k| {
+            let mut s = sand(TRUE_MU_T + k as f64 * d, TRUE_MU_N, (30.0, 1.0)).unwrap();
+            s.simulation.tolerance = tolerance;
+            let t = sample_tracks(&s, MU_T.markers, &times).unwrap();
+            (0..times.len() * 3).map(|i| t.xy[i % 3][i / 3]).collect()
+        })
+        .collect();
+    let centre = &tracks[5];
+    let diffs: Vec<Vec<f64>> = tracks
+        .iter()
+        .map(|pts| {
+            let f = rigid_alignment(pts, centre);
+            pts.iter()
+                .zip(centre)
+                .flat_map(|(&p, c)| {
+                    let q = f.act(p);
+                    [q[0] - c[0], q[1] - c[1]]
+                })
+                .collect()
+        })
+        .collect();
+    let n = diffs[0].len();
+    let ks: Vec<f64> = (-5..=5).map(|k| k as f64).collect();
+    let (s2, s4): (f64, f64) = (
+        ks.iter().map(|k| k * k).sum(),
+        ks.iter().map(|k| k.powi(4)).sum(),
+    );
+    let a: Vec<f64> = (0..n)
+        .map(|i| ks.iter().zip(&diffs).map(|(k, v)| k * v[i]).sum::<f64>() / s2)
+        .collect();
+    let b: Vec<f64> = (0..n)
+        .map(|i| {
+            ks.iter()
+                .zip(&diffs)
+                .map(|(k, v)| k * k * v[i])
+                .sum::<f64>()
+                / s4
+        })
+        .collect();
+    let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    let worst = ks
+        .iter()
+        .zip(&diffs)
+        .map(|(k, v)| {
+            norm(
+                &(0..n)
+                    .map(|i| v[i] - k * a[i] - k * k * b[i])
+                    .collect::<Vec<_>>(),
+            )
+        })
+        .fold(0.0, f64::max);
+    let slope = |j: usize| {
+        norm(
+            &(0..n)
+                .map(|i| (diffs[5 + j][i] - diffs[5 - j][i]) / (2.0 * j as f64 * d))
+                .collect::<Vec<_>>(),
+        )
+    };
+    eprintln!(
+        "tolerance {tolerance:?}, grid step {d:e}: worst deviation {worst:.3e} m, linear change \
+         per step {:.3e} m (ratio {:.3e}); |dP/dmu| by central differences at d: {:.4e}, 5 d: \
+         {:.4e} m",
+        norm(&a),
+        worst / norm(&a),
+        slope(1),
+        slope(5)
+    );
+    worst / norm(&a)
+}
+
+/// The cause of the fine-sand intervals' failure, measured: the fixed-step simulation's
+/// marker positions are rough in `mu_t` at the Jacobian's scale, the error-controlled ones
+/// (what the fit runs by default) are smooth.
+///
+/// ```text
+/// cargo test --release -p nereis-optimize --test identify -- --ignored --nocapture roughness
+/// ```
+#[test]
+#[ignore = "fine sand, 22 simulations of 4 s; run with --release -- --ignored"]
+fn roughness_of_the_sand_positions_in_mu_t() {
+    let d = 2e-5;
+    let fixed = roughness(None, d);
+    let controlled = roughness(FitOptions::default().tolerance, d);
+    assert!(controlled < 1e-2, "{controlled}");
+    assert!(fixed > 10.0 * controlled, "{fixed} vs {controlled}");
+}
+
+/// ```text
+/// cargo test --release -p nereis-optimize --test identify -- --ignored zero_noise_recovers_the_sand
+/// ```
+#[test]
+#[ignore = "fine sand, 11 links, error control: slow in debug; run with --release -- --ignored"]
+fn zero_noise_recovers_the_sand_tangential_coefficient_to_1e_6() {
+    let result = MU_T
+        .fit(&MU_T.clean_runs(), &FitOptions::default())
+        .unwrap();
+    eprintln!(
+        "{:?} rss {:e} sims {}",
+        result.estimate, result.rss, result.simulations
+    );
+    assert_relative_eq!(result.estimate[0], TRUE_MU_T, max_relative = 1e-6);
+    // 2 runs x 201 frames x 3 markers x 2 coordinates.
+    assert_eq!(result.residuals.len(), 2 * 201 * 3 * 2);
+    assert_eq!(result.dof, 2 * 201 * 3 * 2 - 1 - 2 * 3);
+}
+
+/// The issue's criterion for `mu_t`: 100 seeded trials (seeds 0..99) with 0.5 mm marker
+/// noise, the 95 % interval holds the true value in at least 95.
 ///
 /// ```text
 /// cargo test --release -p nereis-optimize --test identify -- --ignored coverage_of_the_sand
 /// ```
 #[test]
-#[ignore = "not met: 89 of 100 (30 min in release on a loaded machine). The 11 misses have standard \
-            errors of 0.00016 to 0.0015 against a median 0.0020 of the others: with 8 residuals \
-            (dof 7) and fine sand's per-cycle metrics rough in mu (stick-slip), s^2 is often \
-            far too small; run with --release -- --ignored"]
+#[ignore = "fine sand, 100 fits: minutes in release; run with --release -- --ignored"]
 fn coverage_of_the_sand_tangential_coefficient_over_100_trials() {
-    let inside = MU_T.coverage(NOISE_M, 100);
-    eprintln!("mu_t: {inside} of 100 intervals hold the true value");
+    let (inside, _) = MU_T.coverage(NOISE_M, 100, &FitOptions::default());
     assert!(inside >= 95, "{inside} of 100");
 }
 
 #[test]
 fn zero_noise_recovers_the_viscous_normal_coefficient_to_1e_6() {
-    let result = C_N.fit(&C_N.clean_runs()).unwrap();
-    assert_relative_eq!(result.estimate[0], TRUE_C_N, max_relative = 1e-6);
-    assert!(result.rss < 1e-16, "{}", result.rss);
+    for kind in [FitResiduals::Positions, FitResiduals::Metrics] {
+        let result = C_N.fit(&C_N.clean_runs(), &options(kind)).unwrap();
+        assert_relative_eq!(result.estimate[0], TRUE_C_N, max_relative = 1e-6);
+        assert!(result.rss < 1e-16, "{}", result.rss);
+    }
 }
 
-/// The issue's criterion for `c_n`: 100 seeded trials with 0.5 mm marker noise, the 95 %
-/// interval holds the true value in at least 95.
+/// The residual table: one row per marker coordinate per frame, fitted values in the
+/// camera's frame (a run recorded in a rotated and shifted frame is fitted as well, and the
+/// frame is recovered).
+#[test]
+fn the_positions_fit_finds_the_camera_frame() {
+    let known = CameraFrame {
+        angle_rad: -1.1,
+        x_m: 0.25,
+        y_m: -0.4,
+    };
+    let runs: Vec<MeasuredRun> = C_N
+        .clean_runs()
+        .into_iter()
+        .map(|mut run| {
+            for track in &mut run.tracks.xy {
+                for p in track.iter_mut() {
+                    *p = known.act(*p);
+                }
+            }
+            run
+        })
+        .collect();
+    let result = C_N.fit(&runs, &FitOptions::default()).unwrap();
+    assert_relative_eq!(result.estimate[0], TRUE_C_N, max_relative = 1e-6);
+    assert_eq!(result.frames.len(), 2);
+    for f in &result.frames {
+        assert_relative_eq!(f.angle_rad, known.angle_rad, epsilon = 1e-9);
+        assert_relative_eq!(f.x_m, known.x_m, epsilon = 1e-9);
+        assert_relative_eq!(f.y_m, known.y_m, epsilon = 1e-9);
+    }
+    assert_eq!(result.residuals.len(), 2 * 201 * 3 * 2);
+    let r = &result.residuals[7];
+    assert_eq!(r.run, "A20f1");
+    // Frame 1 (t = 0.02 s), marker 0 (link 0), y.
+    match r.source {
+        ResidualSource::Position {
+            link,
+            time_s,
+            coordinate,
+        } => {
+            assert_eq!((link, coordinate.name()), (0, "y"));
+            assert_relative_eq!(time_s, 0.02);
+        }
+        other => panic!("{other:?}"),
+    }
+    assert_relative_eq!(r.measured, runs[0].tracks.xy[0][1][1]);
+    assert!(r.residual().abs() < 1e-9, "{}", r.residual());
+    let csv = result.residual_csv();
+    assert!(
+        csv.starts_with("run,link,time_s,coordinate,measured_m,fitted_m,residual_m\nA20f1,0,0,x,")
+    );
+    assert_eq!(csv.lines().count(), 1 + 2 * 201 * 3 * 2);
+}
+
+/// The issue's criterion for `c_n`: 100 seeded trials (seeds 0..99) with 0.5 mm marker
+/// noise, the 95 % interval holds the true value in at least 95.
 ///
 /// ```text
-/// cargo test -p nereis-optimize --test identify -- --ignored coverage_of_the_viscous
+/// cargo test --release -p nereis-optimize --test identify -- --ignored coverage_of_the_viscous
 /// ```
 #[test]
-#[ignore = "not met: 92 of 100 (and 939 of 1000 trials: the linearised intervals are slightly \
-            narrow on this case); run with --ignored"]
+#[ignore = "100 fits; run with --release -- --ignored"]
 fn coverage_of_the_viscous_normal_coefficient_over_100_trials() {
-    let inside = C_N.coverage(NOISE_M, 100);
-    eprintln!("c_n: {inside} of 100 intervals hold the true value");
+    let (inside, _) = C_N.coverage(NOISE_M, 100, &FitOptions::default());
     assert!(inside >= 95, "{inside} of 100");
 }
 
-/// A cheap check that the intervals are about right, not the issue's figure: over 100
-/// seeded trials (5 s in debug) at least 90 intervals hold the true `c_n` (measured: 92;
-/// over 1000 trials 93.9 %, i.e. the intervals are about 1.1 points narrower than stated).
+/// Calibration over 1000 seeded trials (seeds 0..999): with truly 95 % intervals the count
+/// is binomial(1000, 0.95) (mean 950, sd 6.9) and lies in [927, 973] with probability 0.999.
+///
+/// ```text
+/// cargo test --release -p nereis-optimize --test identify -- --ignored coverage_of_the_viscous_normal_coefficient_over_1000
+/// ```
 #[test]
-fn the_viscous_intervals_hold_the_true_value_in_at_least_90_of_100_trials() {
-    let inside = C_N.coverage(NOISE_M, 100);
-    assert!(inside >= 90, "{inside} of 100");
+#[ignore = "1000 fits (a minute in debug); run with --release -- --ignored"]
+fn coverage_of_the_viscous_normal_coefficient_over_1000_trials() {
+    let (inside, _) = C_N.coverage(NOISE_M, 1000, &FitOptions::default());
+    assert!((927..=973).contains(&inside), "{inside} of 1000");
+}
+
+/// A cheap check that the intervals are about right (4 s in debug), not the issue's figure:
+/// over the 100 seeded trials (seeds 0..99) at least 87 intervals hold the true `c_n`. With
+/// truly 95 % intervals the count is binomial(100, 0.95) and falls below 87 with probability
+/// 5e-4; intervals that hold 85 % of the time pass with probability 0.35, 80 % ones 0.01.
+#[test]
+fn the_viscous_intervals_hold_the_true_value_in_at_least_87_of_100_trials() {
+    let (inside, _) = C_N.coverage(NOISE_M, 100, &FitOptions::default());
+    assert!(inside >= 87, "{inside} of 100");
 }
 
 #[test]
@@ -283,4 +533,23 @@ fn an_undetermined_fit_is_refused() {
     )
     .unwrap_err();
     assert!(matches!(e, OptimizeError::InvalidParameter { .. }), "{e}");
+    let e = C_N
+        .fit(
+            &runs,
+            &FitOptions {
+                tolerance: Some(0.5),
+                ..FitOptions::default()
+            },
+        )
+        .unwrap_err();
+    assert!(
+        matches!(
+            e,
+            OptimizeError::InvalidOption {
+                name: "tolerance",
+                ..
+            }
+        ),
+        "{e}"
+    );
 }
