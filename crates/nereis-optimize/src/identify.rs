@@ -399,6 +399,9 @@ fn metric_value(k: &KinematicMetrics, m: FitMetric, baseline: f64) -> f64 {
     }
 }
 
+/// One run's model values in residual order and its camera frame (positions).
+type RunValues = (Vec<f64>, Option<CameraFrame>);
+
 type RunBuilder<'a> = dyn Fn(&[f64], usize) -> Result<Scenario, String> + Sync + 'a;
 
 struct Problem<'a> {
@@ -438,7 +441,7 @@ impl Problem<'_> {
     }
 
     /// Run `r`'s model values (in residual order) at `x`, and its camera frame (positions).
-    fn run_model(&self, x: &[f64], r: usize) -> Result<(Vec<f64>, Option<CameraFrame>), String> {
+    fn run_model(&self, x: &[f64], r: usize) -> Result<RunValues, String> {
         let run = &self.runs[r];
         let scenario = self.scenario(x, r)?;
         self.simulations.fetch_add(1, Ordering::Relaxed);
@@ -483,7 +486,7 @@ impl Problem<'_> {
     /// Model values (in residual order) at `x` and the camera frames: every run simulated
     /// (in parallel).
     fn model(&self, x: &[f64]) -> Result<(Vec<f64>, Vec<CameraFrame>), String> {
-        let per_run: Vec<Result<(Vec<f64>, Option<CameraFrame>), String>> = (0..self.runs.len())
+        let per_run: Vec<Result<RunValues, String>> = (0..self.runs.len())
             .into_par_iter()
             .map(|r| self.run_model(x, r))
             .collect();
@@ -592,8 +595,8 @@ impl LeastSquaresProblem<f64, Dyn, Dyn> for Problem<'_> {
 /// step ends just past a stick-slip switch and the positions follow the parameters to about
 /// the tolerance, well below the Jacobian's step.
 ///
-/// The minimiser is the `levenberg-marquardt` crate (a MINPACK-style Levenberg-Marquardt)
-/// with a central-difference Jacobian.
+/// The minimiser is the `levenberg-marquardt` crate (a MINPACK-style Levenberg-Marquardt,
+/// `ftol = xtol = sqrt(eps)`) with a central-difference Jacobian.
 ///
 /// # Confidence intervals
 /// With `J` the Jacobian at the estimate, `s^2 = RSS / dof`, covariance `s^2 (J^T J)^-1`,
@@ -769,7 +772,11 @@ where
             problem.error_text()
         )));
     }
-    let (problem, report) = LevenbergMarquardt::new().minimize(problem);
+    // MINPACK's recommended ftol = xtol = sqrt(eps) (the crate's default, 30 eps, asks for
+    // more than simulations under error control can give and wastes iterations on their noise).
+    let (problem, report) = LevenbergMarquardt::new()
+        .with_tol(f64::EPSILON.sqrt())
+        .minimize(problem);
     if !report.termination.was_successful() {
         return Err(OptimizeError::Fit(format!(
             "Levenberg-Marquardt stopped: {:?} {}",

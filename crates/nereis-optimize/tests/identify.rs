@@ -263,10 +263,11 @@ fn rigid_alignment_recovers_a_known_motion_and_is_optimal() {
 
 /// How far the marker positions of the A = 30 deg sand run (3 markers, 50 frames/s, 4 s,
 /// each track aligned onto the central one as the fit does) are from a smooth function of
-/// `mu_t` on the grid `0.88 + k d`, `k = -5..5`: the largest deviation from the best
-/// `k a + k^2 b`, over the linear change per grid step `|a|`. Also prints the
-/// central-difference slope's norm at steps `d` and `5 d`.
-fn roughness(tolerance: Option<f64>, d: f64) -> f64 {
+/// `mu_t`, as the error they cause in the fit's central-difference Jacobian: on the grid
+/// `0.88 + k d`, `k = -5..5`, the largest deviation `e` (norm over the 1206 coordinates)
+/// from the best `k a + k^2 b` bounds that error by `e / h` at the fit's step `h`; returned
+/// relative to the slope `|a| / d`.
+fn jacobian_roughness(tolerance: Option<f64>, d: f64) -> f64 {
     use rayon::prelude::*;
     let times = MU_T.times();
     let tracks: Vec<Vec<[f64; 2]>> = (-5..=5)
@@ -294,68 +295,60 @@ fn roughness(tolerance: Option<f64>, d: f64) -> f64 {
         .collect();
     let n = diffs[0].len();
     let ks: Vec<f64> = (-5..=5).map(|k| k as f64).collect();
-    let (s2, s4): (f64, f64) = (
-        ks.iter().map(|k| k * k).sum(),
-        ks.iter().map(|k| k.powi(4)).sum(),
-    );
-    let a: Vec<f64> = (0..n)
-        .map(|i| ks.iter().zip(&diffs).map(|(k, v)| k * v[i]).sum::<f64>() / s2)
-        .collect();
-    let b: Vec<f64> = (0..n)
-        .map(|i| {
-            ks.iter()
-                .zip(&diffs)
-                .map(|(k, v)| k * k * v[i])
-                .sum::<f64>()
-                / s4
-        })
-        .collect();
+    // k and k^2 are orthogonal on the symmetric grid.
+    let s2: f64 = ks.iter().map(|k| k * k).sum();
+    let s4: f64 = ks.iter().map(|k| k.powi(4)).sum();
+    let proj = |w: &dyn Fn(f64) -> f64, norm: f64| -> Vec<f64> {
+        (0..n)
+            .map(|i| {
+                ks.iter()
+                    .zip(&diffs)
+                    .map(|(&k, v)| w(k) * v[i])
+                    .sum::<f64>()
+                    / norm
+            })
+            .collect()
+    };
+    let a = proj(&|k| k, s2);
+    let b = proj(&|k| k * k, s4);
     let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
     let worst = ks
         .iter()
         .zip(&diffs)
         .map(|(k, v)| {
-            norm(
-                &(0..n)
-                    .map(|i| v[i] - k * a[i] - k * k * b[i])
-                    .collect::<Vec<_>>(),
-            )
+            let e: Vec<f64> = (0..n).map(|i| v[i] - k * a[i] - k * k * b[i]).collect();
+            norm(&e)
         })
         .fold(0.0, f64::max);
-    let slope = |j: usize| {
-        norm(
-            &(0..n)
-                .map(|i| (diffs[5 + j][i] - diffs[5 - j][i]) / (2.0 * j as f64 * d))
-                .collect::<Vec<_>>(),
-        )
-    };
+    let h = FitOptions::default().relative_step * TRUE_MU_T;
+    let slope = norm(&a) / d;
     eprintln!(
-        "tolerance {tolerance:?}, grid step {d:e}: worst deviation {worst:.3e} m, linear change \
-         per step {:.3e} m (ratio {:.3e}); |dP/dmu| by central differences at d: {:.4e}, 5 d: \
-         {:.4e} m",
-        norm(&a),
-        worst / norm(&a),
-        slope(1),
-        slope(5)
+        "tolerance {tolerance:?}, grid step {d:e}: worst deviation {worst:.3e} m, |dP/dmu| \
+         {slope:.4e} m; Jacobian error at the fit's step {h:.2e}: {:.3e} relative",
+        worst / h / slope
     );
-    worst / norm(&a)
+    worst / h / slope
 }
 
 /// The cause of the fine-sand intervals' failure, measured: the fixed-step simulation's
-/// marker positions are rough in `mu_t` at the Jacobian's scale, the error-controlled ones
-/// (what the fit runs by default) are smooth.
+/// marker positions jump with `mu_t` at the Jacobian's scale (measured: by up to 1.2 mm for
+/// changes of 1e-4, several times the Jacobian's whole signal), the error-controlled ones
+/// (what the fit runs by default) follow it smoothly enough that the central-difference
+/// Jacobian is within 2 % (a 2 % error in the standard error moves a 95 % interval's
+/// coverage by less than 0.6 points).
 ///
 /// ```text
 /// cargo test --release -p nereis-optimize --test identify -- --ignored --nocapture roughness
 /// ```
 #[test]
-#[ignore = "fine sand, 22 simulations of 4 s; run with --release -- --ignored"]
+#[ignore = "fine sand, 33 simulations of 4 s (10 s in debug); run with --release -- --ignored"]
 fn roughness_of_the_sand_positions_in_mu_t() {
     let d = 2e-5;
-    let fixed = roughness(None, d);
-    let controlled = roughness(FitOptions::default().tolerance, d);
-    assert!(controlled < 1e-2, "{controlled}");
-    assert!(fixed > 10.0 * controlled, "{fixed} vs {controlled}");
+    let fixed = jacobian_roughness(None, d);
+    let controlled = jacobian_roughness(FitOptions::default().tolerance, d);
+    let _tighter = jacobian_roughness(Some(1e-9), d);
+    assert!(controlled < 0.02, "{controlled}");
+    assert!(fixed > 1.0, "{fixed}");
 }
 
 /// ```text
@@ -482,7 +475,7 @@ fn coverage_of_the_viscous_normal_coefficient_over_1000_trials() {
 /// A cheap check that the intervals are about right (4 s in debug), not the issue's figure:
 /// over the 100 seeded trials (seeds 0..99) at least 87 intervals hold the true `c_n`. With
 /// truly 95 % intervals the count is binomial(100, 0.95) and falls below 87 with probability
-/// 5e-4; intervals that hold 85 % of the time pass with probability 0.35, 80 % ones 0.01.
+/// 5e-4; intervals that hold 85 % of the time pass with probability 0.35, 80 % ones 0.05.
 #[test]
 fn the_viscous_intervals_hold_the_true_value_in_at_least_87_of_100_trials() {
     let (inside, _) = C_N.coverage(NOISE_M, 100, &FitOptions::default());
