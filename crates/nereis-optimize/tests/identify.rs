@@ -8,6 +8,12 @@
 //! three markers at 50 frames/s from the gait's start; the fit is the default positions fit
 //! (every marker coordinate at every frame, each run's camera frame fitted). The fine-sand
 //! checks take minutes and are `#[ignore]`d; the viscous ones run always (seconds).
+//!
+//! Measured (2026-12-22, this version): zero noise recovers both to 1e-6 (`mu_t` 0.88000013);
+//! `c_n` 95 of 100 trials, 942 of 1000 (standardised errors: mean -0.019, sd 1.029); `mu_t`:
+//! see `coverage_of_the_sand_tangential_coefficient_over_100_trials`. The earlier fits missed
+//! on fine sand because the fixed-step simulation's marker positions jump with `mu_t`
+//! (`roughness_of_the_sand_positions_in_mu_t`), so the fit simulates under error control.
 
 use approx::assert_relative_eq;
 use nereis::metrics::{DirectionLaw, GaitSpec, ModelKind, Scenario, Substrate};
