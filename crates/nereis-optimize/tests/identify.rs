@@ -10,8 +10,8 @@
 //! checks take minutes and are `#[ignore]`d; the viscous ones run always (seconds).
 //!
 //! Measured (2026-12-22, this version): zero noise recovers both to 1e-6 (`mu_t` 0.88000013);
-//! `c_n` 95 of 100 trials, 942 of 1000 (standardised errors: mean -0.019, sd 1.029); `mu_t`:
-//! see `coverage_of_the_sand_tangential_coefficient_over_100_trials`. The earlier fits missed
+//! `c_n` 95 of 100 trials, 942 of 1000 (standardised errors: mean -0.019, sd 1.029); `mu_t`
+//! 98 of 100, standardised errors: mean -0.056, sd 0.916. The earlier fits missed
 //! on fine sand because the fixed-step simulation's marker positions jump with `mu_t`
 //! (`roughness_of_the_sand_positions_in_mu_t`), so the fit simulates under error control.
 
@@ -383,7 +383,7 @@ fn zero_noise_recovers_the_sand_tangential_coefficient_to_1e_6() {
 /// cargo test --release -p nereis-optimize --test identify -- --ignored coverage_of_the_sand
 /// ```
 #[test]
-#[ignore = "fine sand, 100 fits: minutes in release; run with --release -- --ignored"]
+#[ignore = "fine sand, 100 fits (about 30 min on a loaded 2-core machine; measured 98 of 100); run with --release -- --ignored"]
 fn coverage_of_the_sand_tangential_coefficient_over_100_trials() {
     let (inside, _) = MU_T.coverage(NOISE_M, 100, &FitOptions::default());
     assert!(inside >= 95, "{inside} of 100");
