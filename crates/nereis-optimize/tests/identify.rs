@@ -383,7 +383,7 @@ fn zero_noise_recovers_the_sand_tangential_coefficient_to_1e_6() {
 /// cargo test --release -p nereis-optimize --test identify -- --ignored coverage_of_the_sand
 /// ```
 #[test]
-#[ignore = "fine sand, 100 fits (about 30 min on a loaded 2-core machine; measured 98 of 100); run with --release -- --ignored"]
+#[ignore = "fine sand, 100 fits (62 min on the loaded 2-core machine, test profile; measured 98 of 100); run with --release -- --ignored"]
 fn coverage_of_the_sand_tangential_coefficient_over_100_trials() {
     let (inside, _) = MU_T.coverage(NOISE_M, 100, &FitOptions::default());
     assert!(inside >= 95, "{inside} of 100");
