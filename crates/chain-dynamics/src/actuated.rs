@@ -5,8 +5,8 @@ use resistive_friction::Regularization;
 
 use crate::kinematics::{ChainData, cross, perp};
 use crate::sim::{
-    BAND_FACTOR, BDF2_ESTIMATE, MAX_GROWTH, MAX_SWITCH_CUTS, MIN_SHRINK, SAFETY, SWITCH_LATE,
-    SWITCH_OVERSHOOT, Schedule, next_step,
+    BAND_FACTOR, BDF2_ESTIMATE, MAX_GROWTH, MAX_SWITCH_CUTS, MIN_SHRINK, SAFETY, SWITCH_OVERSHOOT,
+    Schedule, next_step,
 };
 use crate::{Accuracy, Chain, ChainError, Environment, RunStats};
 use lie_se2::{Pose, Twist};
@@ -1052,27 +1052,15 @@ impl<A: JointActuation> ActuatedSimulation<A> {
 
     /// The fraction of the step tried at which the first velocity component of a link with a
     /// set-valued law changes sign (linear interpolation between `start_velocities` and the end
-    /// velocities in `lag`), if one does so before [`SWITCH_LATE`] of it: as
+    /// velocities in `lag`), if one does so before [`SWITCH_LATE`](crate::sim::SWITCH_LATE) of it: as
     /// [`Simulation`](crate::Simulation)'s switch location.
     fn first_switch(&self) -> Option<f64> {
-        let eps = self.regularization.velocity_scale();
-        let mut first: Option<f64> = None;
-        let links = self
-            .start_velocities
-            .iter()
-            .zip(&self.lag)
-            .zip(&self.set_valued);
-        for ((a, b), _) in links.filter(|(_, set_valued)| **set_valued) {
-            for (va, vb) in [(a.x, b.x), (a.y, b.y)] {
-                if va * vb < 0.0 && va.abs() > eps && vb.abs() > eps {
-                    let theta = va.abs() / (va.abs() + vb.abs());
-                    if theta < SWITCH_LATE {
-                        first = Some(first.map_or(theta, |f: f64| f.min(theta)));
-                    }
-                }
-            }
-        }
-        first
+        crate::sim::first_switch(
+            &self.start_velocities,
+            &self.lag,
+            &self.set_valued,
+            self.regularization.velocity_scale(),
+        )
     }
 
     /// One accepted step of error-controlled integration, trying `h` first; returns the step

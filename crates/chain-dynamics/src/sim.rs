@@ -854,24 +854,12 @@ impl<G: ShapeTrajectory> Simulation<G> {
     /// (linear interpolation between the start and the end of the step), if one does so at a
     /// fraction below [`SWITCH_LATE`]; `self.lag` holds the end velocities.
     fn first_switch(&self) -> Option<f64> {
-        let eps = self.regularization.velocity_scale();
-        let mut first: Option<f64> = None;
-        let links = self
-            .start_velocities
-            .iter()
-            .zip(&self.lag)
-            .zip(&self.set_valued);
-        for ((a, b), _) in links.filter(|(_, set_valued)| **set_valued) {
-            for (va, vb) in [(a.x, b.x), (a.y, b.y)] {
-                if va * vb < 0.0 && va.abs() > eps && vb.abs() > eps {
-                    let theta = va.abs() / (va.abs() + vb.abs());
-                    if theta < SWITCH_LATE {
-                        first = Some(first.map_or(theta, |f: f64| f.min(theta)));
-                    }
-                }
-            }
-        }
-        first
+        first_switch(
+            &self.start_velocities,
+            &self.lag,
+            &self.set_valued,
+            self.regularization.velocity_scale(),
+        )
     }
 
     fn restore(&mut self, saved: State) {
@@ -1337,6 +1325,31 @@ fn fixed_step_for(
             None => (Some(auto), false),
         },
     }
+}
+
+/// The fraction of a step at which the first velocity component of a link with a set-valued
+/// law changes sign, from outside the band `eps` at the start (`start`) to outside it at the end
+/// (`end`), by linear interpolation, if one does so before [`SWITCH_LATE`] of the step: the
+/// switch location of both models' error control.
+pub(crate) fn first_switch(
+    start: &[Vector2<f64>],
+    end: &[Vector2<f64>],
+    set_valued: &[bool],
+    eps: f64,
+) -> Option<f64> {
+    let mut first: Option<f64> = None;
+    let links = start.iter().zip(end).zip(set_valued);
+    for ((a, b), _) in links.filter(|(_, set_valued)| **set_valued) {
+        for (va, vb) in [(a.x, b.x), (a.y, b.y)] {
+            if va * vb < 0.0 && va.abs() > eps && vb.abs() > eps {
+                let theta = va.abs() / (va.abs() + vb.abs());
+                if theta < SWITCH_LATE {
+                    first = Some(first.map_or(theta, |f: f64| f.min(theta)));
+                }
+            }
+        }
+    }
+    first
 }
 
 fn wrench_vec(w: &Wrench) -> Vector3<f64> {
