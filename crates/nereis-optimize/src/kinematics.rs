@@ -273,51 +273,21 @@ pub fn simulate_tracks(
     links: &[usize],
     cycles: usize,
 ) -> Result<(MarkerTracks, f64, Option<WaveDirection>), OptimizeError> {
-    let (mut model, wave) = scenario.build()?;
-    let n = model.chain().link_count();
-    if let Some(&bad) = links.iter().find(|&&l| l >= n) {
-        return Err(OptimizeError::InvalidTracks(format!(
-            "marker link {bad} does not exist: the robot has links 0 to {}",
-            n - 1
-        )));
-    }
+    let (model, wave) = scenario.build()?;
     let meter = CycleMeter::new(model.as_ref(), wave)?;
     let steps = meter.steps_per_cycle();
     let period = model
         .period()
         .ok_or_else(|| OptimizeError::Simulation("the gait has no period".into()))?;
     let h = period / steps as f64;
-    let samples = cycles * steps + 1;
-    let mut times = Vec::with_capacity(samples);
-    let mut xy = vec![Vec::with_capacity(samples); links.len()];
-    let mut record = |model: &dyn Locomotor, times: &mut Vec<f64>| -> Result<(), OptimizeError> {
-        times.push(model.time());
-        for (m, &l) in links.iter().enumerate() {
-            let p = model
-                .link_pose(l)
-                .ok_or_else(|| OptimizeError::Simulation(format!("no link {l}")))?
-                .translation();
-            xy[m].push([p.x, p.y]);
-        }
-        Ok(())
-    };
-    record(model.as_ref(), &mut times)?;
+    let mut times = Vec::with_capacity(cycles * steps + 1);
+    times.push(0.0);
     for c in 0..cycles {
         let t0 = c as f64 * period;
-        for j in 1..=steps {
-            model.advance_to(t0 + j as f64 * h)?;
-            record(model.as_ref(), &mut times)?;
-        }
+        times.extend((1..=steps).map(|j| t0 + j as f64 * h));
     }
-    Ok((
-        MarkerTracks {
-            links: links.to_vec(),
-            times,
-            xy,
-        },
-        period,
-        wave,
-    ))
+    let (tracks, _) = sample_model(model, links, &times)?;
+    Ok((tracks, period, wave))
 }
 
 /// A simulated run of `scenario` from rest as marker tracks sampled at `times` (s, from 0,
@@ -351,7 +321,17 @@ pub(crate) fn sample_tracks_counted(
             "the sample times must be finite, >= 0 s and strictly increasing".to_owned(),
         ));
     }
-    let (mut model, _) = scenario.build()?;
+    let (model, _) = scenario.build()?;
+    sample_model(model, links, times)
+}
+
+/// Advances `model` (at `t = 0`) to each of `times` (checked by the caller) and records the
+/// markers at the centres of `links`.
+fn sample_model(
+    mut model: Box<dyn Locomotor + Send>,
+    links: &[usize],
+    times: &[f64],
+) -> Result<(MarkerTracks, Option<RunStats>), OptimizeError> {
     let n = model.chain().link_count();
     if let Some(&bad) = links.iter().find(|&&l| l >= n) {
         return Err(OptimizeError::InvalidTracks(format!(
