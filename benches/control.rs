@@ -6,6 +6,8 @@
 //! `nereis_control::run` does at each tick: synchronise the source, read the sensor, update the
 //! controller, apply its command (a C2 blend) and advance the dynamics by 20 ms.
 //!
+//! Each bench prints its work per tick (steps, Newton iterations, force evaluations) first.
+//!
 //! `cargo bench --bench control -- --measurement-time 5`
 use std::hint::black_box;
 
@@ -74,6 +76,20 @@ fn bench_tick(c: &mut Criterion, name: &str, accuracy: Accuracy) {
     for _ in 0..100 {
         one_tick(&mut sim);
     }
+    // The work of one tick, averaged over the next second (50 ticks).
+    let before = sim.run_stats();
+    for _ in 0..50 {
+        one_tick(&mut sim);
+    }
+    let after = sim.run_stats();
+    let per_tick = |a: u64, b: u64| (a - b) as f64 / 50.0;
+    println!(
+        "{name}: per tick {:.1} accepted, {:.1} rejected steps, {:.1} Newton iterations, {:.1} force evaluations",
+        per_tick(after.steps_accepted, before.steps_accepted),
+        per_tick(after.steps_rejected, before.steps_rejected),
+        per_tick(after.newton_iterations, before.newton_iterations),
+        per_tick(after.force_evaluations, before.force_evaluations),
+    );
     c.bench_function(name, |b| b.iter(|| one_tick(&mut sim)));
 }
 
