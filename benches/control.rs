@@ -1,7 +1,7 @@
 //! One 50 Hz control tick on fine sand (issue 16 target: at least 100x faster than real time,
 //! i.e. under 200 us for the 20 ms tick): the 11-link robot, forward gait A 30 deg, f 1 Hz, one
 //! wavelength, driven online (`CommandedGait`) by the heading controller (target 30 deg), at
-//! `Accuracy::error_controlled()` (tolerance 1e-6) and at the default accuracy (fixed steps from
+//! `Accuracy::error_controlled()` (tolerance 5e-7) and at the default accuracy (fixed steps from
 //! the laws: 6400 per cycle, so 128 per tick). The tick is what
 //! `nereis_control::run` does at each tick: synchronise the source, read the sensor, update the
 //! controller, apply its command (a C2 blend) and advance the dynamics by 20 ms.

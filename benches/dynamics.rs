@@ -4,7 +4,7 @@
 //! quasi-static viscous <= 50 us; quasi-static Coulomb box <= 200 us.
 //!
 //! The `cycle/error_controlled/*` benches run the full dynamics at
-//! `Accuracy::error_controlled()` (tolerance 1e-6); each prints its work per cycle (accepted and
+//! `Accuracy::error_controlled()` (tolerance 5e-7); each prints its work per cycle (accepted and
 //! rejected steps, Newton iterations, whole-chain force evaluations) before timing.
 //!
 //! `cargo bench --bench dynamics -- --measurement-time 5 cycle/error_controlled`

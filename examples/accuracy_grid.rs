@@ -273,7 +273,10 @@ fn main() -> Result<(), Box<dyn Error>> {
     line_plot(
         dir.join("grid.svg"),
         &LineSpec {
-            title: "Error of the worst metric per case at the default tolerance (1e-6)".into(),
+            title: format!(
+                "Error of the worst metric per case at the default tolerance ({:e})",
+                Accuracy::DEFAULT_TOLERANCE
+            ),
             x_label: "case (grid.csv row)".into(),
             y_label: "log10 error".into(),
             series: vec![

@@ -1058,6 +1058,7 @@ impl<A: JointActuation> ActuatedSimulation<A> {
         crate::sim::first_switch(
             &self.start_velocities,
             &self.lag,
+            None,
             &self.set_valued,
             self.regularization.velocity_scale(),
         )

@@ -27,32 +27,42 @@ use crate::{Chain, ChainError, Environment};
 /// regularisation band is brought under the same control: unless set, its half-width is
 /// `1e-2 tol L / T`, so a tighter tolerance also narrows the band.
 ///
-/// A step ends just past any switch of a link velocity component (a sign change from outside
-/// the band to outside it), so no step integrates across a Coulomb force's jump. Entering or
-/// leaving stick (the band) does not end a step, and the error control is on the velocity, so
-/// a sticking link's force (a constraint force) can bend, or jump when another link sticks or
-/// breaks away, within a step: the cycle means of `nereis-metrics`' `CycleMeter` therefore
-/// control their own quadrature error on top (they end steps early where the integrands bend;
-/// see its docs).
+/// Steps are also cut at the switches of the links' velocity components: a sign change (from
+/// outside the band to outside it), where a Coulomb-type force jumps from one side's level to
+/// the other's, and an entry into the band (stick onset), where a sliding link's force jumps to
+/// the constraint force that holds it. The other links' forces jump with either (on 21 links
+/// on fine sand a link sticking moved the foremost link's force by 0.1 N, 70 % of its level).
+/// Such a switch is crossed only by a step at most `1.5 tol T` long: the step before ends just
+/// short of it (the cut is repeated as the switch is located more closely in the shorter
+/// step), so that a quadrature of the link forces along the steps misplaces each jump by at
+/// most that time. Leaving the band (break-away) does not cut a step (the force is continuous
+/// there). The error control is on the velocity, so a sticking link's force (a constraint
+/// force) can still bend within a step: the cycle means of `nereis-metrics`' `CycleMeter`
+/// therefore control their own quadrature error on top (they end steps early where the
+/// integrands bend; see its docs). The actuated model ([`ActuatedSimulation`]) shares the
+/// location of sign changes but ends its steps just past them, and does not locate band
+/// entries.
 ///
-/// Measured at [`DEFAULT_TOLERANCE`] (1e-6) on the sampled validation grid of issue 13
-/// (`nereis-metrics`' `accuracy_grid` test: the paper's robot on fine sand at f 1 and 0.2 Hz; 5
-/// links of 1 kg on multi-blade sand at A 60 deg, f 2 Hz; the light 15-link robot of issue 13 on
-/// Coulomb 0.12/0.49 at f 0.2 Hz; 21 links on Coulomb 0.8/0.2; 41 links of 1 g on viscous c
-/// 0.01; viscous c 10 at A 5 deg, f 0.2 Hz; the turning gait and parallel parking at psi 20
-/// deg; per-link laws with parallel parking): stride, power, head-link force, heading change and lateral displacement of
-/// cycle 4 within 0.3 % (or 1e-5 body lengths, 1e-4 rad, 1e-6 W, 1e-6 N) of the run at a 100x
-/// tighter tolerance. At 1e-5 the stride and power still hold there, but the head-link force
-/// (up to 4x the allowance) and heading change (1.5x) do not. It does not hold everywhere: on
-/// the full 33-case grid of `examples/accuracy_grid.rs` stride, power, heading and lateral
-/// displacement hold in every case, and the head-link force in 31; it misses on the
-/// paper's robot on fine sand at A 50 deg (0.33 %, 1.1x the allowance; quadrature and state
-/// error of the same size, `accuracy_grid --diagnose`) and on 21 links on fine sand (4.9 % of a
-/// head-link force of 1.6e-3 N, 16x: quadrature across the jumps of the head link's force
-/// when the tail link sticks or breaks away inside a step, which no step end marks); Coulomb
-/// 0.2/0.8 holds with no margin (0.99x). Consecutive cycles of a periodic steady state differ by noise of the size of the error (on fine sand at 1e-5: about 1e-4 rad
-/// of heading and 1e-5 m laterally per cycle), since the stick-slip switches make the steps
-/// differ from cycle to cycle.
+/// [`ActuatedSimulation`]: crate::ActuatedSimulation
+///
+/// Measured at [`DEFAULT_TOLERANCE`] (5e-7) on the sampled validation grid of issue 13
+/// (`nereis-metrics`' `accuracy_grid` test: the paper's robot on fine sand at f 1 and 0.2 Hz; 21
+/// links on fine sand; 5 links of 1 kg on multi-blade sand at A 60 deg, f 2 Hz; the light
+/// 15-link robot of issue 13 on Coulomb 0.12/0.49 at f 0.2 Hz; 21 links on Coulomb 0.8/0.2; 41
+/// links of 1 g on viscous c 0.01; viscous c 10 at A 5 deg, f 0.2 Hz; the turning gait and
+/// parallel parking at psi 20 deg; per-link laws with parallel parking) and on the full 33-case
+/// grid of `examples/accuracy_grid.rs`: stride, power, head-link force, heading change and
+/// lateral displacement of cycle 4 within 0.3 % (or 1e-5 body lengths, 1e-4 rad, 1e-6 W, 1e-6
+/// N) of the run at a 100x tighter tolerance in every case (worst: the light 15-link robot's
+/// head-link force, 0.75 of the allowance). At 1e-6 the full grid holds in 29 of the 33 cases:
+/// the head-link force misses by 0.31-0.47 % on the paper's robot on fine sand at A 50 deg, 5 and
+/// 21 links on fine sand and the light 15-link robot (1.05-1.57x the allowance), quadrature and
+/// state error of similar size (`accuracy_grid --diagnose`); before the switch cuts at band
+/// entries it missed on 21 links on fine sand by 16x (4.9 %), and tightening the tolerance
+/// without them does not help (21x at 5e-7). Consecutive cycles of a periodic steady state
+/// differ by noise of the size of the error (on fine sand at 1e-5: about 1e-4 rad of heading
+/// and 1e-5 m laterally per cycle), since the stick-slip switches make the steps differ from
+/// cycle to cycle.
 ///
 /// # Fixed step (the default)
 /// With `tolerance = None`, or with `steps_per_cycle` or `time_step` set, the step is fixed
@@ -106,10 +116,13 @@ impl Default for Accuracy {
 }
 
 impl Accuracy {
-    /// The recommended relative tolerance of error control, 1e-6
-    /// ([`Accuracy::error_controlled`]): the loosest of 1e-5, 2e-6 and 1e-6 at which the sampled
-    /// validation grid (`nereis-metrics`' `accuracy_grid` test) holds.
-    pub const DEFAULT_TOLERANCE: f64 = 1e-6;
+    /// The recommended relative tolerance of error control, 5e-7
+    /// ([`Accuracy::error_controlled`]): the loosest of 1e-6 and 5e-7 at which the full
+    /// validation grid of issue 13 (`examples/accuracy_grid.rs`, 33 cases) and its sampled test
+    /// (`nereis-metrics`' `accuracy_grid`) hold (see [`Accuracy`]). It was 1e-6, at which 29 of
+    /// the 33 cases hold; the work per cycle at 5e-7 is about 15-25 % more (11-link robot, fine
+    /// sand and Coulomb, `cargo bench --bench dynamics -- cycle/error_controlled`).
+    pub const DEFAULT_TOLERANCE: f64 = 5e-7;
 
     /// Error control at [`Accuracy::DEFAULT_TOLERANCE`].
     pub fn error_controlled() -> Self {
@@ -297,9 +310,12 @@ pub enum InitialVelocity {
 ///   the BDF2 corrector and a quadratic extrapolation of the last three body velocities (the
 ///   predictor, also Newton's first guess), scaled by `(2/9)/(1 + 2/9)`; a step above the
 ///   tolerance is rejected, and the next step is `0.9 err^(-1/3)` times the last (at most 4x,
-///   at least 0.2x). A step is also cut to end just past the first link velocity component that
-///   changes sign inside it. On a periodic gait the steps never cross a period boundary and each
-///   cycle first proposes the previous cycle's accepted steps.
+///   at least 0.2x). A step is also cut where a link velocity component switches inside it (a
+///   sign change, or entry into the band: stick onset, located by linear interpolation): to end
+///   half the switch resolution `r = tol T` before the switch, so that the following step,
+///   at most `1.5 r` long, crosses it (at most 8 such cuts a step). On a periodic gait the
+///   steps never cross a period boundary and each cycle first proposes the previous cycle's
+///   accepted steps.
 ///
 /// Why this and not an explicit or general-purpose stiff solver: inside the regularisation band
 /// the Coulomb-type laws have slopes `m g mu / eps` (about 3e4 N s/m for 33 g links at
@@ -347,9 +363,16 @@ pub struct Simulation<G> {
     scratch_line_terms: Vec<LineTerm>,
     /// Error control: the links' local velocities at the start of the step being tried.
     start_velocities: Vec<Vector2<f64>>,
+    /// Error control: the links' local velocities at the end of the step being tried by the
+    /// predictor (to locate a band entry, see [`located_switch`]).
+    predicted_velocities: Vec<Vector2<f64>>,
     /// Per link: whether its law is set-valued at rest (its force jumps where a velocity
-    /// component changes sign, so error control ends a step at such a switch).
+    /// component changes sign or enters the band, so error control ends a step at such a
+    /// switch).
     set_valued: Vec<bool>,
+    /// Error control: the length (s) of a step that may contain a switch (see
+    /// [`SWITCH_RESOLUTION`]).
+    switch_resolution: f64,
     state: State,
     stats: RunStats,
 }
@@ -488,12 +511,28 @@ impl Schedule {
     }
 }
 
-/// A switch (a link velocity component changing sign) later than this fraction of a step is
-/// taken as located; an earlier one cuts the step to just past it.
+/// The actuated model's switch cuts: a switch (a link velocity component changing sign) later
+/// than this fraction of a step is taken as located; an earlier one cuts the step to just past
+/// it. ([`Simulation`] cuts to the switch resolution instead, see [`SWITCH_RESOLUTION`].)
 pub(crate) const SWITCH_LATE: f64 = 0.95;
-/// The cut step ends this factor past the interpolated switch.
+/// A band entry counts as a switch only from a velocity above this many band half-widths: a
+/// component at the edge of the band (a link held near its force bound, whose regularised
+/// velocity sits at `|v| ~ eps`) crosses the edge back and forth with a continuous force.
+pub(crate) const ENTRY_MARGIN: f64 = 10.0;
+/// The switch resolution of [`Simulation`]'s error control over `tolerance T` (`T` the period
+/// or time scale): a step crosses a switch (a link force's jump) only if it is at most 1.5 times
+/// this long, so that a quadrature of the forces along the steps (a cycle mean) misplaces at
+/// most `0.75 tol T` times each jump. Issue 13's grid: 21 links on fine sand had the
+/// foremost link's force 4.9 % off at 1e-6 with switches inside long steps.
+pub(crate) const SWITCH_RESOLUTION: f64 = 1.0;
+/// Cuts at switches per step of [`Simulation`] at most (then the error control alone decides):
+/// locating a switch to within the resolution takes a few cuts (each ends before the switch as
+/// located in the shorter step).
+pub(crate) const MAX_LOCATION_CUTS: u32 = 8;
+/// The actuated model's cut step ends this factor past the interpolated switch.
 pub(crate) const SWITCH_OVERSHOOT: f64 = 1.02;
-/// Cuts at switches per step at most (then the error control alone decides).
+/// The actuated model's cuts at switches per step at most (then the error control alone
+/// decides).
 pub(crate) const MAX_SWITCH_CUTS: u32 = 4;
 
 /// The regularisation half-width of error-controlled mode over `tolerance L / T`.
@@ -607,7 +646,9 @@ impl<G: ShapeTrajectory> Simulation<G> {
             line_terms: vec![LineTerm::default(); n],
             scratch_line_terms: vec![LineTerm::default(); n],
             start_velocities: vec![Vector2::zeros(); n],
+            predicted_velocities: vec![Vector2::zeros(); n],
             set_valued,
+            switch_resolution: SWITCH_RESOLUTION * tolerance * time_scale,
             state: State {
                 time: 0.0,
                 pose: initial_pose,
@@ -763,6 +804,8 @@ impl<G: ShapeTrajectory> Simulation<G> {
         let floor = self.velocity_floor;
         let mut rejected_before = false;
         let mut switch_cuts = 0;
+        // The step that passed the error control before cuts at switches.
+        let mut uncut: Option<f64> = None;
         local_velocities(&self.data, &self.state.xi, &mut self.start_velocities);
         loop {
             if h < self.min_step {
@@ -823,22 +866,32 @@ impl<G: ShapeTrajectory> Simulation<G> {
             } else {
                 MAX_GROWTH
             };
-            if err <= 1.0 && switch_cuts < MAX_SWITCH_CUTS {
+            if err <= 1.0 {
+                // The predictor's link velocities at the end (`data` holds the end's shape).
+                local_velocities(&self.data, &guess, &mut self.predicted_velocities);
+            }
+            if err <= 1.0 && switch_cuts < MAX_LOCATION_CUTS && h > self.switch_resolution {
                 // A link's velocity component that changes sign within the step (from outside the
-                // regularisation band to outside it) switches its Coulomb-type force there: end
-                // the step just past the first switch, so that no step integrates across one.
-                if let Some(theta) = self.first_switch() {
+                // regularisation band to outside it) or enters the band switches its
+                // Coulomb-type force there, and the other links' forces jump with it: end the
+                // step just before the first switch, so that the next step crosses it in a step
+                // no longer than the resolution (see `SWITCH_RESOLUTION`).
+                if let Some(cut) = self.switch_cut(h) {
                     self.restore(saved);
                     self.stats.steps_rejected += 1;
                     switch_cuts += 1;
-                    h *= (theta * SWITCH_OVERSHOOT).min(1.0);
+                    uncut.get_or_insert(h);
+                    h = cut;
                     continue;
                 }
             }
             if err <= 1.0 {
                 self.stats.steps_accepted += 1;
                 let growth = if rejected_before { 1.0 } else { MAX_GROWTH };
-                self.next_step = h * factor.clamp(MIN_SHRINK, growth);
+                // After a cut at a switch, at least the rest of the step that the error control
+                // had accepted (the steps need not grow back from the resolution).
+                self.next_step =
+                    (h * factor.clamp(MIN_SHRINK, growth)).max(uncut.map_or(0.0, |u| u - h));
                 self.schedule.accepted(saved.time, self.state.time, err);
                 return Ok(h);
             }
@@ -849,17 +902,24 @@ impl<G: ShapeTrajectory> Simulation<G> {
         }
     }
 
-    /// The fraction of the step tried at which the first velocity component of a link with a
-    /// set-valued law changes sign
-    /// (linear interpolation between the start and the end of the step), if one does so at a
-    /// fraction below [`SWITCH_LATE`]; `self.lag` holds the end velocities.
-    fn first_switch(&self) -> Option<f64> {
-        first_switch(
+    /// The step to try instead of `h` because a link component switches inside it (changes
+    /// sign or enters the band, located by [`located_switch`]; `self.lag` holds the end
+    /// velocities and `self.predicted_velocities` the predictor's), if one does: ending half the
+    /// switch resolution `r` before the switch if it is more than `r` from the start, else half
+    /// of `r` past it (the step that crosses it, at most `1.5 r` long). `None` if `h` is already
+    /// that crossing step.
+    fn switch_cut(&self, h: f64) -> Option<f64> {
+        let theta = located_switch(
             &self.start_velocities,
             &self.lag,
+            Some(&self.predicted_velocities),
             &self.set_valued,
             self.regularization.velocity_scale(),
-        )
+        )?;
+        let r = self.switch_resolution;
+        let at = theta * h;
+        let cut = if at > r { at - 0.5 * r } else { at + 0.5 * r };
+        (cut < h).then_some(cut)
     }
 
     fn restore(&mut self, saved: State) {
@@ -1328,25 +1388,73 @@ fn fixed_step_for(
 }
 
 /// The fraction of a step at which the first velocity component of a link with a set-valued
-/// law changes sign, from outside the band `eps` at the start (`start`) to outside it at the end
-/// (`end`), by linear interpolation, if one does so before [`SWITCH_LATE`] of the step: the
-/// switch location of both models' error control.
+/// law switches, if one does so before [`SWITCH_LATE`] of the step: the switch location of both
+/// models' error control (see [`located_switch`] for what counts as a switch and how it is
+/// located). `predicted`: the links' velocities at the end of the step by the predictor, or
+/// `None` to locate sign changes only.
 pub(crate) fn first_switch(
     start: &[Vector2<f64>],
     end: &[Vector2<f64>],
+    predicted: Option<&[Vector2<f64>]>,
+    set_valued: &[bool],
+    eps: f64,
+) -> Option<f64> {
+    located_switch(start, end, predicted, set_valued, eps).filter(|&theta| theta < SWITCH_LATE)
+}
+
+/// The fraction of a step (in `[0, 1]`) at which the first velocity component of a link with a
+/// set-valued law switches, if one does:
+/// - a **sign change** from outside the band `|v| <= eps` at the start (`start`) to outside it
+///   at the end (`end`): the law's force jumps from one side's level to the other's; located by
+///   linear interpolation of the velocity, `|v_a| / (|v_a| + |v_b|)`;
+/// - a **band entry** (stick onset), from outside the band at the start to inside it at the
+///   end (only with `predicted`, the links' velocities at the end of the step by the
+///   predictor): the force jumps from the sliding level to the constraint force that holds the
+///   link, and the other links' forces jump with it (on 21 links on fine sand, a link sticking
+///   inside a step moved the foremost link's force by 0.1 N, 70 % of its level). The end
+///   velocity says nothing about when the band was reached (it is held there), so the entry is
+///   located where the velocity's linear interpolation from the start towards the predictor's
+///   end value reaches the band edge, `(|v_a| - eps) / (|v_a| - s v_p)` (`s` the sign of
+///   `v_a`) if the predictor reaches the band within the step, else at half the step (the link
+///   stuck sooner than its predicted motion says, e.g. held by another link's switch: bisection,
+///   which the cuts refine).
+///
+/// Leaving the band (break-away) is not a switch: the force is continuous there (it reaches the
+/// bound the law allows and slides from it), and a break-away caused by another link's switch
+/// is located at that switch.
+pub(crate) fn located_switch(
+    start: &[Vector2<f64>],
+    end: &[Vector2<f64>],
+    predicted: Option<&[Vector2<f64>]>,
     set_valued: &[bool],
     eps: f64,
 ) -> Option<f64> {
     let mut first: Option<f64> = None;
-    let links = start.iter().zip(end).zip(set_valued);
-    for ((a, b), _) in links.filter(|(_, set_valued)| **set_valued) {
-        for (va, vb) in [(a.x, b.x), (a.y, b.y)] {
-            if va * vb < 0.0 && va.abs() > eps && vb.abs() > eps {
-                let theta = va.abs() / (va.abs() + vb.abs());
-                if theta < SWITCH_LATE {
-                    first = Some(first.map_or(theta, |f: f64| f.min(theta)));
-                }
+    for (i, ((a, b), _)) in start
+        .iter()
+        .zip(end)
+        .zip(set_valued)
+        .enumerate()
+        .filter(|(_, (_, set_valued))| **set_valued)
+    {
+        let p = predicted.and_then(|p| p.get(i));
+        let components = [(a.x, b.x, p.map(|p| p.x)), (a.y, b.y, p.map(|p| p.y))];
+        for (va, vb, vp) in components {
+            if va.abs() <= eps {
+                continue;
             }
+            let theta = if vb.abs() > eps {
+                if va * vb >= 0.0 {
+                    continue;
+                }
+                va.abs() / (va.abs() + vb.abs())
+            } else if let Some(vp) = vp.filter(|_| va.abs() > ENTRY_MARGIN * eps) {
+                let (a, p) = (va.abs(), vp * va.signum());
+                if p <= eps { (a - eps) / (a - p) } else { 0.5 }
+            } else {
+                continue;
+            };
+            first = Some(first.map_or(theta, |f: f64| f.min(theta)));
         }
     }
     first
@@ -1371,4 +1479,64 @@ pub struct Sample {
     pub link_forces: Vec<Vector2<f64>>,
     /// Joint torques (N m), joint 0 first.
     pub joint_torques: Vec<f64>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn v(x: f64, y: f64) -> Vector2<f64> {
+        Vector2::new(x, y)
+    }
+
+    #[test]
+    fn a_sign_change_is_located_by_linear_interpolation() {
+        // Normal component 3e-3 -> -1e-3: zero at 3/4 of the step.
+        let theta = located_switch(&[v(0.1, 3e-3)], &[v(0.1, -1e-3)], None, &[true], 1e-8);
+        assert!((theta.unwrap() - 0.75).abs() < 1e-12);
+        // Not for a link whose law is not set-valued.
+        assert_eq!(
+            located_switch(&[v(0.1, 3e-3)], &[v(0.1, -1e-3)], None, &[false], 1e-8),
+            None
+        );
+    }
+
+    #[test]
+    fn a_band_entry_is_located_where_the_predicted_motion_reaches_the_band() {
+        let eps = 1e-8;
+        // The tangential component slides at 2e-3 and is held in the band at the end; the
+        // predictor continues it to -2e-3, so it reached the band edge at (2e-3 - eps) / 4e-3.
+        let (start, end, predicted) = ([v(2e-3, 0.1)], [v(1e-11, 0.1)], [v(-2e-3, 0.1)]);
+        let theta = located_switch(&start, &end, Some(&predicted), &[true], eps).unwrap();
+        assert!((theta - (2e-3 - eps) / 4e-3).abs() < 1e-12);
+        // The predictor not reaching the band: bisection.
+        let theta = located_switch(&start, &end, Some(&[v(1e-3, 0.1)]), &[true], eps).unwrap();
+        assert_eq!(theta, 0.5);
+        // Without the predictor (the actuated model) an entry is not located.
+        assert_eq!(located_switch(&start, &end, None, &[true], eps), None);
+        // Nor from the edge of the band, nor when leaving it (break-away).
+        let edge = [v(5.0 * eps, 0.1)];
+        assert_eq!(
+            located_switch(&edge, &end, Some(&predicted), &[true], eps),
+            None
+        );
+        assert_eq!(
+            located_switch(&end, &start, Some(&predicted), &[true], eps),
+            None
+        );
+    }
+
+    #[test]
+    fn the_first_of_several_switches_counts() {
+        let eps = 1e-8;
+        let start = [v(2e-3, 0.1), v(0.1, 1e-3)];
+        let end = [v(1e-11, 0.1), v(0.1, -3e-3)];
+        let predicted = [v(-2e-3, 0.1), v(0.1, -3e-3)];
+        let theta = located_switch(&start, &end, Some(&predicted), &[true, true], eps).unwrap();
+        assert!((theta - 0.25).abs() < 1e-12);
+        // `first_switch` (the actuated model's): only before `SWITCH_LATE`.
+        let late = [v(0.1, 1e-3)];
+        let after = [v(0.1, -1e-5)];
+        assert_eq!(first_switch(&late, &after, None, &[true], eps), None);
+    }
 }

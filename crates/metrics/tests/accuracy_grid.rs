@@ -76,6 +76,15 @@ fn sample() -> Vec<Case> {
             vec![sand(Preset::FineSandSingleBladeTransverse)],
             PaperGait::forward_deg(11, 30.0, 0.2, one_wavelength_phase_lag(11)).unwrap(),
         ),
+        // The foremost link's force here was 4.9 % off at 1e-6 (16x the allowance; 21x at
+        // 5e-7) while the integrator did not cut its steps where a link sticks (enters the
+        // sign-regularisation band): the other links' forces jump there, inside long steps.
+        case(
+            "N 21, fine sand, A 30, f 1",
+            chain(21, 0.035 * 11.0 / 21.0, 0.033 * 11.0 / 21.0),
+            vec![sand(Preset::FineSandSingleBladeTransverse)],
+            PaperGait::forward_deg(21, 30.0, 1.0, one_wavelength_phase_lag(21)).unwrap(),
+        ),
         case(
             "N 5, 1 kg links, multi-blade longitudinal sand, A 60, f 2",
             chain(5, 0.1, 1.0),
