@@ -370,6 +370,8 @@ pub struct Simulation<G> {
     /// component changes sign or enters the band, so error control ends a step at such a
     /// switch).
     set_valued: Vec<bool>,
+    /// Some link's law is set-valued (else no step is cut at switches).
+    any_set_valued: bool,
     /// Error control: the length (s) of a step that may contain a switch (see
     /// [`SWITCH_RESOLUTION`]).
     switch_resolution: f64,
@@ -615,11 +617,12 @@ impl<G: ShapeTrajectory> Simulation<G> {
         let mut lag = vec![Vector2::zeros(); n];
         local_velocities(&data, &xi, &mut lag);
         let has_stiction = env.links().iter().any(|l| l.law().stiction().is_some());
-        let set_valued = env
+        let set_valued: Vec<bool> = env
             .links()
             .iter()
             .map(|l| l.law().is_set_valued_at_rest())
             .collect();
+        let any_set_valued = set_valued.iter().any(|&s| s);
         let schedule = Schedule::new(
             gait.period()
                 .filter(|t| t.is_finite() && *t > 0.0 && fixed_step.is_none()),
@@ -648,6 +651,7 @@ impl<G: ShapeTrajectory> Simulation<G> {
             start_velocities: vec![Vector2::zeros(); n],
             predicted_velocities: vec![Vector2::zeros(); n],
             set_valued,
+            any_set_valued,
             switch_resolution: SWITCH_RESOLUTION * tolerance * time_scale,
             state: State {
                 time: 0.0,
@@ -866,11 +870,13 @@ impl<G: ShapeTrajectory> Simulation<G> {
             } else {
                 MAX_GROWTH
             };
-            if err <= 1.0 {
+            let locate = err <= 1.0
+                && self.any_set_valued
+                && switch_cuts < MAX_LOCATION_CUTS
+                && h > self.switch_resolution;
+            if locate {
                 // The predictor's link velocities at the end (`data` holds the end's shape).
                 local_velocities(&self.data, &guess, &mut self.predicted_velocities);
-            }
-            if err <= 1.0 && switch_cuts < MAX_LOCATION_CUTS && h > self.switch_resolution {
                 // A link's velocity component that changes sign within the step (from outside the
                 // regularisation band to outside it) or enters the band switches its
                 // Coulomb-type force there, and the other links' forces jump with it: end the
