@@ -120,8 +120,9 @@ impl Accuracy {
     /// ([`Accuracy::error_controlled`]): the loosest of 1e-6 and 5e-7 at which the full
     /// validation grid of issue 13 (`examples/accuracy_grid.rs`, 33 cases) and its sampled test
     /// (`nereis-metrics`' `accuracy_grid`) hold (see [`Accuracy`]). It was 1e-6, at which 29 of
-    /// the 33 cases hold; the work per cycle at 5e-7 is about 15-25 % more (11-link robot, fine
-    /// sand and Coulomb, `cargo bench --bench dynamics -- cycle/error_controlled`).
+    /// the 33 cases hold; a cycle at 5e-7 costs 12-26 % more instructions than at 1e-6 (11-link
+    /// robot, A 30 deg, f 1 Hz: fine sand +16 %, Coulomb +12 %, viscous +26 %; callgrind on the
+    /// `cycle/error_controlled` cases of `cargo bench --bench dynamics`).
     pub const DEFAULT_TOLERANCE: f64 = 5e-7;
 
     /// Error control at [`Accuracy::DEFAULT_TOLERANCE`].

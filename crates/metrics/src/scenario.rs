@@ -1568,7 +1568,7 @@ pub struct SimulationSpec {
     /// `dynamic` or `quasi-static` (default dynamic).
     pub model: ModelKind,
     /// Relative tolerance of the error-controlled integrator (1e-12 to 0.1; default: none, fixed
-    /// steps). Set it (e.g. 1e-6, [`Accuracy::DEFAULT_TOLERANCE`]) for robots and gaits far from
+    /// steps). Set it (e.g. 5e-7, [`Accuracy::DEFAULT_TOLERANCE`]) for robots and gaits far from
     /// the paper's, where the fixed-step defaults were not tuned; see [`Accuracy`].
     #[serde(skip_serializing_if = "Option::is_none")]
     pub tolerance: Option<f64>,
