@@ -1468,3 +1468,72 @@ fn a_table_gait_streams_its_own_angles() {
     }
     assert!(frames[20].iter().all(|a| a.abs() < 2e-3));
 }
+
+/// An error-controlled dynamic scenario: 5 links on Coulomb friction (a set-valued law, so the
+/// cycle means' quadrature control and the switch cuts are at work), a tolerance. Started
+/// with the central link's heading: with the default `mean-axis` start `nereis simulate` rotates
+/// its results where the console rotates the start pose (equal to rounding, which under error
+/// control moves the metrics by about 1e-6 relative).
+const TOLERANCE_TOML: &str = r#"
+[robot]
+links = 5
+[substrate]
+tangential = { law = "coulomb", mu = 0.22 }
+normal     = { law = "coulomb", mu = 0.66 }
+[gait]
+kind = "forward"
+amplitude_deg = 30.0
+phase_lag = "2pi/N"
+[simulation]
+model = "dynamic"
+tolerance = 1e-4
+max_cycles = 4
+[start]
+heading = "central-link"
+"#;
+
+/// The console's steady-state cycles are `nereis simulate`'s, under error control too: the
+/// model's own steps and its run record reach the cycle meter through the console's time cap
+/// (it used to step the meter by nominal steps and hide the run record, which turned off the
+/// cycle means' quadrature control: different metrics from the same scenario).
+#[test]
+fn an_error_controlled_run_gives_the_metrics_nereis_simulate_reports() {
+    let dir = scratch("tolerance");
+    let file = write_file(&dir, "tolerance.toml", TOLERANCE_TOML);
+    let out = Command::new(BIN)
+        .args(["simulate", file.to_str().unwrap(), "--json"])
+        .output()
+        .expect("run nereis");
+    let want: Value = serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!(
+            "simulate --json: {e}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        )
+    });
+    assert_eq!(want["accuracy"]["tolerance"], 1e-4, "{want}");
+
+    let s = start(&[file.to_str().unwrap()]);
+    let scenario = info_scenario(&s);
+    let r = post(
+        &s,
+        "/api/simulate",
+        &json!({ "scenario": scenario, "view": { "cycles": 1, "frames_per_cycle": 4 } }),
+    );
+    assert_eq!(r.status, 200, "{}", r.body);
+    let v = r.json();
+    assert_eq!(v["cycles"], want["cycles"], "{v}");
+    for key in [
+        "stride_m",
+        "power_w",
+        "head_force_n",
+        "heading_change_deg_per_cycle",
+        "lateral_m_per_cycle",
+        "displacement_m",
+    ] {
+        assert_eq!(
+            v["metrics"][key], want[key],
+            "{key}: console {} vs simulate {}",
+            v["metrics"][key], want[key]
+        );
+    }
+}

@@ -10,7 +10,7 @@ use axum::extract::State;
 use axum::http::{HeaderMap, StatusCode};
 use axum::{Extension, Json};
 use nereis::control::{ControlError, GaitCommand, Plant};
-use nereis::dynamics::{Chain, ChainData, ChainError, Locomotor};
+use nereis::dynamics::{Chain, ChainData, ChainError, Locomotor, RunStats};
 use nereis::gaits::ShapeTrajectory;
 use nereis::metrics::{CycleMeter, CycleMetrics, MetricsError, Scenario, gait_kind_name};
 use nereis::nalgebra::Vector2;
@@ -122,6 +122,16 @@ impl<L: Locomotor + ?Sized> Locomotor for Capped<'_, L> {
         }
         self.check()?;
         self.inner.advance_to(t_end)
+    }
+    /// The model's own step (under error control, its controlled step), checked before: the
+    /// steps the cycle meter integrates along are the ones `nereis simulate` takes.
+    fn step_towards(&mut self, t_end: f64) -> Result<(), ChainError> {
+        self.check()?;
+        self.inner.step_towards(t_end)
+    }
+    /// The model's record (its tolerance turns on the cycle means' quadrature control).
+    fn run_stats(&self) -> Option<RunStats> {
+        self.inner.run_stats()
     }
     fn time(&self) -> f64 {
         self.inner.time()
