@@ -313,3 +313,81 @@ fn one_cycle_for_instruction_counts() {
     sim.advance_to(1.0).unwrap();
     println!("{:?}", sim.run_stats());
 }
+
+/// Reference runs for changes to the actuated model's solver that are not bit-identical: the
+/// benchmark robot (HS-81 servos, forward gait A 30 deg, f 1 Hz, 11 links) from the gait's start
+/// over one cycle (0 to 1 s) under the viscous, Coulomb box and fine-sand laws, at the default
+/// fixed steps, 4x those, and under error control at 1e-4 (`NEREIS_TOLERANCES` to change);
+/// prints the centre of mass at 1 s, the heading and the joint angles to 17 digits, and the
+/// run's work, for comparing two builds line by line.
+///
+/// `cargo test -p nereis-servo --release --test chain -- --ignored --nocapture reference_runs`
+#[test]
+#[ignore = "a measurement for comparing builds; run it by name, in release"]
+fn reference_runs_for_solver_changes() {
+    let chain = Chain::prototype_11_link();
+    let tolerances: Vec<f64> = std::env::var("NEREIS_TOLERANCES")
+        .map(|s| {
+            s.split(',')
+                .filter(|t| !t.is_empty())
+                .map(|t| t.parse().unwrap())
+                .collect()
+        })
+        .unwrap_or_else(|_| vec![1e-4]);
+    for (name, law) in [
+        ("viscous", ContactLaw::viscous(0.44, 0.22).unwrap()),
+        ("coulomb", ContactLaw::coulomb_box(0.44, 0.22).unwrap()),
+        (
+            "fine sand",
+            Preset::FineSandSingleBladeTransverse.contact_law(),
+        ),
+    ] {
+        let env = Environment::uniform(&chain, law).unwrap();
+        let auto = Accuracy::default().steps_per_cycle_for(&env);
+        let mut accuracies = vec![
+            Accuracy::fixed_steps_per_cycle(auto),
+            Accuracy::fixed_steps_per_cycle(4 * auto),
+        ];
+        accuracies.extend(tolerances.iter().map(|&t| Accuracy::with_tolerance(t)));
+        for accuracy in accuracies {
+            let gait = PaperGait::forward_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11)).unwrap();
+            let m = chain.joint_count();
+            let (mut r, mut rd, mut rdd) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
+            gait.evaluate(0.0, &mut r, &mut rd, &mut rdd).unwrap();
+            let start = ActuatedStart {
+                pose: Pose::identity(),
+                body_velocity: Twist::new(0.0, 0.0, 0.0),
+                joint_angles: r,
+                joint_rates: rd,
+            };
+            let servos =
+                ServoActuation::uniform(gait, ServoPreset::HitecHs81.params(Supply::V4_8)).unwrap();
+            let mut sim = ActuatedSimulation::new(
+                chain.clone(),
+                env.clone(),
+                servos,
+                accuracy,
+                Some(1.0),
+                start,
+            )
+            .unwrap();
+            sim.advance_to(1.0).unwrap();
+            let s = sim.run_stats();
+            let c = sim.centre_of_mass();
+            println!(
+                "{name} | steps {:?} tol {:?} | com {:.17e} {:.17e} heading {:.17e} | angles {:?} \
+                 | {} accepted, {} rejected, {} Newton, {} evaluations",
+                accuracy.steps_per_cycle,
+                accuracy.tolerance,
+                c.x,
+                c.y,
+                sim.heading(),
+                sim.joint_angles(),
+                s.steps_accepted,
+                s.steps_rejected,
+                s.newton_iterations,
+                s.force_evaluations,
+            );
+        }
+    }
+}
