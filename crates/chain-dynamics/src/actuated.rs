@@ -1,6 +1,6 @@
 //! The actuated model: joint angles as state, joint torques as input (model page §7, last hint).
 
-use nalgebra::{Cholesky, DMatrix, DVector, Matrix2, Vector2, Vector3};
+use nalgebra::{Cholesky, DMatrix, DVector, Matrix2, Matrix3, Vector2, Vector3};
 use resistive_friction::Regularization;
 
 use crate::kinematics::{ChainData, cross, perp};
@@ -164,6 +164,121 @@ impl JointActuation for TorqueFeed {
 /// raised them to 290 and 26,067 (the matrix moves with the configuration).
 const REFRESH_RATE: f64 = 0.5;
 
+/// Joint `k`'s unit twist at the body origin (body frame): the rotation with unit rate about
+/// the joint's position `o_k`, `(v_o, omega) = (-J o_k, 1) = (o_k.y, -o_k.x, 1)`.
+#[inline(always)]
+fn joint_twist(o: Vector2<f64>) -> Vector3<f64> {
+    Vector3::new(o.y, -o.x, 1.0)
+}
+
+/// The twist of every link (at the body origin, body frame; `N` of them into `out`) for the
+/// generalised velocities `x = (xi, r')`: the central link `c` moves with `xi`, joint `k` adds
+/// `S_k x_{3+k}` to the links ahead of it (`k >= c`) or subtracts it from the links behind it
+/// (`k < c`), `S_k` its [`joint_twist`]. Link `i`'s centre then moves with `W_i x = (V.x -
+/// V.z p_i.y, V.y + V.z p_i.x)` and turns with `w_i x = V.z`: the partial velocities of
+/// [`ActuatedSimulation`]'s equations, in O(N).
+fn link_twists(c: usize, joints: &[Vector2<f64>], x: &DVector<f64>, out: &mut [Vector3<f64>]) {
+    let n = out.len();
+    out[c] = Vector3::new(x[0], x[1], x[2]);
+    for k in c..n - 1 {
+        out[k + 1] = out[k] + joint_twist(joints[k]) * x[3 + k];
+    }
+    for k in (1..=c).rev() {
+        let j = k - 1;
+        out[j] = out[k] - joint_twist(joints[j]) * x[3 + j];
+    }
+}
+
+/// The generalised forces `sum_i W_i^T (F_i, tau_i)` of link wrenches (about the body origin,
+/// body frame: `(F_i, p_i x F_i + tau_i)`) into `out`: the group rows are the total wrench,
+/// joint `k`'s row the unit twist `S_k` dotted with the total wrench of the links it turns
+/// (those ahead of it for `k >= c`, with the sign `-1` those behind it for `k < c`), the sums
+/// accumulated from the chain's ends in O(N).
+fn generalised_forces(
+    c: usize,
+    joints: &[Vector2<f64>],
+    wrenches: &[Vector3<f64>],
+    out: &mut DVector<f64>,
+) {
+    let n = wrenches.len();
+    let mut head = Vector3::zeros();
+    for k in (c..n - 1).rev() {
+        head += wrenches[k + 1];
+        out[3 + k] = joint_twist(joints[k]).dot(&head);
+    }
+    let mut tail = Vector3::zeros();
+    for j in 0..c {
+        tail += wrenches[j];
+        out[3 + j] = -joint_twist(joints[j]).dot(&tail);
+    }
+    let total = head + tail + wrenches[c];
+    out[0] = total.x;
+    out[1] = total.y;
+    out[2] = total.z;
+}
+
+/// Link `i`'s 3 x 3 tensor about the body origin, `G_i^T A G_i + J_i e_3 e_3^T` with `G_i = [I_2
+/// | J p_i]` and the symmetric 2 x 2 `A = [[a, b], [b, d]]` acting on its centre velocity
+/// (`A = m_i I_2` for the mass matrix, `m_i I_2 - beta h D_i` for the Newton matrix): the
+/// quadratic form `u^T A u + J_i omega^2` of the link's twist.
+#[inline(always)]
+fn link_tensor(a: f64, b: f64, d: f64, ji: f64, p: Vector2<f64>) -> Matrix3<f64> {
+    let (qx, qy) = (-p.y, p.x);
+    let (ex, ey) = (a * qx + b * qy, b * qx + d * qy);
+    Matrix3::new(a, b, ex, b, d, ey, ex, ey, qx * ex + qy * ey + ji)
+}
+
+/// `sum_i W_i^T diag-block(A_i, J_i) W_i` from the links' [`link_tensor`]s `K_i`, into `out`
+/// (`(N + 2)^2`, both triangles), by composite tensors (the composite-rigid-body idea,
+/// Featherstone, *Rigid Body Dynamics Algorithms*, 2008, ch. 6): with `K^c_k` the sum of the
+/// tensors of the links joint `k` turns, the group block is `sum_i K_i`, the group-joint column
+/// `sigma_k K^c_k S_k` and a joint pair on the same side of the central link `S_j . K^c_k S_k`
+/// (`k` the joint farther from it: the links both turn are those `k` turns); joints on
+/// opposite sides turn no common link (zero). O(N^2) with a few flops an entry, where summing
+/// the per-link outer products costs O(N^3).
+fn form_matrix(
+    c: usize,
+    joints: &[Vector2<f64>],
+    tensors: &[Matrix3<f64>],
+    out: &mut DMatrix<f64>,
+) {
+    let n = tensors.len();
+    out.fill(0.0);
+    let set = |out: &mut DMatrix<f64>, a: usize, b: usize, x: f64| {
+        out[(a, b)] = x;
+        out[(b, a)] = x;
+    };
+    let mut composite = Matrix3::zeros();
+    for k in (c..n - 1).rev() {
+        composite += tensors[k + 1];
+        let col = composite * joint_twist(joints[k]);
+        for a in 0..3 {
+            set(out, a, 3 + k, col[a]);
+        }
+        for (j, o) in joints.iter().enumerate().take(k + 1).skip(c) {
+            set(out, 3 + j, 3 + k, joint_twist(*o).dot(&col));
+        }
+    }
+    let head = composite;
+    composite = Matrix3::zeros();
+    for j in 0..c {
+        composite += tensors[j];
+        let col = composite * joint_twist(joints[j]);
+        for a in 0..3 {
+            set(out, a, 3 + j, -col[a]);
+        }
+        for (l, o) in joints.iter().enumerate().take(c).skip(j) {
+            set(out, 3 + l, 3 + j, joint_twist(*o).dot(&col));
+        }
+    }
+    let total = head + composite + tensors[c];
+    for a in 0..3 {
+        for b in 0..3 {
+            out[(a, b)] = total[(a, b)];
+        }
+    }
+}
+
 /// The starting state of an [`ActuatedSimulation`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct ActuatedStart {
@@ -231,12 +346,19 @@ struct Config {
 /// coupling block `B(r)` (`I(r) xi + B(r) r'` is the body momentum).
 ///
 /// # Why the joint-space mass matrix
-/// The mass matrix is formed in O(N^2) and factored densely (nalgebra's Cholesky, in place on a
-/// preallocated matrix: no allocation per step), O(N^3). For the paper's robots (`N <= 11`,
-/// `N + 2 = 13` unknowns) this costs less than the force laws; an O(N) articulated-body recursion
-/// would pay off only for chains of several tens of links. The implicit step needs the Jacobian
-/// of the friction forces in `v` anyway, `sum_i W_i^T D_i W_i` (`D_i` the law's `dF/du`), which
-/// is as dense as `M`, so a recursion would not remove the dense solve of the Newton iteration.
+/// The residual of the implicit step (the right-hand side and `M (v - v_hat)`) is evaluated in
+/// O(N) without forming `M`: the links' twists are accumulated outward from the central link
+/// (`link_twists`) and the generalised forces inward from the chain's ends
+/// (`generalised_forces`). The Newton matrix `M - beta h sum_i W_i^T D_i W_i` is formed once
+/// per factorisation in O(N^2) by composite tensors (`form_matrix`) and factored densely
+/// (Cholesky on a preallocated matrix: no allocation per step), O(N^3). For the paper's robots
+/// (`N <= 11`, `N + 2 = 13` unknowns) the factorisation costs less than the force laws; an O(N)
+/// articulated-body recursion would pay off only for chains of several tens of links, and the
+/// friction Jacobian the implicit step needs is as dense as `M` anyway, so a recursion would not
+/// remove the dense solve of the Newton iteration. Measured (callgrind, the HS-81 viscous
+/// benchmark cycle from the start, `one_cycle_for_instruction_counts`): 9.95 M instructions with
+/// the per-link sums of outer products over the partial velocities, 5.43 M with the recursions,
+/// the same Newton iterations and results to rounding (1e-16 m).
 ///
 /// # Scheme
 /// Steps of the variable-step BDF2 formula (on the first step backward Euler in the velocities
@@ -250,7 +372,7 @@ struct Config {
 /// BDF2 solution, which it checks), and a backtracking line search. The matrix is formed and
 /// factored at Newton's first guess and kept for the step's later iterations while they
 /// contract (at least 2x an iteration with full steps; else it is formed afresh), so those
-/// iterations evaluate only the residual, `M (v - v_hat)` link by link in O(N^2). The accepted
+/// iterations evaluate only the residual, in O(N). The accepted
 /// state's reported accelerations are the BDF2 formula's own derivative `(v - v_hat) / (beta
 /// h)`, equal to `M^-1 rhs` there to within the Newton tolerance over `beta h`. As in
 /// [`Simulation`](crate::Simulation)'s fixed-step mode the Coulomb-type laws are regularised
@@ -333,9 +455,18 @@ pub struct ActuatedSimulation<A> {
     // Scratch, allocated once.
     work: ChainData,
     trial: Config,
-    partial: Vec<f64>,
-    mass: DMatrix<f64>,
-    jac: DMatrix<f64>,
+    /// Joint positions `o_k` (body frame, m) of the last evaluation.
+    joints: Vec<Vector2<f64>>,
+    /// Per link: the twist of the step's velocity change (see [`link_twists`]).
+    twists: Vec<Vector3<f64>>,
+    /// Per link: the wrench of `F_i - m_i a0_i` about the body origin.
+    rhs_wrenches: Vec<Vector3<f64>>,
+    /// Per link: the wrench of the momentum change `m_i W_i scratch`, `J_i w_i scratch`.
+    res_wrenches: Vec<Vector3<f64>>,
+    /// Per link: the tensor of the matrix being formed (see [`link_tensor`]).
+    tensors: Vec<Matrix3<f64>>,
+    /// The matrix of the last evaluation that formed one: `M - beta h sym(dF/dv)`.
+    matrix: DMatrix<f64>,
     newton: DMatrix<f64>,
     rhs: DVector<f64>,
     res: DVector<f64>,
@@ -485,9 +616,12 @@ impl<A: JointActuation> ActuatedSimulation<A> {
             v_prev: v.clone(),
             v_prev2: v.clone(),
             v,
-            partial: vec![0.0; n * 3 * dof],
-            mass: DMatrix::zeros(dof, dof),
-            jac: DMatrix::zeros(dof, dof),
+            joints: vec![Vector2::zeros(); m],
+            twists: vec![Vector3::zeros(); n],
+            rhs_wrenches: vec![Vector3::zeros(); n],
+            res_wrenches: vec![Vector3::zeros(); n],
+            tensors: vec![Matrix3::zeros(); n],
+            matrix: DMatrix::zeros(dof, dof),
             newton: DMatrix::zeros(dof, dof),
             rhs: DVector::zeros(dof),
             res: DVector::zeros(dof),
@@ -536,7 +670,7 @@ impl<A: JointActuation> ActuatedSimulation<A> {
         // The lagged velocities of the start state are its own.
         sim.trial.r.copy_from_slice(&sim.q.r);
         sim.v_trial.copy_from(&sim.v);
-        sim.evaluate(0.0, true)?;
+        sim.evaluate(0.0, Some(0.0))?;
         sim.local_velocities_into_lag();
         sim.finish_state()?;
         Ok(sim)
@@ -554,20 +688,20 @@ impl<A: JointActuation> ActuatedSimulation<A> {
     }
 
     /// Evaluates at configuration `trial` and velocities `v_trial`, time `t`: the kinematics
-    /// into `work`, the partial velocities, `M` into `mass`, the right-hand side
-    /// `sum_i W_i^T (F_i - m_i a0_i) + (0, tau)` into `rhs`, the friction Jacobian
-    /// `sum_i W_i^T D_i W_i` into `jac`, the link forces (body frame) into `forces`, the applied
-    /// torques into `applied`, the actuator's derivatives into `stiffness` and `damping`, and
-    /// `M scratch` into `trial_res` (`M` times the step's velocity change, for the residual).
+    /// into `work`, the joint positions into `joints`, the right-hand side
+    /// `sum_i W_i^T (F_i - m_i a0_i) + (0, tau)` into `rhs`, `M scratch` into `trial_res` (`M`
+    /// times the step's velocity change, for the residual), the link forces (body frame) into
+    /// `forces` and the applied torques into `applied`, all in O(N) (see [`link_twists`] and
+    /// [`generalised_forces`]).
     ///
-    /// With `matrices` false, `mass` and `jac` are left as they were: `M scratch` is then formed
-    /// link by link, `sum_i W_i^T diag(m_i, m_i, J_i) (W_i scratch)`, in O(N (N + 2)) instead of
-    /// the O(N (N + 2)^2) of the matrices (a Newton iteration that keeps its factor needs only
-    /// the residual).
-    fn evaluate(&mut self, t: f64, matrices: bool) -> Result<(), ChainError> {
+    /// With `matrix` = `Some(bh)` it also forms `M - bh sym(sum_i W_i^T D_i W_i)` into `matrix`
+    /// (`D_i` the law's Jacobian `dF/du` in the body frame, symmetrised; `bh = 0` gives `M`)
+    /// by the composite-tensor recursion of [`form_matrix`] in O(N^2), and the actuator's
+    /// derivatives into `stiffness` and `damping`; with `None` those are left as they were (a
+    /// Newton iteration that keeps its factor needs only the residual).
+    fn evaluate(&mut self, t: f64, matrix: Option<f64>) -> Result<(), ChainError> {
         let chain = &self.chain;
         let m = chain.joint_count();
-        let dof = m + 3;
         let c = chain.central_link();
         let v = &self.v_trial;
         {
@@ -580,40 +714,17 @@ impl<A: JointActuation> ActuatedSimulation<A> {
         }
         self.work.update(chain);
         let data = &self.work;
-        let xi = Vector3::new(v[0], v[1], v[2]);
-        if matrices {
-            self.mass.fill(0.0);
-            self.jac.fill(0.0);
-        }
-        self.rhs.fill(0.0);
-        self.trial_res.fill(0.0);
-        let step_change = &self.scratch;
-        let zero = Vector3::zeros();
         let links = chain.links();
+        for (k, o) in self.joints.iter_mut().enumerate() {
+            *o = data.pos[k] + data.tangent[k] * (0.5 * links[k].length());
+        }
+        // The links' twists under the step's velocity change: `W_i scratch` from them.
+        link_twists(c, &self.joints, &self.scratch, &mut self.twists);
+        let xi = Vector3::new(v[0], v[1], v[2]);
+        let zero = Vector3::zeros();
         for (i, link) in links.iter().enumerate() {
-            // Partial velocities of link i: rows (u_x, u_y, omega) by dof.
-            let w = &mut self.partial[i * 3 * dof..(i + 1) * 3 * dof];
-            w.iter_mut().for_each(|x| *x = 0.0);
+            let (mi, ji) = (link.mass(), link.inertia());
             let p = data.pos[i];
-            w[0] = 1.0;
-            w[dof + 1] = 1.0;
-            w[2] = -p.y;
-            w[dof + 2] = p.x;
-            w[2 * dof + 2] = 1.0;
-            for j in 0..m {
-                let sign = if j >= c && i > j {
-                    1.0
-                } else if j < c && i <= j {
-                    -1.0
-                } else {
-                    continue;
-                };
-                let o = data.pos[j] + data.tangent[j] * (0.5 * links[j].length());
-                let col = perp(p - o) * sign;
-                w[3 + j] = col.x;
-                w[dof + 3 + j] = col.y;
-                w[2 * dof + 3 + j] = sign;
-            }
             // The law's force and Jacobian at the link's local velocity.
             let tg = data.tangent[i];
             let nm = perp(tg);
@@ -627,44 +738,23 @@ impl<A: JointActuation> ActuatedSimulation<A> {
             let fb = tg * fl.x + nm * fl.y;
             self.forces[i] = fb;
             let a0 = data.link_acceleration_body(i, &xi, &zero);
-            let net = fb - a0 * link.mass();
-            let (mi, ji) = (link.mass(), link.inertia());
-            let rot = Matrix2::new(tg.x, nm.x, tg.y, nm.y);
-            let d = rot * dl * rot.transpose();
-            // Only the group velocities and the joints between the central link and link i
-            // move link i (a contiguous run of joints): the other columns of W_i are zero.
-            let (lo, hi) = if i > c { (c, i) } else { (i, c) };
-            let moving = || (0..3).chain(3 + lo..3 + hi);
-            // Link i's velocity change over the step, W_i scratch.
-            let (mut sx, mut sy, mut so) = (0.0, 0.0, 0.0);
-            for a in moving() {
-                let sa = step_change[a];
-                sx += w[a] * sa;
-                sy += w[dof + a] * sa;
-                so += w[2 * dof + a] * sa;
-            }
-            for a in moving() {
-                let (wxa, wya, woa) = (w[a], w[dof + a], w[2 * dof + a]);
-                self.rhs[a] += wxa * net.x + wya * net.y;
-                self.trial_res[a] += mi * (wxa * sx + wya * sy) + ji * woa * so;
-                if !matrices {
-                    continue;
-                }
-                let dwa = d * Vector2::new(wxa, wya);
-                for b in moving().take_while(|&b| b <= a) {
-                    let (wxb, wyb, wob) = (w[b], w[dof + b], w[2 * dof + b]);
-                    self.mass[(a, b)] += mi * (wxa * wxb + wya * wyb) + ji * woa * wob;
-                    self.jac[(a, b)] += wxb * dwa.x + wyb * dwa.y;
-                }
+            let net = fb - a0 * mi;
+            self.rhs_wrenches[i] = Vector3::new(net.x, net.y, cross(p, net));
+            // Link i's momentum change over the step, as a wrench about the body origin.
+            let dv = self.twists[i];
+            let du = Vector2::new(dv.x - dv.z * p.y, dv.y + dv.z * p.x) * mi;
+            self.res_wrenches[i] = Vector3::new(du.x, du.y, cross(p, du) + ji * dv.z);
+            if let Some(bh) = matrix {
+                let rot = Matrix2::new(tg.x, nm.x, tg.y, nm.y);
+                let d = rot * dl * rot.transpose();
+                let off = -0.5 * bh * (d[(0, 1)] + d[(1, 0)]);
+                self.tensors[i] = link_tensor(mi - bh * d[(0, 0)], off, mi - bh * d[(1, 1)], ji, p);
             }
         }
-        if matrices {
-            for a in 0..dof {
-                for b in 0..a {
-                    self.mass[(b, a)] = self.mass[(a, b)];
-                    self.jac[(b, a)] = self.jac[(a, b)];
-                }
-            }
+        generalised_forces(c, &self.joints, &self.rhs_wrenches, &mut self.rhs);
+        generalised_forces(c, &self.joints, &self.res_wrenches, &mut self.trial_res);
+        if matrix.is_some() {
+            form_matrix(c, &self.joints, &self.tensors, &mut self.matrix);
         }
         let ctx = ActuationContext {
             time: t,
@@ -672,10 +762,12 @@ impl<A: JointActuation> ActuatedSimulation<A> {
             joint_rates: &self.work.rd,
         };
         self.actuation.torques(&ctx, &mut self.applied)?;
-        self.stiffness.iter_mut().for_each(|x| *x = 0.0);
-        self.damping.iter_mut().for_each(|x| *x = 0.0);
-        self.actuation
-            .derivatives(&ctx, &mut self.stiffness, &mut self.damping);
+        if matrix.is_some() {
+            self.stiffness.iter_mut().for_each(|x| *x = 0.0);
+            self.damping.iter_mut().for_each(|x| *x = 0.0);
+            self.actuation
+                .derivatives(&ctx, &mut self.stiffness, &mut self.damping);
+        }
         for k in 0..m {
             self.rhs[3 + k] += self.applied[k];
         }
@@ -719,7 +811,8 @@ impl<A: JointActuation> ActuatedSimulation<A> {
         }
     }
 
-    /// Evaluates at `v_trial` (the matrices too if `matrices`) and writes the residual
+    /// Evaluates at `v_trial` (the Newton matrix `M - beta h sym(dF/dv)` too if `matrices`) and
+    /// writes the residual
     /// `M (v - v_hat) - beta h rhs` into `trial_res`; returns its norm.
     fn residual_at_trial(
         &mut self,
@@ -730,7 +823,7 @@ impl<A: JointActuation> ActuatedSimulation<A> {
         self.end_config(a1, a0, bh);
         self.scratch.copy_from(&self.v_trial);
         self.scratch -= &self.v_hat;
-        self.evaluate(t1, matrices)?;
+        self.evaluate(t1, matrices.then_some(bh))?;
         self.stats.force_evaluations += 1;
         self.trial_res.axpy(-bh, &self.rhs, 1.0);
         Ok(self.residual_norm(&self.trial_res))
@@ -870,8 +963,7 @@ impl<A: JointActuation> ActuatedSimulation<A> {
                     std::mem::swap(&mut self.res, &mut self.trial_res);
                 }
                 // M - beta h (dF/dv + dtau/dphi' + beta h dtau/dphi).
-                self.newton.copy_from(&self.mass);
-                self.newton.zip_apply(&self.jac, |n, j| *n -= bh * j);
+                self.newton.copy_from(&self.matrix);
                 for k in 0..m {
                     self.newton[(3 + k, 3 + k)] -= bh * (self.damping[k] + bh * self.stiffness[k]);
                 }
@@ -942,7 +1034,7 @@ impl<A: JointActuation> ActuatedSimulation<A> {
         // evaluation forms them), and the next step's lag.
         self.trial.r.copy_from_slice(&self.q.r);
         self.v_trial.copy_from(&self.v);
-        self.evaluate(t1, false)?;
+        self.evaluate(t1, None)?;
         self.local_velocities_into_lag();
         // The accelerations: the BDF2 formula's own derivative, `v' = (v - v_hat) / (beta h)`
         // (`M^-1 rhs` to within the Newton tolerance over `beta h`), without a solve.
@@ -953,10 +1045,11 @@ impl<A: JointActuation> ActuatedSimulation<A> {
         Ok(())
     }
 
-    /// After an evaluation at the current state: the accelerations `v' = M^-1 rhs` into the
+    /// After an evaluation at the current state with `matrix` = `Some(0.0)` (the matrix is then
+    /// `M`): the accelerations `v' = M^-1 rhs` into the
     /// reported kinematics, the state's forces and torques, and the actuator's `accept`.
     fn finish_state(&mut self) -> Result<(), ChainError> {
-        self.newton.copy_from(&self.mass);
+        self.newton.copy_from(&self.matrix);
         self.res.copy_from(&self.rhs);
         self.res.neg_mut();
         // solve_newton solves newton dv = -res, i.e. M dv = rhs.
@@ -1390,15 +1483,56 @@ mod tests {
     use approx::assert_relative_eq;
     use resistive_friction::ContactLaw;
 
-    /// The partial velocities and the mass matrix against the kinematics module's independent
-    /// recursion: `W_i v` is the link velocity `G_i xi + p'_i`, the group block of `M` is the
-    /// locked inertia `I(r)` and its coupling block times `r'` is the shape momentum `B(r) r'`.
+    /// The partial velocities `W_i` written out column by column (the explicit formula of the
+    /// type's documentation, `N` blocks of 3 rows by `N + 2`): the independent formulation the
+    /// O(N) recursions are checked against.
+    fn explicit_partials(chain: &Chain, data: &ChainData) -> Vec<f64> {
+        let n = chain.link_count();
+        let m = chain.joint_count();
+        let dof = m + 3;
+        let c = chain.central_link();
+        let links = chain.links();
+        let mut out = vec![0.0; n * 3 * dof];
+        for i in 0..n {
+            let w = &mut out[i * 3 * dof..(i + 1) * 3 * dof];
+            let p = data.pos[i];
+            w[0] = 1.0;
+            w[dof + 1] = 1.0;
+            w[2] = -p.y;
+            w[dof + 2] = p.x;
+            w[2 * dof + 2] = 1.0;
+            for j in 0..m {
+                let sign = if j >= c && i > j {
+                    1.0
+                } else if j < c && i <= j {
+                    -1.0
+                } else {
+                    continue;
+                };
+                let o = data.pos[j] + data.tangent[j] * (0.5 * links[j].length());
+                let col = perp(p - o) * sign;
+                w[3 + j] = col.x;
+                w[dof + 3 + j] = col.y;
+                w[2 * dof + 3 + j] = sign;
+            }
+        }
+        out
+    }
+
+    /// The O(N) partial velocities, generalised forces and the composite-tensor matrix against
+    /// the explicit `W_i` and the kinematics module's independent recursion: `W_i v` is the link
+    /// velocity `G_i xi + p'_i`; the matrix at `beta h = 0` is `sum_i W_i^T diag(m_i, m_i, J_i)
+    /// W_i`, its group block the locked inertia `I(r)`, its coupling block times `r'` the shape
+    /// momentum `B(r) r'` and `1/2 v^T M v` the kinetic energy; at `beta h > 0` it is `M - beta h
+    /// sum_i W_i^T D_i W_i` with the law's Jacobian `D_i`; the right-hand side is `sum_i W_i^T
+    /// (F_i - m_i a0_i)`.
     #[test]
     fn partial_velocities_and_mass_matrix_match_the_kinematics() {
         for n in [2, 5, 8, 11] {
             let chain =
                 Chain::uniform(n, crate::Link::plate(0.035, 0.022, 0.033).unwrap()).unwrap();
-            let env = Environment::uniform(&chain, ContactLaw::viscous(0.0, 0.0).unwrap()).unwrap();
+            let env =
+                Environment::uniform(&chain, ContactLaw::viscous(0.44, 0.22).unwrap()).unwrap();
             let m = n - 1;
             let mut start = ActuatedStart::rest(&chain);
             for k in 0..m {
@@ -1406,9 +1540,9 @@ mod tests {
                 start.joint_rates[k] = 0.9 * ((k as f64) * 0.7 + 0.2).cos();
             }
             start.body_velocity = Twist::new(0.01, -0.02, 0.3);
-            let sim = ActuatedSimulation::new(
+            let mut sim = ActuatedSimulation::new(
                 chain.clone(),
-                env,
+                env.clone(),
                 (),
                 Accuracy::default(),
                 Some(1.0),
@@ -1416,35 +1550,7 @@ mod tests {
             )
             .unwrap();
             let dof = m + 3;
-            let data = &sim.work;
             let xi = Vector3::new(0.01, -0.02, 0.3);
-            for i in 0..n {
-                let w = &sim.partial[i * 3 * dof..(i + 1) * 3 * dof];
-                let mut u = Vector2::zeros();
-                let mut om = 0.0;
-                for a in 0..dof {
-                    let va = if a < 3 {
-                        xi[a]
-                    } else {
-                        start.joint_rates[a - 3]
-                    };
-                    u += Vector2::new(w[a], w[dof + a]) * va;
-                    om += w[2 * dof + a] * va;
-                }
-                let exact = data.link_velocity_body(i, &xi);
-                assert_relative_eq!(u, exact, epsilon = 1e-12);
-                assert_relative_eq!(om, xi.z + data.alpha_d[i], epsilon = 1e-12);
-            }
-            for a in 0..3 {
-                for b in 0..3 {
-                    assert_relative_eq!(sim.mass[(a, b)], data.inertia[(a, b)], epsilon = 1e-15);
-                }
-                let coupling: f64 = (0..m)
-                    .map(|k| sim.mass[(a, 3 + k)] * start.joint_rates[k])
-                    .sum();
-                assert_relative_eq!(coupling, data.shape_momentum[a], epsilon = 1e-15);
-            }
-            // 1/2 v^T M v is the kinetic energy.
             let mut v = DVector::zeros(dof);
             for a in 0..dof {
                 v[a] = if a < 3 {
@@ -1453,10 +1559,89 @@ mod tests {
                     start.joint_rates[a - 3]
                 };
             }
-            let ke = 0.5 * v.dot(&(&sim.mass * &v));
+            let c = chain.central_link();
+            let data = sim.work.clone();
+            let partial = explicit_partials(&chain, &data);
+            let mut twists = vec![Vector3::zeros(); n];
+            link_twists(c, &sim.joints, &v, &mut twists);
+            for i in 0..n {
+                let w = &partial[i * 3 * dof..(i + 1) * 3 * dof];
+                let mut u = Vector2::zeros();
+                let mut om = 0.0;
+                for a in 0..dof {
+                    u += Vector2::new(w[a], w[dof + a]) * v[a];
+                    om += w[2 * dof + a] * v[a];
+                }
+                let exact = data.link_velocity_body(i, &xi);
+                assert_relative_eq!(u, exact, epsilon = 1e-12);
+                assert_relative_eq!(om, xi.z + data.alpha_d[i], epsilon = 1e-12);
+                let p = data.pos[i];
+                let tw = twists[i];
+                let recursive = Vector2::new(tw.x - tw.z * p.y, tw.y + tw.z * p.x);
+                assert_relative_eq!(recursive, exact, epsilon = 1e-12);
+                assert_relative_eq!(tw.z, om, epsilon = 1e-12);
+            }
+            // The explicit sums, at beta h = 0 and 0.01 s.
+            for bh in [0.0, 0.01] {
+                let mut want = DMatrix::zeros(dof, dof);
+                let mut rhs = DVector::zeros(dof);
+                for (i, link) in chain.links().iter().enumerate() {
+                    let w = &partial[i * 3 * dof..(i + 1) * 3 * dof];
+                    let tg = data.tangent[i];
+                    let nm = perp(tg);
+                    let u = data.link_velocity_body(i, &xi);
+                    let local = Vector2::new(u.dot(&tg), u.dot(&nm));
+                    let (fl, dl) = env.links()[i].force_and_jacobian_lagged(
+                        &local,
+                        &sim.lag[i],
+                        &sim.regularization,
+                    );
+                    let rot = Matrix2::new(tg.x, nm.x, tg.y, nm.y);
+                    let d = rot * dl * rot.transpose();
+                    let net = tg * fl.x + nm * fl.y
+                        - data.link_acceleration_body(i, &xi, &Vector3::zeros()) * link.mass();
+                    for a in 0..dof {
+                        let wa = Vector2::new(w[a], w[dof + a]);
+                        rhs[a] += wa.dot(&net);
+                        for b in 0..dof {
+                            let wb = Vector2::new(w[b], w[dof + b]);
+                            want[(a, b)] += link.mass() * wa.dot(&wb)
+                                + link.inertia() * w[2 * dof + a] * w[2 * dof + b]
+                                - bh * wa.dot(&(d * wb));
+                        }
+                    }
+                }
+                sim.trial.r.copy_from_slice(&start.joint_angles);
+                sim.v_trial.copy_from(&v);
+                sim.evaluate(0.0, Some(bh)).unwrap();
+                let scale = want.amax();
+                for a in 0..dof {
+                    assert_relative_eq!(sim.rhs[a], rhs[a], epsilon = 1e-12 * (1.0 + rhs.amax()));
+                    for b in 0..dof {
+                        assert_relative_eq!(
+                            sim.matrix[(a, b)],
+                            want[(a, b)],
+                            epsilon = 1e-13 * scale
+                        );
+                    }
+                }
+            }
+            sim.evaluate(0.0, Some(0.0)).unwrap();
+            let mass = sim.matrix.clone();
+            for a in 0..3 {
+                for b in 0..3 {
+                    assert_relative_eq!(mass[(a, b)], data.inertia[(a, b)], epsilon = 1e-15);
+                }
+                let coupling: f64 = (0..m)
+                    .map(|k| mass[(a, 3 + k)] * start.joint_rates[k])
+                    .sum();
+                assert_relative_eq!(coupling, data.shape_momentum[a], epsilon = 1e-15);
+            }
+            // 1/2 v^T M v is the kinetic energy.
+            let ke = 0.5 * v.dot(&(&mass * &v));
             assert_relative_eq!(
                 ke,
-                crate::kinetic_energy(&chain, data, &Twist::new(xi.x, xi.y, xi.z)),
+                crate::kinetic_energy(&chain, &data, &Twist::new(xi.x, xi.y, xi.z)),
                 max_relative = 1e-12
             );
         }
@@ -1502,7 +1687,7 @@ mod tests {
             sim.trial.r.copy_from_slice(&sim.q.r);
             let v = sim.v.clone();
             sim.v_trial.copy_from(&v);
-            sim.evaluate(sim.time, true).unwrap();
+            sim.evaluate(sim.time, Some(0.0)).unwrap();
             sim.finish_state().unwrap();
             let scale = 1.0 + reported.iter().fold(0.0f64, |a, x| a.max(x.abs()));
             for (a, b) in reported.iter().zip(&sim.data.rdd) {
@@ -1568,9 +1753,9 @@ mod tests {
                 act.trial.r.copy_from_slice(&act.q.r);
                 let v = act.v.clone();
                 act.v_trial.copy_from(&v);
-                act.evaluate(0.0, true).unwrap();
+                act.evaluate(0.0, Some(0.0)).unwrap();
                 act.local_velocities_into_lag();
-                act.evaluate(0.0, true).unwrap();
+                act.evaluate(0.0, Some(0.0)).unwrap();
                 act.finish_state().unwrap();
                 let scale = 1.0 + xd.vx.abs() + xd.vy.abs();
                 assert_relative_eq!(act.dv[0], xd.vx, epsilon = 1e-9 * scale);
