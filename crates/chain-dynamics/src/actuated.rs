@@ -1,6 +1,6 @@
 //! The actuated model: joint angles as state, joint torques as input (model page §7, last hint).
 
-use nalgebra::{Cholesky, DMatrix, DVector, Matrix2, Matrix3, Vector2, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix2, Matrix3, Vector2, Vector3};
 use resistive_friction::Regularization;
 
 use crate::kinematics::{ChainData, cross, perp};
@@ -279,6 +279,84 @@ fn form_matrix(
     }
 }
 
+/// Below this `beta h` times the largest angular rate (the central link's and the joints',
+/// rad) the Newton matrix leaves out the derivative of the velocity-product (Coriolis and
+/// centripetal) terms: it changes the matrix by about that fraction, which then no longer
+/// changes Newton's iteration count (the fine-sand steps of 1/6400 s have ~5e-4; the viscous
+/// steps of 1/32 s ~0.1, where the term halves the iterations: see
+/// [`ActuatedSimulation`]'s *Scheme*).
+const BIAS_JACOBIAN_THRESHOLD: f64 = 1e-3;
+
+/// In-place LU factorisation with partial pivoting of the square matrix `a` (right-looking
+/// Doolittle, column by column on nalgebra's column-major storage; rows interchanged as in
+/// LAPACK's `getrf`, the interchange of step `k` recorded in `pivots[k]`): `L` (unit diagonal)
+/// below the diagonal, `U` on and above it. `false` if a pivot is zero or not finite. No
+/// allocation.
+fn lu_factor(a: &mut DMatrix<f64>, pivots: &mut [usize]) -> bool {
+    let n = a.nrows();
+    for k in 0..n {
+        let col = &a.as_slice()[k * n..(k + 1) * n];
+        let (mut p, mut best) = (k, col[k].abs());
+        for (i, x) in col.iter().enumerate().skip(k + 1) {
+            if x.abs() > best {
+                best = x.abs();
+                p = i;
+            }
+        }
+        if !(best > 0.0 && best.is_finite()) {
+            return false;
+        }
+        pivots[k] = p;
+        let s = a.as_mut_slice();
+        if p != k {
+            for column in s.chunks_exact_mut(n) {
+                column.swap(k, p);
+            }
+        }
+        let (left, right) = s.split_at_mut((k + 1) * n);
+        let pivot_col = &mut left[k * n..];
+        let d = pivot_col[k];
+        for l in &mut pivot_col[k + 1..] {
+            *l /= d;
+        }
+        let multipliers = &pivot_col[k + 1..];
+        for column in right.chunks_exact_mut(n) {
+            let akj = column[k];
+            if akj != 0.0 {
+                for (x, l) in column[k + 1..].iter_mut().zip(multipliers) {
+                    *x -= l * akj;
+                }
+            }
+        }
+    }
+    true
+}
+
+/// Solves `A x = b` in place (`b` becomes `x`) with the factors [`lu_factor`] left in `lu`.
+fn lu_solve(lu: &DMatrix<f64>, pivots: &[usize], b: &mut DVector<f64>) {
+    let n = lu.nrows();
+    let s = lu.as_slice();
+    let x = b.as_mut_slice();
+    for (k, &p) in pivots.iter().enumerate() {
+        x.swap(k, p);
+    }
+    for j in 0..n {
+        let xj = x[j];
+        if xj != 0.0 {
+            for (xi, l) in x[j + 1..].iter_mut().zip(&s[j * n + j + 1..(j + 1) * n]) {
+                *xi -= l * xj;
+            }
+        }
+    }
+    for j in (0..n).rev() {
+        x[j] /= s[j * n + j];
+        let xj = x[j];
+        for (xi, u) in x[..j].iter_mut().zip(&s[j * n..j * n + j]) {
+            *xi -= u * xj;
+        }
+    }
+}
+
 /// The starting state of an [`ActuatedSimulation`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct ActuatedStart {
@@ -366,10 +444,17 @@ struct Config {
 /// (fixed steps, or error controlled, below): per step Newton's method on the `N + 2` end
 /// velocities, with
 /// the configuration at the end of the step a function of them (the BDF2 formula for `q' =
-/// Q(q) v`), the Jacobian `M - beta h (sum_i W_i^T D_i W_i + dtau/dr' + beta h dtau/dr)`
-/// (modified Newton: the derivatives of `M`, of the bias terms and of the forces through the
-/// configuration are left out; they are O(h) relative, so the iteration still converges to the
-/// BDF2 solution, which it checks), and a backtracking line search. The matrix is formed and
+/// Q(q) v`), the Jacobian `M - beta h (sym(sum_i W_i^T D_i W_i) - dC/dv + dtau/dr' + beta h
+/// dtau/dr)` with `C(r, v)` the velocity-product (Coriolis and centripetal) generalised force
+/// (`add_bias_jacobian`; left out when `beta h` times the largest angular rate is below
+/// 1e-3) and LU factors (the matrix is not symmetric). It is modified Newton: the derivatives
+/// of `M` and of the forces through the configuration are left out; they are O(h^2 |v|)
+/// relative (measured against a finite-difference Jacobian on the viscous benchmark: the
+/// Newton step 0.1-3 % off the exact one, where leaving out `dC/dv` too, O(h |v|), made it
+/// 5-60 %), so the iteration still converges to the BDF2 solution, which it checks, and a
+/// backtracking line search. Measured on the viscous HS-81 benchmark cycle from the start (32
+/// steps): 269 Newton iterations without `dC/dv`, 207 with it, 131 with the exact
+/// (finite-difference) Jacobian formed at every iteration. The matrix is formed and
 /// factored at Newton's first guess and kept for the step's later iterations while they
 /// contract (at least 2x an iteration with full steps; else it is formed afresh), so those
 /// iterations evaluate only the residual, in O(N). The accepted
@@ -465,8 +550,17 @@ pub struct ActuatedSimulation<A> {
     res_wrenches: Vec<Vector3<f64>>,
     /// Per link: the tensor of the matrix being formed (see [`link_tensor`]).
     tensors: Vec<Matrix3<f64>>,
-    /// The matrix of the last evaluation that formed one: `M - beta h sym(dF/dv)`.
+    /// The matrix of the last evaluation that formed one: `M - beta h sym(dF/dv)`, plus the
+    /// velocity-product derivative `beta h dC/dv` (see [`add_bias_jacobian`](Self::add_bias_jacobian)).
     matrix: DMatrix<f64>,
+    /// Row interchanges of the LU factors in `newton`.
+    pivots: Vec<usize>,
+    /// Scratch of the velocity-product derivative: per link the change of the shape velocity
+    /// `p'_i` and of the shape acceleration `p''_i` along one direction.
+    bias_vel: Vec<Vector2<f64>>,
+    bias_acc: Vec<Vector2<f64>>,
+    /// Scratch: a column of generalised forces.
+    column: DVector<f64>,
     newton: DMatrix<f64>,
     rhs: DVector<f64>,
     res: DVector<f64>,
@@ -622,6 +716,10 @@ impl<A: JointActuation> ActuatedSimulation<A> {
             res_wrenches: vec![Vector3::zeros(); n],
             tensors: vec![Matrix3::zeros(); n],
             matrix: DMatrix::zeros(dof, dof),
+            pivots: vec![0; dof],
+            bias_vel: vec![Vector2::zeros(); n],
+            bias_acc: vec![Vector2::zeros(); n],
+            column: DVector::zeros(dof),
             newton: DMatrix::zeros(dof, dof),
             rhs: DVector::zeros(dof),
             res: DVector::zeros(dof),
@@ -712,7 +810,7 @@ impl<A: JointActuation> ActuatedSimulation<A> {
             }
             rdd.iter_mut().for_each(|x| *x = 0.0);
         }
-        self.work.update(chain);
+        self.work.update_kinematics(chain);
         let data = &self.work;
         let links = chain.links();
         for (k, o) in self.joints.iter_mut().enumerate() {
@@ -753,8 +851,12 @@ impl<A: JointActuation> ActuatedSimulation<A> {
         }
         generalised_forces(c, &self.joints, &self.rhs_wrenches, &mut self.rhs);
         generalised_forces(c, &self.joints, &self.res_wrenches, &mut self.trial_res);
-        if matrix.is_some() {
+        if let Some(bh) = matrix {
             form_matrix(c, &self.joints, &self.tensors, &mut self.matrix);
+            let rates = v.iter().skip(2).fold(0.0f64, |a, x| a.max(x.abs()));
+            if bh * rates > BIAS_JACOBIAN_THRESHOLD {
+                self.add_bias_jacobian(bh);
+            }
         }
         let ctx = ActuationContext {
             time: t,
@@ -772,6 +874,96 @@ impl<A: JointActuation> ActuatedSimulation<A> {
             self.rhs[3 + k] += self.applied[k];
         }
         Ok(())
+    }
+
+    /// Adds `beta h dC/dv` to `matrix`, with `C(r, v) = sum_i W_i^T m_i a0_i` the generalised
+    /// velocity-product force (Coriolis and centripetal; `a0_i` link `i`'s acceleration at `v'
+    /// = 0`) at the configuration and velocities `v_trial` of the last evaluation (kinematics
+    /// in `work`, joint positions in `joints`): the part of the residual's Jacobian that is
+    /// first order in `beta h |v|` and not symmetric. Column `a` is `W^T (m_i da0_i)` for the
+    /// unit direction `e_a`, `da0_i` the directional derivative of the bilinear `a0_i = p''_i +
+    /// omega J p'_i + omega J u_i` (`p''_i` at `r'' = 0`), by the recursions of
+    /// [`ChainData`]'s kinematics differentiated in the rates: O(N) a column, O(N^2) in all.
+    fn add_bias_jacobian(&mut self, bh: f64) {
+        let chain = &self.chain;
+        let links = chain.links();
+        let n = links.len();
+        let c = chain.central_link();
+        let dof = self.column.len();
+        let data = &self.work;
+        let v = &self.v_trial;
+        let xi = Vector3::new(v[0], v[1], v[2]);
+        let wrench = |i: usize, da: Vector2<f64>| {
+            let f = da * links[i].mass();
+            Vector3::new(f.x, f.y, cross(data.pos[i], f))
+        };
+        // The group directions: r' unchanged (no change of p'_i, p''_i), da0_i = omega J du +
+        // d omega J (p'_i + u_i) with du = G_i e_a.
+        for a in 0..3 {
+            for (i, w) in self.rhs_wrenches.iter_mut().enumerate() {
+                let p = data.pos[i];
+                let du = match a {
+                    0 => Vector2::new(1.0, 0.0),
+                    1 => Vector2::new(0.0, 1.0),
+                    _ => Vector2::new(-p.y, p.x),
+                };
+                let mut da = perp(du) * xi.z;
+                if a == 2 {
+                    da += perp(data.vel[i] + data.link_velocity_body(i, &xi));
+                }
+                *w = wrench(i, da);
+            }
+            generalised_forces(c, &self.joints, &self.rhs_wrenches, &mut self.column);
+            self.matrix.column_mut(a).axpy(bh, &self.column, 1.0);
+        }
+        // Joint k's direction moves only the links it turns (alpha'_i changes by +-1 there):
+        // the kinematic recursion differentiated in r'_k, outward from the joint.
+        for k in 0..dof - 3 {
+            self.rhs_wrenches
+                .iter_mut()
+                .for_each(|w| *w = Vector3::zeros());
+            let (dp, dq) = (&mut self.bias_vel, &mut self.bias_acc);
+            // (link the joint is fixed to, first link it turns, outward step, sign of d alpha')
+            let (from, sign) = if k >= c { (k, 1.0) } else { (k + 1, -1.0) };
+            dp[from] = Vector2::zeros();
+            dq[from] = Vector2::zeros();
+            let mut prev = from;
+            let mut dr_prev = 0.0;
+            loop {
+                let i = if k >= c {
+                    if prev + 1 >= n {
+                        break;
+                    }
+                    prev + 1
+                } else {
+                    if prev == 0 {
+                        break;
+                    }
+                    prev - 1
+                };
+                // d alpha'_i = sign on every link the joint turns; the recursion's terms are
+                // those of `ChainData::update` (towards the head: +, towards the tail: -).
+                let dr = sign;
+                let (hk, hj) = (0.5 * links[prev].length(), 0.5 * links[i].length());
+                let (tk, tj) = (data.tangent[prev], data.tangent[i]);
+                let (wk, wj) = (data.alpha_d[prev], data.alpha_d[i]);
+                let step_vel = perp(tk) * (hk * dr_prev) + perp(tj) * (hj * dr);
+                let step_acc = tk * (2.0 * hk * wk * dr_prev) + tj * (2.0 * hj * wj * dr);
+                if k >= c {
+                    dp[i] = dp[prev] + step_vel;
+                    dq[i] = dq[prev] - step_acc;
+                } else {
+                    dp[i] = dp[prev] - step_vel;
+                    dq[i] = dq[prev] + step_acc;
+                }
+                let da = dq[i] + perp(dp[i]) * (2.0 * xi.z);
+                self.rhs_wrenches[i] = wrench(i, da);
+                prev = i;
+                dr_prev = dr;
+            }
+            generalised_forces(c, &self.joints, &self.rhs_wrenches, &mut self.column);
+            self.matrix.column_mut(3 + k).axpy(bh, &self.column, 1.0);
+        }
     }
 
     /// The end configuration of the step for end velocities `v_trial` (BDF2 with coefficients
@@ -847,45 +1039,23 @@ impl<A: JointActuation> ActuatedSimulation<A> {
             .sqrt()
     }
 
-    /// Solves `L L^T dv = -res` with the factor `L` that [`solve_newton`](Self::solve_newton)
-    /// left in `newton` (forward and back substitution).
+    /// Solves `newton dv = -res` with the LU factors [`solve_newton`](Self::solve_newton) left
+    /// in `newton` and `pivots` (forward and back substitution).
     fn solve_with_factor(&mut self) {
-        let n = self.dv.len();
-        let l = &self.newton;
-        for i in 0..n {
-            let mut s = -self.res[i];
-            for j in 0..i {
-                s -= l[(i, j)] * self.dv[j];
-            }
-            self.dv[i] = s / l[(i, i)];
-        }
-        for i in (0..n).rev() {
-            let mut s = self.dv[i];
-            for j in i + 1..n {
-                s -= l[(j, i)] * self.dv[j];
-            }
-            self.dv[i] = s / l[(i, i)];
-        }
-    }
-
-    /// Solves `newton dv = -res` in place (Cholesky of the symmetric positive definite Newton
-    /// matrix, no allocation); `false` if the matrix is not positive definite.
-    fn solve_newton(&mut self) -> bool {
-        let dof = self.newton.nrows();
-        let matrix = std::mem::replace(&mut self.newton, DMatrix::zeros(0, 0));
         self.dv.copy_from(&self.res);
         self.dv.neg_mut();
-        match Cholesky::new(matrix) {
-            Some(ch) => {
-                ch.solve_mut(&mut self.dv);
-                self.newton = ch.unpack();
-                true
-            }
-            None => {
-                self.newton = DMatrix::zeros(dof, dof);
-                false
-            }
+        lu_solve(&self.newton, &self.pivots, &mut self.dv);
+    }
+
+    /// Factors `newton` in place (LU with partial pivoting, no allocation: the Newton matrix
+    /// with the velocity-product derivative is not symmetric) and solves `newton dv = -res`;
+    /// `false` if the matrix is singular.
+    fn solve_newton(&mut self) -> bool {
+        if !lu_factor(&mut self.newton, &mut self.pivots) {
+            return false;
         }
+        self.solve_with_factor();
+        true
     }
 
     /// The BDF2 coefficients `(a1, a0, beta h)` of a step of `h` seconds from the current state
@@ -909,8 +1079,8 @@ impl<A: JointActuation> ActuatedSimulation<A> {
         // of the last two on the second step). Measured on the HS-81 benchmark cases (the
         // nereis-servo `work_per_cycle` test): fine sand 3.07 -> 2.62 Newton iterations a step
         // against the linear guess; viscous unchanged at 7.3 (there the iteration's rate, not
-        // its start, sets the count: the modified Newton matrix leaves out the bias terms'
-        // and the configuration's derivatives, O(h |r'|) relative, about 0.1 at 32 steps).
+        // its start, sets the count; with the velocity-product derivative in the Newton
+        // matrix it is 6.5 from the start, first updates of 0.5-2.7 m/s scaled still).
         self.x.copy_from(&self.v);
         if self.steps > 1 {
             let (hp, hp2) = (self.step_prev, self.step_prev2);
@@ -1030,18 +1200,33 @@ impl<A: JointActuation> ActuatedSimulation<A> {
         self.step_prev = h;
         self.steps += 1;
         self.time = t1;
-        // The forces and torques of the accepted state (no matrices: the next step's first
-        // evaluation forms them), and the next step's lag.
-        self.trial.r.copy_from_slice(&self.q.r);
-        self.v_trial.copy_from(&self.v);
-        self.evaluate(t1, None)?;
-        self.local_velocities_into_lag();
         // The accelerations: the BDF2 formula's own derivative, `v' = (v - v_hat) / (beta h)`
         // (`M^-1 rhs` to within the Newton tolerance over `beta h`), without a solve.
         self.dv.copy_from(&self.v);
         self.dv -= &self.v_hat;
         self.dv /= bh;
-        self.record_state();
+        self.update_data();
+        // The forces and torques of the accepted state from its kinematics in `data` (the
+        // numbers an evaluation there gives, without its matrices, bias terms and generalised
+        // forces), the forces under the step's lag; then the next step's lag.
+        let xi = Vector3::new(self.v[0], self.v[1], self.v[2]);
+        for (i, link) in self.env.links().iter().enumerate() {
+            let t = self.data.tangent[i];
+            let n = perp(t);
+            let u = self.data.link_velocity_body(i, &xi);
+            let local = Vector2::new(u.dot(&t), u.dot(&n));
+            let (fl, _) =
+                link.force_and_jacobian_lagged(&local, &self.lag[i], &self.regularization);
+            self.forces[i] = t * fl.x + n * fl.y;
+            self.lag[i] = local;
+        }
+        let ctx = ActuationContext {
+            time: t1,
+            joint_angles: &self.q.r,
+            joint_rates: &self.data.rd,
+        };
+        self.actuation.torques(&ctx, &mut self.applied)?;
+        self.record_quantities();
         Ok(())
     }
 
@@ -1063,6 +1248,13 @@ impl<A: JointActuation> ActuatedSimulation<A> {
     /// After an evaluation at the current state, with its accelerations `v'` in `dv`: the
     /// reported kinematics, the state's forces and torques, and the actuator's `accept`.
     fn record_state(&mut self) {
+        self.update_data();
+        self.record_quantities();
+    }
+
+    /// The reported kinematics of the current state (`q`, `v` and the accelerations in `dv`)
+    /// into `data`.
+    fn update_data(&mut self) {
         let m = self.chain.joint_count();
         {
             let (r, rd, rdd) = self.data.shape_buffers();
@@ -1073,6 +1265,11 @@ impl<A: JointActuation> ActuatedSimulation<A> {
             }
         }
         self.data.update(&self.chain);
+    }
+
+    /// The state's accelerations (`dv`), start velocities (`lag`), forces and torques into the
+    /// state, and the actuator's `accept`.
+    fn record_quantities(&mut self) {
         self.accel.copy_from(&self.dv);
         self.start_velocities.copy_from_slice(&self.lag);
         self.state_forces.copy_from_slice(&self.forces);
@@ -1139,7 +1336,7 @@ impl<A: JointActuation> ActuatedSimulation<A> {
                 *w = *v;
             }
         }
-        self.work.update(&self.chain);
+        self.work.update_kinematics(&self.chain);
         self.local_velocities_into_lag();
     }
 
@@ -1560,7 +1757,15 @@ mod tests {
                 };
             }
             let c = chain.central_link();
-            let data = sim.work.clone();
+            // The reference kinematics at the start shape, `r'' = 0` (the bias terms' `a0`).
+            let mut data = ChainData::new(&chain);
+            data.set_shape(
+                &chain,
+                &start.joint_angles,
+                &start.joint_rates,
+                &vec![0.0; m],
+            )
+            .unwrap();
             let partial = explicit_partials(&chain, &data);
             let mut twists = vec![Vector3::zeros(); n];
             link_twists(c, &sim.joints, &v, &mut twists);
@@ -1581,8 +1786,9 @@ mod tests {
                 assert_relative_eq!(recursive, exact, epsilon = 1e-12);
                 assert_relative_eq!(tw.z, om, epsilon = 1e-12);
             }
-            // The explicit sums, at beta h = 0 and 0.01 s.
-            for bh in [0.0, 0.01] {
+            // The explicit sums, at beta h = 0 and 1e-4 s (below the velocity-product
+            // derivative's threshold: that part has its own test).
+            for bh in [0.0, 1e-4] {
                 let mut want = DMatrix::zeros(dof, dof);
                 let mut rhs = DVector::zeros(dof);
                 for (i, link) in chain.links().iter().enumerate() {
@@ -1645,6 +1851,62 @@ mod tests {
                 max_relative = 1e-12
             );
         }
+    }
+
+    /// The velocity-product derivative in the Newton matrix is the derivative of the right-hand
+    /// side: without friction and torques, `(matrix(beta h) - M) / beta h = -d rhs / dv` at a
+    /// fixed configuration, against central differences of `rhs` (exact for the quadratic
+    /// velocity-product terms up to rounding).
+    #[test]
+    fn velocity_product_derivative_is_the_derivative_of_the_right_hand_side() {
+        let chain = Chain::prototype_11_link();
+        let env = Environment::uniform(&chain, ContactLaw::viscous(0.0, 0.0).unwrap()).unwrap();
+        let m = chain.joint_count();
+        let dof = m + 3;
+        let mut start = ActuatedStart::rest(&chain);
+        for k in 0..m {
+            start.joint_angles[k] = 0.5 * ((k as f64) * 0.9).sin();
+            start.joint_rates[k] = 2.0 * ((k as f64) * 0.7 + 0.2).cos();
+        }
+        start.body_velocity = Twist::new(0.03, -0.01, 0.8);
+        let mut sim = ActuatedSimulation::new(
+            chain,
+            env,
+            (),
+            Accuracy::default(),
+            Some(1.0),
+            start.clone(),
+        )
+        .unwrap();
+        let mut v = DVector::zeros(dof);
+        v[0] = 0.03;
+        v[1] = -0.01;
+        v[2] = 0.8;
+        for k in 0..m {
+            v[3 + k] = start.joint_rates[k];
+        }
+        sim.trial.r.copy_from_slice(&start.joint_angles);
+        sim.v_trial.copy_from(&v);
+        sim.evaluate(0.0, Some(0.0)).unwrap();
+        let mass = sim.matrix.clone();
+        let bh = 0.5;
+        sim.evaluate(0.0, Some(bh)).unwrap();
+        let derivative = (&sim.matrix - &mass) / bh;
+        let e = 1e-4;
+        for a in 0..dof {
+            let mut rhs = [DVector::zeros(dof), DVector::zeros(dof)];
+            for (s, out) in [e, -e].iter().zip(rhs.iter_mut()) {
+                sim.v_trial.copy_from(&v);
+                sim.v_trial[a] += s;
+                sim.evaluate(0.0, None).unwrap();
+                out.copy_from(&sim.rhs);
+            }
+            let fd = -(&rhs[0] - &rhs[1]) / (2.0 * e);
+            for b in 0..dof {
+                assert_relative_eq!(derivative[(b, a)], fd[b], epsilon = 1e-9);
+            }
+        }
+        assert!(derivative.amax() > 1e-3, "{}", derivative.amax());
     }
 
     /// The accelerations a step reports (the BDF2 formula's derivative, no solve) are the

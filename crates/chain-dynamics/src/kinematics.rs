@@ -171,6 +171,16 @@ impl ChainData {
 
     /// Recompute the kinematics and reduced objects from the stored shape.
     pub(crate) fn update(&mut self, chain: &Chain) {
+        self.update_kinematics(chain);
+        self.update_reduced(chain);
+    }
+
+    /// Recompute the per-link kinematics only (`alpha`, its rates, tangents, centres and their
+    /// shape-induced velocities and accelerations) from the stored shape, leaving the reduced
+    /// objects ([`locked_inertia`](Self::locked_inertia), [`shape_momentum`](Self::shape_momentum),
+    /// the centre of mass and the link rows) as they were: for a solver that needs only the
+    /// links' motion (the actuated model's residual).
+    pub(crate) fn update_kinematics(&mut self, chain: &Chain) {
         let links = chain.links();
         let n = links.len();
         let c = chain.central_link();
@@ -217,7 +227,11 @@ impl ChainData {
             self.acc[j] =
                 self.acc[k] - (nk * ak - tk * (wk * wk)) * hk - (nj * aj - tj * (wj * wj)) * hj;
         }
-        // Reduced objects.
+    }
+
+    /// The reduced objects and the link rows from the per-link kinematics.
+    fn update_reduced(&mut self, chain: &Chain) {
+        let links = chain.links();
         let mut inertia = Matrix3::zeros();
         let mut b = Vector3::zeros();
         let mut com = Vector2::zeros();
