@@ -1,8 +1,9 @@
 //! The actuated model: joint angles as state, joint torques as input (model page §7, last hint).
 
 use nalgebra::{DMatrix, DVector, Matrix2, Matrix3, Vector2, Vector3};
-use resistive_friction::Regularization;
+use resistive_friction::{FrozenLevelLaw, Regularization};
 
+use crate::environment::{LineTerm, freeze_levels, step_length_along};
 use crate::kinematics::{ChainData, cross, perp};
 use crate::sim::{
     BAND_FACTOR, BDF2_ESTIMATE, MAX_GROWTH, MAX_SWITCH_CUTS, MIN_SHRINK, SAFETY, SWITCH_OVERSHOOT,
@@ -561,6 +562,13 @@ pub struct ActuatedSimulation<A> {
     bias_acc: Vec<Vector2<f64>>,
     /// Scratch: a column of generalised forces.
     column: DVector<f64>,
+    /// The links' laws with the step's lag frozen (see `freeze_levels`), for the line search.
+    frozen: Vec<Option<FrozenLevelLaw>>,
+    /// Per link at Newton's iterate: local velocity, its rate along the Newton direction and
+    /// the link-frame force (the line search's model); `trial_terms` those of the last
+    /// evaluation.
+    line_terms: Vec<LineTerm>,
+    trial_terms: Vec<LineTerm>,
     newton: DMatrix<f64>,
     rhs: DVector<f64>,
     res: DVector<f64>,
@@ -720,6 +728,9 @@ impl<A: JointActuation> ActuatedSimulation<A> {
             bias_vel: vec![Vector2::zeros(); n],
             bias_acc: vec![Vector2::zeros(); n],
             column: DVector::zeros(dof),
+            frozen: vec![None; n],
+            line_terms: vec![LineTerm::default(); n],
+            trial_terms: vec![LineTerm::default(); n],
             newton: DMatrix::zeros(dof, dof),
             rhs: DVector::zeros(dof),
             res: DVector::zeros(dof),
@@ -835,6 +846,7 @@ impl<A: JointActuation> ActuatedSimulation<A> {
             );
             let fb = tg * fl.x + nm * fl.y;
             self.forces[i] = fb;
+            self.trial_terms[i] = LineTerm::new(local, Vector2::zeros(), fl);
             let a0 = data.link_acceleration_body(i, &xi, &zero);
             let net = fb - a0 * mi;
             self.rhs_wrenches[i] = Vector3::new(net.x, net.y, cross(p, net));
@@ -1110,12 +1122,16 @@ impl<A: JointActuation> ActuatedSimulation<A> {
         self.v_hat.copy_from(&self.v);
         self.v_hat *= a1;
         self.v_hat.axpy(a0, &self.v_prev, 1.0);
+        // The lag is fixed for the whole iteration: the laws' levels frozen at it once, for the
+        // line search (see `line_length`).
+        let line_model = freeze_levels(&self.env, &self.lag, &mut self.frozen);
+        let model_first = line_model && self.tolerance.is_some();
         self.v_trial.copy_from(&self.x);
         let coefficients = (a1, a0, bh);
         let mut norm = self.residual_at_trial(t1, coefficients, true)?;
-        // Whether `mass` and `jac` are those of `x` (else a fresh factor needs an evaluation).
+        // Whether `matrix` is that of `x` (else a fresh factor needs an evaluation).
         let mut matrices_at_x = true;
-        std::mem::swap(&mut self.res, &mut self.trial_res);
+        self.accept_trial();
         let mut converged = false;
         // The step's first factor (in `newton`) is kept while the updates shrink by
         // REFRESH_RATE an iteration and the full step is taken; otherwise the next iteration
@@ -1130,9 +1146,9 @@ impl<A: JointActuation> ActuatedSimulation<A> {
                 if !matrices_at_x {
                     self.v_trial.copy_from(&self.x);
                     norm = self.residual_at_trial(t1, coefficients, true)?;
-                    std::mem::swap(&mut self.res, &mut self.trial_res);
+                    self.accept_trial();
                 }
-                // M - beta h (dF/dv + dtau/dphi' + beta h dtau/dphi).
+                // M - beta h (dF/dv - dC/dv + dtau/dphi' + beta h dtau/dphi).
                 self.newton.copy_from(&self.matrix);
                 for k in 0..m {
                     self.newton[(3 + k, 3 + k)] -= bh * (self.damping[k] + bh * self.stiffness[k]);
@@ -1152,17 +1168,47 @@ impl<A: JointActuation> ActuatedSimulation<A> {
                 kept = false;
             }
             previous = update;
+            // The step length along the direction: with every law frozen and one of them
+            // Coulomb-type, under error control (a band of 1e-2 tol L / T, which full steps
+            // overshoot) the line model's root, taken as it is; in fixed-step mode the full
+            // step when it reduces the residual, else the model's length; otherwise (user
+            // laws, linear laws) the full step, halved until the residual falls. As
+            // `Simulation`'s Newton iteration.
+            let slopes = if line_model {
+                Some(self.line_slopes(bh))
+            } else {
+                None
+            };
             let mut s = 1.0;
+            if model_first && let Some(length) = slopes.and_then(|ab| self.line_length(ab, bh)) {
+                s = length;
+            }
             loop {
                 self.v_trial.copy_from(&self.x);
                 self.v_trial.axpy(s, &self.dv, 1.0);
                 let trial = self.residual_at_trial(t1, coefficients, false)?;
-                if trial <= (1.0 - 1e-4 * s) * norm || s < 1e-8 {
+                let accept = model_first || trial <= (1.0 - 1e-4 * s) * norm || s < 1e-8;
+                // The full step does not reduce the residual: the model's length, if the laws
+                // have one, else halving.
+                let next = match (s == 1.0, accept, slopes) {
+                    (true, false, Some(ab)) => self.line_length(ab, bh).filter(|&l| l < 1.0),
+                    _ => None,
+                };
+                if accept || next.is_some() {
+                    let trial = match next {
+                        Some(length) => {
+                            s = length;
+                            self.v_trial.copy_from(&self.x);
+                            self.v_trial.axpy(s, &self.dv, 1.0);
+                            self.residual_at_trial(t1, coefficients, false)?
+                        }
+                        None => trial,
+                    };
                     if s < 1.0 {
                         kept = false;
                     }
                     self.x.copy_from(&self.v_trial);
-                    std::mem::swap(&mut self.res, &mut self.trial_res);
+                    self.accept_trial();
                     norm = trial;
                     matrices_at_x = false;
                     break;
@@ -1180,6 +1226,55 @@ impl<A: JointActuation> ActuatedSimulation<A> {
             });
         }
         Ok(())
+    }
+
+    /// The last evaluation (at `v_trial`) becomes Newton's iterate's: its residual into `res`,
+    /// its links' line terms into `line_terms`.
+    fn accept_trial(&mut self) {
+        std::mem::swap(&mut self.res, &mut self.trial_res);
+        std::mem::swap(&mut self.line_terms, &mut self.trial_terms);
+    }
+
+    /// For the line search along the Newton direction `dv` from the iterate (whose evaluation
+    /// left its kinematics in `work` and `joints`, its residual in `res`): every link's velocity
+    /// rate `(t_i . W_i dv, n_i . W_i dv)` into `line_terms`, and the slopes `(a, b)` of the
+    /// line model, `a = dv . res` and `b = dv^T M dv - beta h sum_k (dtau_k/dphi_k' + beta h
+    /// dtau_k/dphi_k) dv_k^2` (the kinetic energy of `dv` twice, `sum_i m_i |W_i dv|^2 + J_i
+    /// (w_i dv)^2`, and the actuator's smooth part).
+    fn line_slopes(&mut self, bh: f64) -> (f64, f64) {
+        let c = self.chain.central_link();
+        link_twists(c, &self.joints, &self.dv, &mut self.twists);
+        let data = &self.work;
+        let mut b = 0.0;
+        for (i, link) in self.chain.links().iter().enumerate() {
+            let p = data.pos[i];
+            let tw = self.twists[i];
+            let du = Vector2::new(tw.x - tw.z * p.y, tw.y + tw.z * p.x);
+            let t = data.tangent[i];
+            let rate = Vector2::new(du.dot(&t), du.dot(&perp(t)));
+            self.line_terms[i] = self.line_terms[i].with_rate(rate);
+            b += link.mass() * du.norm_squared() + link.inertia() * tw.z * tw.z;
+        }
+        for k in 0..self.stiffness.len() {
+            let d = self.dv[3 + k];
+            b -= bh * (self.damping[k] + bh * self.stiffness[k]) * d * d;
+        }
+        (self.dv.dot(&self.res), b)
+    }
+
+    /// The line model's step length from the slopes of [`line_slopes`](Self::line_slopes)
+    /// (see `step_length_along`), its law evaluations counted in the run's work record.
+    fn line_length(&mut self, (a, b): (f64, f64), bh: f64) -> Option<f64> {
+        let (s, evaluations) = step_length_along(
+            &self.frozen,
+            &self.regularization,
+            a,
+            b,
+            bh,
+            &self.line_terms,
+        )?;
+        self.stats.line_search_evaluations += evaluations;
+        Some(s)
     }
 
     /// Accepts the solution in `x` as the end of a step of `h` seconds: the end configuration
@@ -1907,6 +2002,88 @@ mod tests {
             }
         }
         assert!(derivative.amax() > 1e-3, "{}", derivative.amax());
+    }
+
+    /// Under error control on fine sand (stick-slip in a band of 1e-2 tol L / T) the line
+    /// model's step length keeps Newton's work per step small: on the 11-link robot under a
+    /// joint PD to the paper's forward gait (0.3 s from the gait's start at 1e-4) measured
+    /// 7.5 force evaluations a step (accepted or rejected) with it, 242 with the residual-norm
+    /// backtracking it replaced (which halves a full step that overshoots the band many
+    /// times); the run agrees with one at a 100x tighter tolerance to within the tolerance
+    /// (joint angles 3e-5 rad apart).
+    #[test]
+    fn error_control_on_sand_takes_the_line_models_step_length() {
+        use gaits::{PaperGait, ShapeTrajectory, one_wavelength_phase_lag};
+        use resistive_friction::Preset;
+        use std::cell::RefCell;
+        struct Pd {
+            gait: PaperGait,
+            buffers: RefCell<[Vec<f64>; 3]>,
+        }
+        impl JointActuation for Pd {
+            fn torques(&self, ctx: &ActuationContext<'_>, t: &mut [f64]) -> Result<(), ChainError> {
+                let mut b = self.buffers.borrow_mut();
+                let [r, rd, rdd] = &mut *b;
+                self.gait.evaluate(ctx.time, r, rd, rdd)?;
+                for (k, t) in t.iter_mut().enumerate() {
+                    *t = 0.5 * (r[k] - ctx.joint_angles[k]) + 0.01 * (rd[k] - ctx.joint_rates[k]);
+                }
+                Ok(())
+            }
+            fn derivatives(&self, _: &ActuationContext<'_>, k: &mut [f64], d: &mut [f64]) {
+                k.iter_mut().for_each(|x| *x = -0.5);
+                d.iter_mut().for_each(|x| *x = -0.01);
+            }
+        }
+        let run = |tol: f64| {
+            let chain = Chain::prototype_11_link();
+            let env =
+                Environment::uniform(&chain, Preset::FineSandSingleBladeTransverse.contact_law())
+                    .unwrap();
+            let gait = PaperGait::forward_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11)).unwrap();
+            let m = chain.joint_count();
+            let mut start = ActuatedStart::rest(&chain);
+            let mut rdd = vec![0.0; m];
+            gait.evaluate(
+                0.0,
+                &mut start.joint_angles,
+                &mut start.joint_rates,
+                &mut rdd,
+            )
+            .unwrap();
+            let pd = Pd {
+                gait,
+                buffers: RefCell::new([vec![0.0; m], vec![0.0; m], vec![0.0; m]]),
+            };
+            let mut sim = ActuatedSimulation::new(
+                chain,
+                env,
+                pd,
+                Accuracy::with_tolerance(tol),
+                Some(1.0),
+                start,
+            )
+            .unwrap();
+            sim.advance_to(0.3).unwrap();
+            (
+                sim.run_stats(),
+                sim.joint_angles().to_vec(),
+                sim.centre_of_mass(),
+            )
+        };
+        let (stats, angles, com) = run(1e-4);
+        let (_, fine_angles, fine_com) = run(1e-6);
+        let steps = (stats.steps_accepted + stats.steps_rejected) as f64;
+        let per_step = stats.force_evaluations as f64 / steps;
+        assert!(
+            per_step < 20.0,
+            "{per_step} force evaluations a step ({stats:?})"
+        );
+        assert!(stats.line_search_evaluations > 0, "{stats:?}");
+        for (a, b) in angles.iter().zip(&fine_angles) {
+            assert!((a - b).abs() < 1e-3, "{a} {b}");
+        }
+        assert!((com - fine_com).norm() < 1e-4 * 0.4, "{com} {fine_com}");
     }
 
     /// The accelerations a step reports (the BDF2 formula's derivative, no solve) are the

@@ -283,6 +283,45 @@ pub(crate) fn newton_step_length(
     }
     let a = dx.dot(res);
     let b = dx.dot(&(inertia * dx));
+    step_length_along(frozen, reg, a, b, bh, terms)
+}
+
+impl LineTerm {
+    /// A link's term at the iterate: its local velocity and link-frame force there (m/s, N),
+    /// and the velocity's rate along the Newton direction.
+    #[inline(always)]
+    pub(crate) fn new(velocity: Vector2<f64>, rate: Vector2<f64>, force: Vector2<f64>) -> Self {
+        Self {
+            velocity,
+            rate,
+            force,
+        }
+    }
+
+    /// The same term with the velocity's rate along the direction set to `rate`.
+    #[inline(always)]
+    pub(crate) fn with_rate(self, rate: Vector2<f64>) -> Self {
+        Self { rate, ..self }
+    }
+}
+
+/// The root search of [`newton_step_length`] for any number of unknowns: the step length `s`
+/// in `(0, 1]` where `g(s) = a + s b - bh sum_k d_k (F_k(v_k + s d_k) - F_k(v_k))` changes
+/// sign, with `a = dx . r(x)` the residual's slope along the direction `dx`, `b = dx^T A dx`
+/// its smooth (mass, linear) part and the links' velocities, rates and forces in `terms` (every
+/// law frozen; `None` otherwise), and the number of law evaluations it took. The full step when
+/// `dx` is not a descent direction (`a >= 0` or `b <= 0`) or `g(1) <= 0`.
+pub(crate) fn step_length_along(
+    frozen: &[Option<FrozenLevelLaw>],
+    reg: &Regularization,
+    a: f64,
+    b: f64,
+    bh: f64,
+    terms: &[LineTerm],
+) -> Option<(f64, u64)> {
+    if frozen.iter().any(Option::is_none) {
+        return None;
+    }
     if !(a < 0.0 && b > 0.0) {
         // Not a descent direction of the potential (the rotation term dominates): full step.
         return Some((1.0, 0));
