@@ -484,15 +484,18 @@ struct Config {
 ///
 /// What it costs, measured on the 11-link robot with HS-81 servos following the forward gait
 /// (A 30 deg, f 1 Hz), one cycle (2 s to 3 s; `nereis-servo`'s ignored test
-/// `error_controlled_work_per_cycle_of_the_benchmark_cases`): viscous (0.44/0.22) at 1e-4 925
-/// accepted and 234 rejected steps, at 1e-6 3,759 and 411 (the default 32 fixed steps are
-/// 7e-3 off in the distance travelled; 1e-4 is 1.8e-4 off); fine sand (single blade,
-/// transverse) at 1e-4 2,793 and 1,171 steps with 774,309 force evaluations, at 1e-6 14,754
-/// and 4,922 with 5.4 million (the default 6,400 fixed steps are 3.5e-4 off; 1e-4 is 8e-6
-/// off). On sand the backtracking line search is the cost: in the narrow band of error control
-/// a full Newton step overshoots and is halved about 15 times per iteration.
-/// [`Simulation`](crate::Simulation)'s exact line-search model is not implemented for this
-/// model.
+/// `error_controlled_work_per_cycle_of_the_benchmark_cases`): viscous (0.44/0.22) at 1e-4 922
+/// accepted and 243 rejected steps (3,455 force evaluations), at 1e-6 3,756 and 424 (12,065)
+/// (the default 32 fixed steps are 7.2e-3 off in the distance travelled; 1e-4 is 1.8e-4 off,
+/// 1e-6 1.4e-5); fine sand (single blade, transverse) at 1e-4 2,352 and 777 steps with
+/// 22,428 force evaluations, at 1e-6 10,147 and 1,585 with 73,507 (the default 6,400 fixed
+/// steps are 3.4e-4 off; 1e-4 is 3.1e-4 off, 1e-6 4.4e-6). The line search is
+/// [`Simulation`](crate::Simulation)'s exact one for frozen Coulomb-type laws (see
+/// `solve_step`): the residual-norm backtracking it replaced halved a full step that
+/// overshoots the narrow band about 15 times an iteration (774,309 force evaluations at 1e-4,
+/// 5.4 million at 1e-6) and let Newton's iteration fail hundreds of times a second of sand
+/// (each failure a step cut 4x, which is why those runs were more accurate than their
+/// tolerance asked: 1e-4 was 1.7e-5 off).
 ///
 /// # Open-loop torque feeds are unstable
 /// Driven open loop (torques that do not depend on the state, e.g. a [`TorqueFeed`] of
