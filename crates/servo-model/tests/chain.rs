@@ -282,7 +282,8 @@ fn error_controlled_work_per_cycle_of_the_benchmark_cases() {
 
 /// One cycle (t = 0 to 1 s, with the model's construction) of a benchmark case at the default
 /// accuracy, for instruction counts under callgrind: viscous, or fine sand with
-/// `NEREIS_SAND=1`; prints the run's work record.
+/// `NEREIS_SAND=1`; under error control at the tolerance `NEREIS_TOLERANCE` if set; prints the
+/// run's work record.
 ///
 /// `NEREIS_SAND=1 valgrind --tool=callgrind target/release/deps/chain-HASH --ignored --exact
 /// one_cycle_for_instruction_counts --nocapture --test-threads 1`
@@ -308,8 +309,11 @@ fn one_cycle_for_instruction_counts() {
     };
     let servos =
         ServoActuation::uniform(gait, ServoPreset::HitecHs81.params(Supply::V4_8)).unwrap();
-    let mut sim =
-        ActuatedSimulation::new(chain, env, servos, Accuracy::default(), Some(1.0), start).unwrap();
+    let accuracy = match std::env::var("NEREIS_TOLERANCE") {
+        Ok(t) => Accuracy::with_tolerance(t.parse().unwrap()),
+        Err(_) => Accuracy::default(),
+    };
+    let mut sim = ActuatedSimulation::new(chain, env, servos, accuracy, Some(1.0), start).unwrap();
     sim.advance_to(1.0).unwrap();
     println!("{:?}", sim.run_stats());
 }
