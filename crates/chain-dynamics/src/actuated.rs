@@ -665,8 +665,10 @@ pub struct ActuatedSimulation<A> {
     bias_acc: Vec<Vector2<f64>>,
     /// Scratch: a column of generalised forces.
     column: DVector<f64>,
-    /// The links' laws with the step's lag frozen (see `freeze_levels`), for the line search.
+    /// The links' laws with the step's lag frozen (see `freeze_levels`), for the line search
+    /// and, while `frozen_for_step`, the evaluations of the step's Newton iteration.
     frozen: Vec<Option<FrozenLevelLaw>>,
+    frozen_for_step: bool,
     /// Per link at Newton's iterate: local velocity, its rate along the Newton direction and
     /// the link-frame force (the line search's model); `trial_terms` those of the last
     /// evaluation.
@@ -833,6 +835,7 @@ impl<A: JointActuation> ActuatedSimulation<A> {
             bias_acc: vec![Vector2::zeros(); n],
             column: DVector::zeros(dof),
             frozen: vec![None; n],
+            frozen_for_step: false,
             line_terms: vec![LineTerm::default(); n],
             trial_terms: vec![LineTerm::default(); n],
             newton: DMatrix::zeros(dof, dof),
@@ -943,11 +946,19 @@ impl<A: JointActuation> ActuatedSimulation<A> {
             let nm = perp(tg);
             let u = data.link_velocity_body(i, &xi);
             let local = Vector2::new(u.dot(&tg), u.dot(&nm));
-            let (fl, dl) = self.env.links()[i].force_and_jacobian_lagged(
-                &local,
-                &self.lag[i],
-                &self.regularization,
-            );
+            // Within a step the law frozen at the step's lag (the same numbers, to rounding,
+            // without the Stribeck level's `exp` at every evaluation).
+            let (fl, dl) = match (self.frozen_for_step, &self.frozen[i]) {
+                (true, Some(law)) => {
+                    let (f, slope) = law.force_and_slopes(&local, &self.regularization);
+                    (f, Matrix2::new(slope.x, 0.0, 0.0, slope.y))
+                }
+                _ => self.env.links()[i].force_and_jacobian_lagged(
+                    &local,
+                    &self.lag[i],
+                    &self.regularization,
+                ),
+            };
             let fb = tg * fl.x + nm * fl.y;
             self.forces[i] = fb;
             self.trial_terms[i] = LineTerm::new(local, Vector2::zeros(), fl);
@@ -1227,15 +1238,30 @@ impl<A: JointActuation> ActuatedSimulation<A> {
     /// changes. On return `v_trial` and `work` hold the last evaluation (within `tolerance` of
     /// the solution).
     fn solve_step(&mut self, h: f64, tolerance: f64) -> Result<(), ChainError> {
-        let m = self.chain.joint_count();
-        let t1 = self.time + h;
-        let (a1, a0, bh) = self.coefficients(h);
+        let (a1, a0, _) = self.coefficients(h);
         self.v_hat.copy_from(&self.v);
         self.v_hat *= a1;
         self.v_hat.axpy(a0, &self.v_prev, 1.0);
         // The lag is fixed for the whole iteration: the laws' levels frozen at it once, for the
         // line search (see `line_length`).
         let line_model = freeze_levels(&self.env, &self.lag, &mut self.frozen);
+        self.frozen_for_step = true;
+        let outcome = self.newton_iteration(h, tolerance, line_model);
+        self.frozen_for_step = false;
+        outcome
+    }
+
+    /// [`solve_step`](Self::solve_step)'s iteration, the laws frozen at the step's lag in
+    /// `frozen` (`line_model`: every law frozen, one Coulomb-type).
+    fn newton_iteration(
+        &mut self,
+        h: f64,
+        tolerance: f64,
+        line_model: bool,
+    ) -> Result<(), ChainError> {
+        let m = self.chain.joint_count();
+        let t1 = self.time + h;
+        let (a1, a0, bh) = self.coefficients(h);
         let model_first = line_model && self.tolerance.is_some();
         self.v_trial.copy_from(&self.x);
         let coefficients = (a1, a0, bh);

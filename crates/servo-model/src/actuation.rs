@@ -1,7 +1,7 @@
 //! The glue: servos on every joint, commanded by a gait, as the joint torque input of the
 //! actuated chain model.
 
-use std::cell::RefCell;
+use std::cell::{Cell, RefCell};
 
 use chain_dynamics::{ActuationContext, ChainError, JointActuation};
 use gaits::ShapeTrajectory;
@@ -21,6 +21,10 @@ pub struct ServoActuation<G> {
     servos: Vec<Servo>,
     /// Command buffers for the gait's evaluation (angles, rates, accelerations).
     scratch: RefCell<(Vec<f64>, Vec<f64>, Vec<f64>)>,
+    /// The time the commands in `scratch` are for (NaN: none). The model asks for torques at
+    /// the same time at every Newton iteration of a step; the gait (a function of time alone,
+    /// not changeable through this type) is evaluated once per time.
+    scratch_time: Cell<f64>,
     commands: Vec<f64>,
     limited: Vec<bool>,
 }
@@ -48,6 +52,7 @@ impl<G: ShapeTrajectory> ServoActuation<G> {
             gait,
             servos,
             scratch: RefCell::new((vec![0.0; m], vec![0.0; m], vec![0.0; m])),
+            scratch_time: Cell::new(f64::NAN),
             commands: vec![0.0; m],
             limited: vec![false; m],
         })
@@ -86,7 +91,11 @@ impl<G: ShapeTrajectory> ServoActuation<G> {
     ) -> Result<(), ChainError> {
         let mut scratch = self.scratch.borrow_mut();
         let (r, rd, rdd) = &mut *scratch;
-        self.gait.evaluate(ctx.time, r, rd, rdd)?;
+        if self.scratch_time.get() != ctx.time {
+            self.scratch_time.set(f64::NAN);
+            self.gait.evaluate(ctx.time, r, rd, rdd)?;
+            self.scratch_time.set(ctx.time);
+        }
         for (k, servo) in self.servos.iter().enumerate() {
             let out = servo.output(r[k], rd[k], ctx.joint_angles[k], ctx.joint_rates[k]);
             f(k, r[k], out);
@@ -119,5 +128,35 @@ impl<G: ShapeTrajectory> JointActuation for ServoActuation<G> {
         });
         self.commands = commands;
         self.limited = limited;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{ServoPreset, Supply};
+    use gaits::{PaperGait, one_wavelength_phase_lag};
+
+    /// The commands kept for the last time asked are those of that time: torques asked at a
+    /// sequence of times that revisits earlier ones equal those of a fresh actuation at each.
+    #[test]
+    fn torques_at_revisited_times_are_those_of_a_fresh_actuation() {
+        let gait = PaperGait::forward_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11)).unwrap();
+        let params = ServoPreset::HitecHs81.params(Supply::V4_8);
+        let kept = ServoActuation::uniform(gait.clone(), params).unwrap();
+        let angles: Vec<f64> = (0..10).map(|k| 0.1 * k as f64 - 0.4).collect();
+        let rates: Vec<f64> = (0..10).map(|k| 0.3 - 0.05 * k as f64).collect();
+        for t in [0.1, 0.1, 0.37, 0.1, 0.37, 0.37, 0.9] {
+            let ctx = ActuationContext {
+                time: t,
+                joint_angles: &angles,
+                joint_rates: &rates,
+            };
+            let (mut a, mut b) = (vec![0.0; 10], vec![0.0; 10]);
+            kept.torques(&ctx, &mut a).unwrap();
+            let fresh = ServoActuation::uniform(gait.clone(), params).unwrap();
+            fresh.torques(&ctx, &mut b).unwrap();
+            assert_eq!(a, b, "t = {t}");
+        }
     }
 }
