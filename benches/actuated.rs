@@ -12,22 +12,14 @@ use nereis::dynamics::{
     Accuracy, ActuatedSimulation, ActuatedStart, Chain, Environment, Locomotor,
 };
 use nereis::friction::{ContactLaw, Preset};
-use nereis::gaits::{PaperGait, ShapeTrajectory, one_wavelength_phase_lag};
-use nereis::se2::{Pose, Twist};
+use nereis::gaits::{PaperGait, one_wavelength_phase_lag};
+use nereis::se2::Pose;
 use nereis::servo::{ServoActuation, ServoPreset, Supply};
 
 fn model(env: Environment) -> ActuatedSimulation<ServoActuation<PaperGait>> {
     let chain = Chain::prototype_11_link();
     let gait = PaperGait::forward_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11)).expect("gait");
-    let m = chain.joint_count();
-    let (mut r, mut rd, mut rdd) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
-    gait.evaluate(0.0, &mut r, &mut rd, &mut rdd).expect("gait");
-    let start = ActuatedStart {
-        pose: Pose::identity(),
-        body_velocity: Twist::new(0.0, 0.0, 0.0),
-        joint_angles: r,
-        joint_rates: rd,
-    };
+    let start = ActuatedStart::on_gait(&gait, Pose::identity()).expect("start");
     let servos =
         ServoActuation::uniform(gait, ServoPreset::HitecHs81.params(Supply::V4_8)).expect("servos");
     ActuatedSimulation::new(chain, env, servos, Accuracy::default(), Some(1.0), start)

@@ -479,6 +479,34 @@ impl ActuatedStart {
             joint_rates: vec![0.0; chain.joint_count()],
         }
     }
+
+    /// The chain on the gait's shape at `t = 0`: joint angles and rates from `gait`, the
+    /// central link at `pose` and at rest (zero body velocity). The start the servo scenarios,
+    /// benches and tests use for a servo-driven run of a gait.
+    ///
+    /// # Errors
+    /// [`ChainError::Gait`] if the gait cannot be evaluated at 0, [`ChainError::NonFinite`]
+    /// for a non-finite angle or rate.
+    pub fn on_gait<G: gaits::ShapeTrajectory + ?Sized>(
+        gait: &G,
+        pose: Pose,
+    ) -> Result<Self, ChainError> {
+        let m = gait.joint_count();
+        let (mut r, mut rd, mut rdd) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
+        gait.evaluate(0.0, &mut r, &mut rd, &mut rdd)?;
+        if let Some(v) = r.iter().chain(&rd).find(|v| !v.is_finite()) {
+            return Err(ChainError::NonFinite {
+                quantity: "gait shape at t = 0",
+                value: *v,
+            });
+        }
+        Ok(Self {
+            pose,
+            body_velocity: Twist::new(0.0, 0.0, 0.0),
+            joint_angles: r,
+            joint_rates: rd,
+        })
+    }
 }
 
 /// The configuration part of the state: central-link pose coordinates and joint angles.
@@ -2252,6 +2280,22 @@ mod tests {
         let mut singular = DMatrix::zeros(4, 4);
         assert!(!SmallLu::new(4).unwrap().factor(&singular));
         assert!(!lu_factor(&mut singular, &mut [0; 4]));
+    }
+
+    /// `ActuatedStart::on_gait` is the gait's shape at 0 with the body at rest at the pose.
+    #[test]
+    fn start_on_a_gait_is_its_shape_at_zero_at_rest() {
+        use gaits::{PaperGait, ShapeTrajectory, one_wavelength_phase_lag};
+        let gait = PaperGait::forward_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11)).unwrap();
+        let pose = Pose::new(0.1, -0.2, 0.3);
+        let start = ActuatedStart::on_gait(&gait, pose).unwrap();
+        let (mut r, mut rd, mut rdd) = (vec![0.0; 10], vec![0.0; 10], vec![0.0; 10]);
+        gait.evaluate(0.0, &mut r, &mut rd, &mut rdd).unwrap();
+        assert_eq!(start.joint_angles, r);
+        assert_eq!(start.joint_rates, rd);
+        assert_eq!(start.pose, pose);
+        assert_eq!(start.body_velocity, Twist::new(0.0, 0.0, 0.0));
+        assert!(rd.iter().any(|w| w.abs() > 0.1), "{rd:?}");
     }
 
     /// The accelerations a step reports (the BDF2 formula's derivative, no solve) are the

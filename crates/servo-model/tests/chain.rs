@@ -2,7 +2,7 @@
 
 use chain_dynamics::{Accuracy, ActuatedSimulation, ActuatedStart, Chain, Environment};
 use gaits::{PaperGait, ShapeTrajectory, one_wavelength_phase_lag};
-use lie_se2::{Pose, Twist};
+use lie_se2::Pose;
 use nereis_servo::{ServoActuation, ServoParams, ServoPreset, Supply};
 use resistive_friction::{ContactLaw, Preset};
 
@@ -11,15 +11,7 @@ fn run(law: ContactLaw, params: ServoParams, amplitude_deg: f64) -> (f64, f64) {
     let env = Environment::uniform(&chain, law).unwrap();
     let gait =
         PaperGait::forward_deg(11, amplitude_deg, 1.0, one_wavelength_phase_lag(11)).unwrap();
-    let m = chain.joint_count();
-    let (mut r, mut rd, mut rdd) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
-    gait.evaluate(0.0, &mut r, &mut rd, &mut rdd).unwrap();
-    let start = ActuatedStart {
-        pose: Pose::identity(),
-        body_velocity: Twist::new(0.0, 0.0, 0.0),
-        joint_angles: r.clone(),
-        joint_rates: rd.clone(),
-    };
+    let start = ActuatedStart::on_gait(&gait, Pose::identity()).unwrap();
     let servos = ServoActuation::uniform(gait.clone(), params).unwrap();
     let mut sim = ActuatedSimulation::new(
         chain,
@@ -32,6 +24,8 @@ fn run(law: ContactLaw, params: ServoParams, amplitude_deg: f64) -> (f64, f64) {
     .unwrap();
     sim.advance_to(2.0).unwrap();
     // Cycle 2: the middle joint's peak-to-peak over half and the largest tracking error.
+    let m = gait.joint_count();
+    let (mut r, mut rd, mut rdd) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
     let (mut lo, mut hi, mut err) = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
     while sim.time() < 3.0 {
         sim.step().unwrap();
@@ -86,16 +80,8 @@ fn strong_servos_track_and_weak_ones_fall_short() {
 #[test]
 fn tracking_report_of_strong_and_weak_servos() {
     let chain = Chain::prototype_11_link();
-    let m = chain.joint_count();
     let gait = PaperGait::forward_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11)).unwrap();
-    let (mut r, mut rd, mut rdd) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
-    gait.evaluate(0.0, &mut r, &mut rd, &mut rdd).unwrap();
-    let start = ActuatedStart {
-        pose: Pose::identity(),
-        body_velocity: Twist::new(0.0, 0.0, 0.0),
-        joint_angles: r,
-        joint_rates: rd,
-    };
+    let start = ActuatedStart::on_gait(&gait, Pose::identity()).unwrap();
     let report = |params: ServoParams| {
         let env = Environment::uniform(&chain, Preset::FineSandMultiBladeTransverse.contact_law())
             .unwrap();
@@ -118,7 +104,7 @@ fn tracking_report_of_strong_and_weak_servos() {
         deadband_deg: 0.0,
         ..ServoParams::from_datasheet(50.0, 200.0)
     });
-    for k in 0..m {
+    for k in 0..chain.joint_count() {
         approx::assert_relative_eq!(strong.commanded_amplitude_deg[k], 30.0, max_relative = 1e-4);
         approx::assert_relative_eq!(strong.realised_amplitude_deg[k], 30.0, max_relative = 1e-2);
         assert!(
@@ -156,15 +142,7 @@ fn work_per_cycle_of_the_benchmark_cases() {
         let mut strides = Vec::new();
         for steps in [auto, 4 * auto] {
             let gait = PaperGait::forward_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11)).unwrap();
-            let m = chain.joint_count();
-            let (mut r, mut rd, mut rdd) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
-            gait.evaluate(0.0, &mut r, &mut rd, &mut rdd).unwrap();
-            let start = ActuatedStart {
-                pose: Pose::identity(),
-                body_velocity: Twist::new(0.0, 0.0, 0.0),
-                joint_angles: r,
-                joint_rates: rd,
-            };
+            let start = ActuatedStart::on_gait(&gait, Pose::identity()).unwrap();
             let servos =
                 ServoActuation::uniform(gait, ServoPreset::HitecHs81.params(Supply::V4_8)).unwrap();
             let mut sim = ActuatedSimulation::new(
@@ -225,15 +203,7 @@ fn error_controlled_work_per_cycle_of_the_benchmark_cases() {
         let env = Environment::uniform(&chain, law).unwrap();
         let run = |accuracy: Accuracy| {
             let gait = PaperGait::forward_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11)).unwrap();
-            let m = chain.joint_count();
-            let (mut r, mut rd, mut rdd) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
-            gait.evaluate(0.0, &mut r, &mut rd, &mut rdd).unwrap();
-            let start = ActuatedStart {
-                pose: Pose::identity(),
-                body_velocity: Twist::new(0.0, 0.0, 0.0),
-                joint_angles: r,
-                joint_rates: rd,
-            };
+            let start = ActuatedStart::on_gait(&gait, Pose::identity()).unwrap();
             let servos =
                 ServoActuation::uniform(gait, ServoPreset::HitecHs81.params(Supply::V4_8)).unwrap();
             let mut sim = ActuatedSimulation::new(
@@ -298,15 +268,7 @@ fn one_cycle_for_instruction_counts() {
     };
     let env = Environment::uniform(&chain, law).unwrap();
     let gait = PaperGait::forward_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11)).unwrap();
-    let m = chain.joint_count();
-    let (mut r, mut rd, mut rdd) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
-    gait.evaluate(0.0, &mut r, &mut rd, &mut rdd).unwrap();
-    let start = ActuatedStart {
-        pose: Pose::identity(),
-        body_velocity: Twist::new(0.0, 0.0, 0.0),
-        joint_angles: r,
-        joint_rates: rd,
-    };
+    let start = ActuatedStart::on_gait(&gait, Pose::identity()).unwrap();
     let servos =
         ServoActuation::uniform(gait, ServoPreset::HitecHs81.params(Supply::V4_8)).unwrap();
     let accuracy = match std::env::var("NEREIS_TOLERANCE") {
@@ -355,15 +317,7 @@ fn reference_runs_for_solver_changes() {
         accuracies.extend(tolerances.iter().map(|&t| Accuracy::with_tolerance(t)));
         for accuracy in accuracies {
             let gait = PaperGait::forward_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11)).unwrap();
-            let m = chain.joint_count();
-            let (mut r, mut rd, mut rdd) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
-            gait.evaluate(0.0, &mut r, &mut rd, &mut rdd).unwrap();
-            let start = ActuatedStart {
-                pose: Pose::identity(),
-                body_velocity: Twist::new(0.0, 0.0, 0.0),
-                joint_angles: r,
-                joint_rates: rd,
-            };
+            let start = ActuatedStart::on_gait(&gait, Pose::identity()).unwrap();
             let servos =
                 ServoActuation::uniform(gait, ServoPreset::HitecHs81.params(Supply::V4_8)).unwrap();
             let mut sim = ActuatedSimulation::new(
