@@ -1,8 +1,9 @@
 //! The actuated model: joint angles as state, joint torques as input (model page §7, last hint).
 
-use nalgebra::{Cholesky, DMatrix, DVector, Matrix2, Vector2, Vector3};
-use resistive_friction::Regularization;
+use nalgebra::{DMatrix, DVector, Matrix2, Matrix3, Vector2, Vector3};
+use resistive_friction::{FrozenLevelLaw, Regularization};
 
+use crate::environment::{LineTerm, freeze_levels, step_length_along};
 use crate::kinematics::{ChainData, cross, perp};
 use crate::sim::{
     BAND_FACTOR, BDF2_ESTIMATE, MAX_GROWTH, MAX_SWITCH_CUTS, MIN_SHRINK, SAFETY, SWITCH_OVERSHOOT,
@@ -164,6 +165,297 @@ impl JointActuation for TorqueFeed {
 /// raised them to 290 and 26,067 (the matrix moves with the configuration).
 const REFRESH_RATE: f64 = 0.5;
 
+/// Joint `k`'s unit twist at the body origin (body frame): the rotation with unit rate about
+/// the joint's position `o_k`, `(v_o, omega) = (-J o_k, 1) = (o_k.y, -o_k.x, 1)`.
+#[inline(always)]
+fn joint_twist(o: Vector2<f64>) -> Vector3<f64> {
+    Vector3::new(o.y, -o.x, 1.0)
+}
+
+/// The twist of every link (at the body origin, body frame; `N` of them into `out`) for the
+/// generalised velocities `x = (xi, r')`: the central link `c` moves with `xi`, joint `k` adds
+/// `S_k x_{3+k}` to the links ahead of it (`k >= c`) or subtracts it from the links behind it
+/// (`k < c`), `S_k` its [`joint_twist`]. Link `i`'s centre then moves with `W_i x = (V.x -
+/// V.z p_i.y, V.y + V.z p_i.x)` and turns with `w_i x = V.z`: the partial velocities of
+/// [`ActuatedSimulation`]'s equations, in O(N).
+fn link_twists(c: usize, joints: &[Vector2<f64>], x: &DVector<f64>, out: &mut [Vector3<f64>]) {
+    let n = out.len();
+    out[c] = Vector3::new(x[0], x[1], x[2]);
+    for k in c..n - 1 {
+        out[k + 1] = out[k] + joint_twist(joints[k]) * x[3 + k];
+    }
+    for k in (1..=c).rev() {
+        let j = k - 1;
+        out[j] = out[k] - joint_twist(joints[j]) * x[3 + j];
+    }
+}
+
+/// The generalised forces `sum_i W_i^T (F_i, tau_i)` of link wrenches (about the body origin,
+/// body frame: `(F_i, p_i x F_i + tau_i)`) into `out`: the group rows are the total wrench,
+/// joint `k`'s row the unit twist `S_k` dotted with the total wrench of the links it turns
+/// (those ahead of it for `k >= c`, with the sign `-1` those behind it for `k < c`), the sums
+/// accumulated from the chain's ends in O(N).
+fn generalised_forces(
+    c: usize,
+    joints: &[Vector2<f64>],
+    wrenches: &[Vector3<f64>],
+    out: &mut DVector<f64>,
+) {
+    let n = wrenches.len();
+    let mut head = Vector3::zeros();
+    for k in (c..n - 1).rev() {
+        head += wrenches[k + 1];
+        out[3 + k] = joint_twist(joints[k]).dot(&head);
+    }
+    let mut tail = Vector3::zeros();
+    for j in 0..c {
+        tail += wrenches[j];
+        out[3 + j] = -joint_twist(joints[j]).dot(&tail);
+    }
+    let total = head + tail + wrenches[c];
+    out[0] = total.x;
+    out[1] = total.y;
+    out[2] = total.z;
+}
+
+/// Link `i`'s 3 x 3 tensor about the body origin, `G_i^T A G_i + J_i e_3 e_3^T` with `G_i = [I_2
+/// | J p_i]` and the symmetric 2 x 2 `A = [[a, b], [b, d]]` acting on its centre velocity
+/// (`A = m_i I_2` for the mass matrix, `m_i I_2 - beta h D_i` for the Newton matrix): the
+/// quadratic form `u^T A u + J_i omega^2` of the link's twist.
+#[inline(always)]
+fn link_tensor(a: f64, b: f64, d: f64, ji: f64, p: Vector2<f64>) -> Matrix3<f64> {
+    let (qx, qy) = (-p.y, p.x);
+    let (ex, ey) = (a * qx + b * qy, b * qx + d * qy);
+    Matrix3::new(a, b, ex, b, d, ey, ex, ey, qx * ex + qy * ey + ji)
+}
+
+/// `sum_i W_i^T diag-block(A_i, J_i) W_i` from the links' [`link_tensor`]s `K_i`, into `out`
+/// (`(N + 2)^2`, both triangles), by composite tensors (the composite-rigid-body idea,
+/// Featherstone, *Rigid Body Dynamics Algorithms*, 2008, ch. 6): with `K^c_k` the sum of the
+/// tensors of the links joint `k` turns, the group block is `sum_i K_i`, the group-joint column
+/// `sigma_k K^c_k S_k` and a joint pair on the same side of the central link `S_j . K^c_k S_k`
+/// (`k` the joint farther from it: the links both turn are those `k` turns); joints on
+/// opposite sides turn no common link (zero). O(N^2) with a few flops an entry, where summing
+/// the per-link outer products costs O(N^3).
+fn form_matrix(
+    c: usize,
+    joints: &[Vector2<f64>],
+    tensors: &[Matrix3<f64>],
+    out: &mut DMatrix<f64>,
+) {
+    let n = tensors.len();
+    out.fill(0.0);
+    let set = |out: &mut DMatrix<f64>, a: usize, b: usize, x: f64| {
+        out[(a, b)] = x;
+        out[(b, a)] = x;
+    };
+    let mut composite = Matrix3::zeros();
+    for k in (c..n - 1).rev() {
+        composite += tensors[k + 1];
+        let col = composite * joint_twist(joints[k]);
+        for a in 0..3 {
+            set(out, a, 3 + k, col[a]);
+        }
+        for (j, o) in joints.iter().enumerate().take(k + 1).skip(c) {
+            set(out, 3 + j, 3 + k, joint_twist(*o).dot(&col));
+        }
+    }
+    let head = composite;
+    composite = Matrix3::zeros();
+    for j in 0..c {
+        composite += tensors[j];
+        let col = composite * joint_twist(joints[j]);
+        for a in 0..3 {
+            set(out, a, 3 + j, -col[a]);
+        }
+        for (l, o) in joints.iter().enumerate().take(c).skip(j) {
+            set(out, 3 + l, 3 + j, joint_twist(*o).dot(&col));
+        }
+    }
+    let total = head + composite + tensors[c];
+    for a in 0..3 {
+        for b in 0..3 {
+            out[(a, b)] = total[(a, b)];
+        }
+    }
+}
+
+/// Below this `beta h` times the largest angular rate (the central link's and the joints',
+/// rad) the Newton matrix leaves out the derivative of the velocity-product (Coriolis and
+/// centripetal) terms: it changes the matrix by about that fraction, which then no longer
+/// changes Newton's iteration count (the fine-sand steps of 1/6400 s have ~5e-4; the viscous
+/// steps of 1/32 s ~0.1, where the term halves the iterations: see
+/// [`ActuatedSimulation`]'s *Scheme*).
+const BIAS_JACOBIAN_THRESHOLD: f64 = 1e-3;
+
+/// In-place LU factorisation with partial pivoting of the square matrix `a` (right-looking
+/// Doolittle, column by column on nalgebra's column-major storage; rows interchanged as in
+/// LAPACK's `getrf`, the interchange of step `k` recorded in `pivots[k]`): `L` (unit diagonal)
+/// below the diagonal, `U` on and above it. `false` if a pivot is zero or not finite. No
+/// allocation.
+fn lu_factor(a: &mut DMatrix<f64>, pivots: &mut [usize]) -> bool {
+    let n = a.nrows();
+    for k in 0..n {
+        let col = &a.as_slice()[k * n..(k + 1) * n];
+        let (mut p, mut best) = (k, col[k].abs());
+        for (i, x) in col.iter().enumerate().skip(k + 1) {
+            if x.abs() > best {
+                best = x.abs();
+                p = i;
+            }
+        }
+        if !(best > 0.0 && best.is_finite()) {
+            return false;
+        }
+        pivots[k] = p;
+        let s = a.as_mut_slice();
+        if p != k {
+            for column in s.chunks_exact_mut(n) {
+                column.swap(k, p);
+            }
+        }
+        let (left, right) = s.split_at_mut((k + 1) * n);
+        let pivot_col = &mut left[k * n..];
+        let d = pivot_col[k];
+        for l in &mut pivot_col[k + 1..] {
+            *l /= d;
+        }
+        let multipliers = &pivot_col[k + 1..];
+        for column in right.chunks_exact_mut(n) {
+            let akj = column[k];
+            if akj != 0.0 {
+                for (x, l) in column[k + 1..].iter_mut().zip(multipliers) {
+                    *x -= l * akj;
+                }
+            }
+        }
+    }
+    true
+}
+
+/// Solves `A x = b` in place (`b` becomes `x`) with the factors [`lu_factor`] left in `lu`.
+fn lu_solve(lu: &DMatrix<f64>, pivots: &[usize], b: &mut DVector<f64>) {
+    let n = lu.nrows();
+    let s = lu.as_slice();
+    let x = b.as_mut_slice();
+    for (k, &p) in pivots.iter().enumerate() {
+        x.swap(k, p);
+    }
+    for j in 0..n {
+        let xj = x[j];
+        if xj != 0.0 {
+            for (xi, l) in x[j + 1..].iter_mut().zip(&s[j * n + j + 1..(j + 1) * n]) {
+                *xi -= l * xj;
+            }
+        }
+    }
+    for j in (0..n).rev() {
+        x[j] /= s[j * n + j];
+        let xj = x[j];
+        for (xi, u) in x[..j].iter_mut().zip(&s[j * n..j * n + j]) {
+            *xi -= u * xj;
+        }
+    }
+}
+
+/// The most unknowns (`N + 2`: chains of up to 14 links) the Newton matrix is factored for on
+/// fixed-size columns ([`SmallLu`]); longer chains use [`lu_factor`] on the matrix itself.
+const SMALL: usize = 16;
+
+/// [`lu_factor`] and [`lu_solve`] on a copy of the matrix in columns of [`SMALL`] entries (the
+/// rows past `n` zero): the column updates run over the whole fixed-length column, with zero
+/// multipliers above the pivot, so they compile to straight vector code without bounds checks
+/// or loop tails (measured: 9.5 k instructions a factorisation of the 13 x 13 Newton matrix
+/// on the matrix's own storage, 6.7 k here; the fine-sand probe cycle 403 M -> 383 M). The
+/// same operations on the entries below the pivot, so the same factors (up to the sign of
+/// zero).
+#[derive(Clone, Debug)]
+struct SmallLu {
+    n: usize,
+    cols: Vec<[f64; SMALL]>,
+    pivots: [usize; SMALL],
+}
+
+impl SmallLu {
+    /// Storage for `n` unknowns, `None` past [`SMALL`].
+    fn new(n: usize) -> Option<Self> {
+        (n <= SMALL).then(|| Self {
+            n,
+            cols: vec![[0.0; SMALL]; n],
+            pivots: [0; SMALL],
+        })
+    }
+
+    /// Factors `a` (`n x n`); `false` if a pivot is zero or not finite.
+    fn factor(&mut self, a: &DMatrix<f64>) -> bool {
+        let n = self.n;
+        for (col, src) in self.cols.iter_mut().zip(a.as_slice().chunks_exact(n)) {
+            col[..n].copy_from_slice(src);
+        }
+        for k in 0..n {
+            let (mut p, mut best) = (k, self.cols[k][k].abs());
+            for i in k + 1..n {
+                let x = self.cols[k][i].abs();
+                if x > best {
+                    best = x;
+                    p = i;
+                }
+            }
+            if !(best > 0.0 && best.is_finite()) {
+                return false;
+            }
+            self.pivots[k] = p;
+            if p != k {
+                for col in &mut self.cols {
+                    col.swap(k, p);
+                }
+            }
+            let (left, right) = self.cols.split_at_mut(k + 1);
+            let pivot = &mut left[k];
+            let d = pivot[k];
+            let mut multipliers = [0.0; SMALL];
+            for l in &mut pivot[k + 1..n] {
+                *l /= d;
+            }
+            multipliers[k + 1..n].copy_from_slice(&pivot[k + 1..n]);
+            for col in right.iter_mut() {
+                let akj = col[k];
+                if akj != 0.0 {
+                    for (x, l) in col.iter_mut().zip(&multipliers) {
+                        *x -= l * akj;
+                    }
+                }
+            }
+        }
+        true
+    }
+
+    /// Solves `A x = b` in place with the factors of the last [`factor`](Self::factor).
+    fn solve(&self, b: &mut DVector<f64>) {
+        let n = self.n;
+        let mut x = [0.0; SMALL];
+        x[..n].copy_from_slice(b.as_slice());
+        for k in 0..n {
+            x.swap(k, self.pivots[k]);
+        }
+        for j in 0..n {
+            let (xj, col) = (x[j], &self.cols[j]);
+            for i in j + 1..n {
+                x[i] -= col[i] * xj;
+            }
+        }
+        for j in (0..n).rev() {
+            let col = &self.cols[j];
+            x[j] /= col[j];
+            let xj = x[j];
+            for i in 0..j {
+                x[i] -= col[i] * xj;
+            }
+        }
+        b.as_mut_slice().copy_from_slice(&x[..n]);
+    }
+}
+
 /// The starting state of an [`ActuatedSimulation`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct ActuatedStart {
@@ -186,6 +478,34 @@ impl ActuatedStart {
             joint_angles: vec![0.0; chain.joint_count()],
             joint_rates: vec![0.0; chain.joint_count()],
         }
+    }
+
+    /// The chain on the gait's shape at `t = 0`: joint angles and rates from `gait`, the
+    /// central link at `pose` and at rest (zero body velocity). The start the servo scenarios,
+    /// benches and tests use for a servo-driven run of a gait.
+    ///
+    /// # Errors
+    /// [`ChainError::Gait`] if the gait cannot be evaluated at 0, [`ChainError::NonFinite`]
+    /// for a non-finite angle or rate.
+    pub fn on_gait<G: gaits::ShapeTrajectory + ?Sized>(
+        gait: &G,
+        pose: Pose,
+    ) -> Result<Self, ChainError> {
+        let m = gait.joint_count();
+        let (mut r, mut rd, mut rdd) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
+        gait.evaluate(0.0, &mut r, &mut rd, &mut rdd)?;
+        if let Some(v) = r.iter().chain(&rd).find(|v| !v.is_finite()) {
+            return Err(ChainError::NonFinite {
+                quantity: "gait shape at t = 0",
+                value: *v,
+            });
+        }
+        Ok(Self {
+            pose,
+            body_velocity: Twist::new(0.0, 0.0, 0.0),
+            joint_angles: r,
+            joint_rates: rd,
+        })
     }
 }
 
@@ -231,12 +551,19 @@ struct Config {
 /// coupling block `B(r)` (`I(r) xi + B(r) r'` is the body momentum).
 ///
 /// # Why the joint-space mass matrix
-/// The mass matrix is formed in O(N^2) and factored densely (nalgebra's Cholesky, in place on a
-/// preallocated matrix: no allocation per step), O(N^3). For the paper's robots (`N <= 11`,
-/// `N + 2 = 13` unknowns) this costs less than the force laws; an O(N) articulated-body recursion
-/// would pay off only for chains of several tens of links. The implicit step needs the Jacobian
-/// of the friction forces in `v` anyway, `sum_i W_i^T D_i W_i` (`D_i` the law's `dF/du`), which
-/// is as dense as `M`, so a recursion would not remove the dense solve of the Newton iteration.
+/// The residual of the implicit step (the right-hand side and `M (v - v_hat)`) is evaluated in
+/// O(N) without forming `M`: the links' twists are accumulated outward from the central link
+/// (`link_twists`) and the generalised forces inward from the chain's ends
+/// (`generalised_forces`). The Newton matrix `M - beta h sum_i W_i^T D_i W_i` is formed once
+/// per factorisation in O(N^2) by composite tensors (`form_matrix`) and factored densely
+/// (Cholesky on a preallocated matrix: no allocation per step), O(N^3). For the paper's robots
+/// (`N <= 11`, `N + 2 = 13` unknowns) the factorisation costs less than the force laws; an O(N)
+/// articulated-body recursion would pay off only for chains of several tens of links, and the
+/// friction Jacobian the implicit step needs is as dense as `M` anyway, so a recursion would not
+/// remove the dense solve of the Newton iteration. Measured (callgrind, the HS-81 viscous
+/// benchmark cycle from the start, `one_cycle_for_instruction_counts`): 9.95 M instructions with
+/// the per-link sums of outer products over the partial velocities, 5.43 M with the recursions,
+/// the same Newton iterations and results to rounding (1e-16 m).
 ///
 /// # Scheme
 /// Steps of the variable-step BDF2 formula (on the first step backward Euler in the velocities
@@ -244,13 +571,20 @@ struct Config {
 /// (fixed steps, or error controlled, below): per step Newton's method on the `N + 2` end
 /// velocities, with
 /// the configuration at the end of the step a function of them (the BDF2 formula for `q' =
-/// Q(q) v`), the Jacobian `M - beta h (sum_i W_i^T D_i W_i + dtau/dr' + beta h dtau/dr)`
-/// (modified Newton: the derivatives of `M`, of the bias terms and of the forces through the
-/// configuration are left out; they are O(h) relative, so the iteration still converges to the
-/// BDF2 solution, which it checks), and a backtracking line search. The matrix is formed and
+/// Q(q) v`), the Jacobian `M - beta h (sym(sum_i W_i^T D_i W_i) - dC/dv + dtau/dr' + beta h
+/// dtau/dr)` with `C(r, v)` the velocity-product (Coriolis and centripetal) generalised force
+/// (`add_bias_jacobian`; left out when `beta h` times the largest angular rate is below
+/// 1e-3) and LU factors (the matrix is not symmetric). It is modified Newton: the derivatives
+/// of `M` and of the forces through the configuration are left out; they are O(h^2 |v|)
+/// relative (measured against a finite-difference Jacobian on the viscous benchmark: the
+/// Newton step 0.1-3 % off the exact one, where leaving out `dC/dv` too, O(h |v|), made it
+/// 5-60 %), so the iteration still converges to the BDF2 solution, which it checks, and a
+/// backtracking line search. Measured on the viscous HS-81 benchmark cycle from the start (32
+/// steps): 269 Newton iterations without `dC/dv`, 207 with it, 131 with the exact
+/// (finite-difference) Jacobian formed at every iteration. The matrix is formed and
 /// factored at Newton's first guess and kept for the step's later iterations while they
 /// contract (at least 2x an iteration with full steps; else it is formed afresh), so those
-/// iterations evaluate only the residual, `M (v - v_hat)` link by link in O(N^2). The accepted
+/// iterations evaluate only the residual, in O(N). The accepted
 /// state's reported accelerations are the BDF2 formula's own derivative `(v - v_hat) / (beta
 /// h)`, equal to `M^-1 rhs` there to within the Newton tolerance over `beta h`. As in
 /// [`Simulation`](crate::Simulation)'s fixed-step mode the Coulomb-type laws are regularised
@@ -276,15 +610,18 @@ struct Config {
 ///
 /// What it costs, measured on the 11-link robot with HS-81 servos following the forward gait
 /// (A 30 deg, f 1 Hz), one cycle (2 s to 3 s; `nereis-servo`'s ignored test
-/// `error_controlled_work_per_cycle_of_the_benchmark_cases`): viscous (0.44/0.22) at 1e-4 925
-/// accepted and 234 rejected steps, at 1e-6 3,759 and 411 (the default 32 fixed steps are
-/// 7e-3 off in the distance travelled; 1e-4 is 1.8e-4 off); fine sand (single blade,
-/// transverse) at 1e-4 2,793 and 1,171 steps with 774,309 force evaluations, at 1e-6 14,754
-/// and 4,922 with 5.4 million (the default 6,400 fixed steps are 3.5e-4 off; 1e-4 is 8e-6
-/// off). On sand the backtracking line search is the cost: in the narrow band of error control
-/// a full Newton step overshoots and is halved about 15 times per iteration.
-/// [`Simulation`](crate::Simulation)'s exact line-search model is not implemented for this
-/// model.
+/// `error_controlled_work_per_cycle_of_the_benchmark_cases`): viscous (0.44/0.22) at 1e-4 922
+/// accepted and 243 rejected steps (3,455 force evaluations), at 1e-6 3,756 and 424 (12,065)
+/// (the default 32 fixed steps are 7.2e-3 off in the distance travelled; 1e-4 is 1.8e-4 off,
+/// 1e-6 1.4e-5); fine sand (single blade, transverse) at 1e-4 2,352 and 777 steps with
+/// 22,428 force evaluations, at 1e-6 10,147 and 1,585 with 73,507 (the default 6,400 fixed
+/// steps are 3.4e-4 off; 1e-4 is 3.1e-4 off, 1e-6 4.4e-6). The line search is
+/// [`Simulation`](crate::Simulation)'s exact one for frozen Coulomb-type laws (see
+/// `solve_step`): the residual-norm backtracking it replaced halved a full step that
+/// overshoots the narrow band about 15 times an iteration (774,309 force evaluations at 1e-4,
+/// 5.4 million at 1e-6) and let Newton's iteration fail hundreds of times a second of sand
+/// (each failure a step cut 4x, which is why those runs were more accurate than their
+/// tolerance asked: 1e-4 was 1.7e-5 off).
 ///
 /// # Open-loop torque feeds are unstable
 /// Driven open loop (torques that do not depend on the state, e.g. a [`TorqueFeed`] of
@@ -333,9 +670,38 @@ pub struct ActuatedSimulation<A> {
     // Scratch, allocated once.
     work: ChainData,
     trial: Config,
-    partial: Vec<f64>,
-    mass: DMatrix<f64>,
-    jac: DMatrix<f64>,
+    /// Joint positions `o_k` (body frame, m) of the last evaluation.
+    joints: Vec<Vector2<f64>>,
+    /// Per link: the twist of the step's velocity change (see [`link_twists`]).
+    twists: Vec<Vector3<f64>>,
+    /// Per link: the wrench of `F_i - m_i a0_i` about the body origin.
+    rhs_wrenches: Vec<Vector3<f64>>,
+    /// Per link: the wrench of the momentum change `m_i W_i scratch`, `J_i w_i scratch`.
+    res_wrenches: Vec<Vector3<f64>>,
+    /// Per link: the tensor of the matrix being formed (see [`link_tensor`]).
+    tensors: Vec<Matrix3<f64>>,
+    /// The matrix of the last evaluation that formed one: `M - beta h sym(dF/dv)`, plus the
+    /// velocity-product derivative `beta h dC/dv` (see [`add_bias_jacobian`](Self::add_bias_jacobian)).
+    matrix: DMatrix<f64>,
+    /// Row interchanges of the LU factors in `newton` (chains past [`SMALL`] unknowns).
+    pivots: Vec<usize>,
+    /// The LU factors of the Newton matrix for up to [`SMALL`] unknowns.
+    small: Option<SmallLu>,
+    /// Scratch of the velocity-product derivative: per link the change of the shape velocity
+    /// `p'_i` and of the shape acceleration `p''_i` along one direction.
+    bias_vel: Vec<Vector2<f64>>,
+    bias_acc: Vec<Vector2<f64>>,
+    /// Scratch: a column of generalised forces.
+    column: DVector<f64>,
+    /// The links' laws with the step's lag frozen (see `freeze_levels`), for the line search
+    /// and, while `frozen_for_step`, the evaluations of the step's Newton iteration.
+    frozen: Vec<Option<FrozenLevelLaw>>,
+    frozen_for_step: bool,
+    /// Per link at Newton's iterate: local velocity, its rate along the Newton direction and
+    /// the link-frame force (the line search's model); `trial_terms` those of the last
+    /// evaluation.
+    line_terms: Vec<LineTerm>,
+    trial_terms: Vec<LineTerm>,
     newton: DMatrix<f64>,
     rhs: DVector<f64>,
     res: DVector<f64>,
@@ -485,9 +851,21 @@ impl<A: JointActuation> ActuatedSimulation<A> {
             v_prev: v.clone(),
             v_prev2: v.clone(),
             v,
-            partial: vec![0.0; n * 3 * dof],
-            mass: DMatrix::zeros(dof, dof),
-            jac: DMatrix::zeros(dof, dof),
+            joints: vec![Vector2::zeros(); m],
+            twists: vec![Vector3::zeros(); n],
+            rhs_wrenches: vec![Vector3::zeros(); n],
+            res_wrenches: vec![Vector3::zeros(); n],
+            tensors: vec![Matrix3::zeros(); n],
+            matrix: DMatrix::zeros(dof, dof),
+            pivots: vec![0; dof],
+            small: SmallLu::new(dof),
+            bias_vel: vec![Vector2::zeros(); n],
+            bias_acc: vec![Vector2::zeros(); n],
+            column: DVector::zeros(dof),
+            frozen: vec![None; n],
+            frozen_for_step: false,
+            line_terms: vec![LineTerm::default(); n],
+            trial_terms: vec![LineTerm::default(); n],
             newton: DMatrix::zeros(dof, dof),
             rhs: DVector::zeros(dof),
             res: DVector::zeros(dof),
@@ -536,7 +914,7 @@ impl<A: JointActuation> ActuatedSimulation<A> {
         // The lagged velocities of the start state are its own.
         sim.trial.r.copy_from_slice(&sim.q.r);
         sim.v_trial.copy_from(&sim.v);
-        sim.evaluate(0.0, true)?;
+        sim.evaluate(0.0, Some(0.0))?;
         sim.local_velocities_into_lag();
         sim.finish_state()?;
         Ok(sim)
@@ -554,20 +932,20 @@ impl<A: JointActuation> ActuatedSimulation<A> {
     }
 
     /// Evaluates at configuration `trial` and velocities `v_trial`, time `t`: the kinematics
-    /// into `work`, the partial velocities, `M` into `mass`, the right-hand side
-    /// `sum_i W_i^T (F_i - m_i a0_i) + (0, tau)` into `rhs`, the friction Jacobian
-    /// `sum_i W_i^T D_i W_i` into `jac`, the link forces (body frame) into `forces`, the applied
-    /// torques into `applied`, the actuator's derivatives into `stiffness` and `damping`, and
-    /// `M scratch` into `trial_res` (`M` times the step's velocity change, for the residual).
+    /// into `work`, the joint positions into `joints`, the right-hand side
+    /// `sum_i W_i^T (F_i - m_i a0_i) + (0, tau)` into `rhs`, `M scratch` into `trial_res` (`M`
+    /// times the step's velocity change, for the residual), the link forces (body frame) into
+    /// `forces` and the applied torques into `applied`, all in O(N) (see [`link_twists`] and
+    /// [`generalised_forces`]).
     ///
-    /// With `matrices` false, `mass` and `jac` are left as they were: `M scratch` is then formed
-    /// link by link, `sum_i W_i^T diag(m_i, m_i, J_i) (W_i scratch)`, in O(N (N + 2)) instead of
-    /// the O(N (N + 2)^2) of the matrices (a Newton iteration that keeps its factor needs only
-    /// the residual).
-    fn evaluate(&mut self, t: f64, matrices: bool) -> Result<(), ChainError> {
+    /// With `matrix` = `Some(bh)` it also forms `M - bh sym(sum_i W_i^T D_i W_i)` into `matrix`
+    /// (`D_i` the law's Jacobian `dF/du` in the body frame, symmetrised; `bh = 0` gives `M`)
+    /// by the composite-tensor recursion of [`form_matrix`] in O(N^2), and the actuator's
+    /// derivatives into `stiffness` and `damping`; with `None` those are left as they were (a
+    /// Newton iteration that keeps its factor needs only the residual).
+    fn evaluate(&mut self, t: f64, matrix: Option<f64>) -> Result<(), ChainError> {
         let chain = &self.chain;
         let m = chain.joint_count();
-        let dof = m + 3;
         let c = chain.central_link();
         let v = &self.v_trial;
         {
@@ -578,92 +956,61 @@ impl<A: JointActuation> ActuatedSimulation<A> {
             }
             rdd.iter_mut().for_each(|x| *x = 0.0);
         }
-        self.work.update(chain);
+        self.work.update_kinematics(chain);
         let data = &self.work;
-        let xi = Vector3::new(v[0], v[1], v[2]);
-        if matrices {
-            self.mass.fill(0.0);
-            self.jac.fill(0.0);
-        }
-        self.rhs.fill(0.0);
-        self.trial_res.fill(0.0);
-        let step_change = &self.scratch;
-        let zero = Vector3::zeros();
         let links = chain.links();
+        for (k, o) in self.joints.iter_mut().enumerate() {
+            *o = data.pos[k] + data.tangent[k] * (0.5 * links[k].length());
+        }
+        // The links' twists under the step's velocity change: `W_i scratch` from them.
+        link_twists(c, &self.joints, &self.scratch, &mut self.twists);
+        let xi = Vector3::new(v[0], v[1], v[2]);
+        let zero = Vector3::zeros();
         for (i, link) in links.iter().enumerate() {
-            // Partial velocities of link i: rows (u_x, u_y, omega) by dof.
-            let w = &mut self.partial[i * 3 * dof..(i + 1) * 3 * dof];
-            w.iter_mut().for_each(|x| *x = 0.0);
+            let (mi, ji) = (link.mass(), link.inertia());
             let p = data.pos[i];
-            w[0] = 1.0;
-            w[dof + 1] = 1.0;
-            w[2] = -p.y;
-            w[dof + 2] = p.x;
-            w[2 * dof + 2] = 1.0;
-            for j in 0..m {
-                let sign = if j >= c && i > j {
-                    1.0
-                } else if j < c && i <= j {
-                    -1.0
-                } else {
-                    continue;
-                };
-                let o = data.pos[j] + data.tangent[j] * (0.5 * links[j].length());
-                let col = perp(p - o) * sign;
-                w[3 + j] = col.x;
-                w[dof + 3 + j] = col.y;
-                w[2 * dof + 3 + j] = sign;
-            }
             // The law's force and Jacobian at the link's local velocity.
             let tg = data.tangent[i];
             let nm = perp(tg);
             let u = data.link_velocity_body(i, &xi);
             let local = Vector2::new(u.dot(&tg), u.dot(&nm));
-            let (fl, dl) = self.env.links()[i].force_and_jacobian_lagged(
-                &local,
-                &self.lag[i],
-                &self.regularization,
-            );
+            // Within a step the law frozen at the step's lag (the same numbers, to rounding,
+            // without the Stribeck level's `exp` at every evaluation).
+            let (fl, dl) = match (self.frozen_for_step, &self.frozen[i]) {
+                (true, Some(law)) => {
+                    let (f, slope) = law.force_and_slopes(&local, &self.regularization);
+                    (f, Matrix2::new(slope.x, 0.0, 0.0, slope.y))
+                }
+                _ => self.env.links()[i].force_and_jacobian_lagged(
+                    &local,
+                    &self.lag[i],
+                    &self.regularization,
+                ),
+            };
             let fb = tg * fl.x + nm * fl.y;
             self.forces[i] = fb;
+            self.trial_terms[i] = LineTerm::new(local, Vector2::zeros(), fl);
             let a0 = data.link_acceleration_body(i, &xi, &zero);
-            let net = fb - a0 * link.mass();
-            let (mi, ji) = (link.mass(), link.inertia());
-            let rot = Matrix2::new(tg.x, nm.x, tg.y, nm.y);
-            let d = rot * dl * rot.transpose();
-            // Only the group velocities and the joints between the central link and link i
-            // move link i (a contiguous run of joints): the other columns of W_i are zero.
-            let (lo, hi) = if i > c { (c, i) } else { (i, c) };
-            let moving = || (0..3).chain(3 + lo..3 + hi);
-            // Link i's velocity change over the step, W_i scratch.
-            let (mut sx, mut sy, mut so) = (0.0, 0.0, 0.0);
-            for a in moving() {
-                let sa = step_change[a];
-                sx += w[a] * sa;
-                sy += w[dof + a] * sa;
-                so += w[2 * dof + a] * sa;
-            }
-            for a in moving() {
-                let (wxa, wya, woa) = (w[a], w[dof + a], w[2 * dof + a]);
-                self.rhs[a] += wxa * net.x + wya * net.y;
-                self.trial_res[a] += mi * (wxa * sx + wya * sy) + ji * woa * so;
-                if !matrices {
-                    continue;
-                }
-                let dwa = d * Vector2::new(wxa, wya);
-                for b in moving().take_while(|&b| b <= a) {
-                    let (wxb, wyb, wob) = (w[b], w[dof + b], w[2 * dof + b]);
-                    self.mass[(a, b)] += mi * (wxa * wxb + wya * wyb) + ji * woa * wob;
-                    self.jac[(a, b)] += wxb * dwa.x + wyb * dwa.y;
-                }
+            let net = fb - a0 * mi;
+            self.rhs_wrenches[i] = Vector3::new(net.x, net.y, cross(p, net));
+            // Link i's momentum change over the step, as a wrench about the body origin.
+            let dv = self.twists[i];
+            let du = Vector2::new(dv.x - dv.z * p.y, dv.y + dv.z * p.x) * mi;
+            self.res_wrenches[i] = Vector3::new(du.x, du.y, cross(p, du) + ji * dv.z);
+            if let Some(bh) = matrix {
+                let rot = Matrix2::new(tg.x, nm.x, tg.y, nm.y);
+                let d = rot * dl * rot.transpose();
+                let off = -0.5 * bh * (d[(0, 1)] + d[(1, 0)]);
+                self.tensors[i] = link_tensor(mi - bh * d[(0, 0)], off, mi - bh * d[(1, 1)], ji, p);
             }
         }
-        if matrices {
-            for a in 0..dof {
-                for b in 0..a {
-                    self.mass[(b, a)] = self.mass[(a, b)];
-                    self.jac[(b, a)] = self.jac[(a, b)];
-                }
+        generalised_forces(c, &self.joints, &self.rhs_wrenches, &mut self.rhs);
+        generalised_forces(c, &self.joints, &self.res_wrenches, &mut self.trial_res);
+        if let Some(bh) = matrix {
+            form_matrix(c, &self.joints, &self.tensors, &mut self.matrix);
+            let rates = v.iter().skip(2).fold(0.0f64, |a, x| a.max(x.abs()));
+            if bh * rates > BIAS_JACOBIAN_THRESHOLD {
+                self.add_bias_jacobian(bh);
             }
         }
         let ctx = ActuationContext {
@@ -672,14 +1019,106 @@ impl<A: JointActuation> ActuatedSimulation<A> {
             joint_rates: &self.work.rd,
         };
         self.actuation.torques(&ctx, &mut self.applied)?;
-        self.stiffness.iter_mut().for_each(|x| *x = 0.0);
-        self.damping.iter_mut().for_each(|x| *x = 0.0);
-        self.actuation
-            .derivatives(&ctx, &mut self.stiffness, &mut self.damping);
+        if matrix.is_some() {
+            self.stiffness.iter_mut().for_each(|x| *x = 0.0);
+            self.damping.iter_mut().for_each(|x| *x = 0.0);
+            self.actuation
+                .derivatives(&ctx, &mut self.stiffness, &mut self.damping);
+        }
         for k in 0..m {
             self.rhs[3 + k] += self.applied[k];
         }
         Ok(())
+    }
+
+    /// Adds `beta h dC/dv` to `matrix`, with `C(r, v) = sum_i W_i^T m_i a0_i` the generalised
+    /// velocity-product force (Coriolis and centripetal; `a0_i` link `i`'s acceleration at `v'
+    /// = 0`) at the configuration and velocities `v_trial` of the last evaluation (kinematics
+    /// in `work`, joint positions in `joints`): the part of the residual's Jacobian that is
+    /// first order in `beta h |v|` and not symmetric. Column `a` is `W^T (m_i da0_i)` for the
+    /// unit direction `e_a`, `da0_i` the directional derivative of the bilinear `a0_i = p''_i +
+    /// omega J p'_i + omega J u_i` (`p''_i` at `r'' = 0`), by the recursions of
+    /// [`ChainData`]'s kinematics differentiated in the rates: O(N) a column, O(N^2) in all.
+    fn add_bias_jacobian(&mut self, bh: f64) {
+        let chain = &self.chain;
+        let links = chain.links();
+        let n = links.len();
+        let c = chain.central_link();
+        let dof = self.column.len();
+        let data = &self.work;
+        let v = &self.v_trial;
+        let xi = Vector3::new(v[0], v[1], v[2]);
+        let wrench = |i: usize, da: Vector2<f64>| {
+            let f = da * links[i].mass();
+            Vector3::new(f.x, f.y, cross(data.pos[i], f))
+        };
+        // The group directions: r' unchanged (no change of p'_i, p''_i), da0_i = omega J du +
+        // d omega J (p'_i + u_i) with du = G_i e_a.
+        for a in 0..3 {
+            for (i, w) in self.rhs_wrenches.iter_mut().enumerate() {
+                let p = data.pos[i];
+                let du = match a {
+                    0 => Vector2::new(1.0, 0.0),
+                    1 => Vector2::new(0.0, 1.0),
+                    _ => Vector2::new(-p.y, p.x),
+                };
+                let mut da = perp(du) * xi.z;
+                if a == 2 {
+                    da += perp(data.vel[i] + data.link_velocity_body(i, &xi));
+                }
+                *w = wrench(i, da);
+            }
+            generalised_forces(c, &self.joints, &self.rhs_wrenches, &mut self.column);
+            self.matrix.column_mut(a).axpy(bh, &self.column, 1.0);
+        }
+        // Joint k's direction moves only the links it turns (alpha'_i changes by +-1 there):
+        // the kinematic recursion differentiated in r'_k, outward from the joint.
+        for k in 0..dof - 3 {
+            self.rhs_wrenches
+                .iter_mut()
+                .for_each(|w| *w = Vector3::zeros());
+            let (dp, dq) = (&mut self.bias_vel, &mut self.bias_acc);
+            // (link the joint is fixed to, first link it turns, outward step, sign of d alpha')
+            let (from, sign) = if k >= c { (k, 1.0) } else { (k + 1, -1.0) };
+            dp[from] = Vector2::zeros();
+            dq[from] = Vector2::zeros();
+            let mut prev = from;
+            let mut dr_prev = 0.0;
+            loop {
+                let i = if k >= c {
+                    if prev + 1 >= n {
+                        break;
+                    }
+                    prev + 1
+                } else {
+                    if prev == 0 {
+                        break;
+                    }
+                    prev - 1
+                };
+                // d alpha'_i = sign on every link the joint turns; the recursion's terms are
+                // those of `ChainData::update` (towards the head: +, towards the tail: -).
+                let dr = sign;
+                let (hk, hj) = (0.5 * links[prev].length(), 0.5 * links[i].length());
+                let (tk, tj) = (data.tangent[prev], data.tangent[i]);
+                let (wk, wj) = (data.alpha_d[prev], data.alpha_d[i]);
+                let step_vel = perp(tk) * (hk * dr_prev) + perp(tj) * (hj * dr);
+                let step_acc = tk * (2.0 * hk * wk * dr_prev) + tj * (2.0 * hj * wj * dr);
+                if k >= c {
+                    dp[i] = dp[prev] + step_vel;
+                    dq[i] = dq[prev] - step_acc;
+                } else {
+                    dp[i] = dp[prev] - step_vel;
+                    dq[i] = dq[prev] + step_acc;
+                }
+                let da = dq[i] + perp(dp[i]) * (2.0 * xi.z);
+                self.rhs_wrenches[i] = wrench(i, da);
+                prev = i;
+                dr_prev = dr;
+            }
+            generalised_forces(c, &self.joints, &self.rhs_wrenches, &mut self.column);
+            self.matrix.column_mut(3 + k).axpy(bh, &self.column, 1.0);
+        }
     }
 
     /// The end configuration of the step for end velocities `v_trial` (BDF2 with coefficients
@@ -719,7 +1158,8 @@ impl<A: JointActuation> ActuatedSimulation<A> {
         }
     }
 
-    /// Evaluates at `v_trial` (the matrices too if `matrices`) and writes the residual
+    /// Evaluates at `v_trial` (the Newton matrix `M - beta h sym(dF/dv)` too if `matrices`) and
+    /// writes the residual
     /// `M (v - v_hat) - beta h rhs` into `trial_res`; returns its norm.
     fn residual_at_trial(
         &mut self,
@@ -730,7 +1170,7 @@ impl<A: JointActuation> ActuatedSimulation<A> {
         self.end_config(a1, a0, bh);
         self.scratch.copy_from(&self.v_trial);
         self.scratch -= &self.v_hat;
-        self.evaluate(t1, matrices)?;
+        self.evaluate(t1, matrices.then_some(bh))?;
         self.stats.force_evaluations += 1;
         self.trial_res.axpy(-bh, &self.rhs, 1.0);
         Ok(self.residual_norm(&self.trial_res))
@@ -754,45 +1194,30 @@ impl<A: JointActuation> ActuatedSimulation<A> {
             .sqrt()
     }
 
-    /// Solves `L L^T dv = -res` with the factor `L` that [`solve_newton`](Self::solve_newton)
-    /// left in `newton` (forward and back substitution).
+    /// Solves `newton dv = -res` with the LU factors [`solve_newton`](Self::solve_newton) left
+    /// in `newton` and `pivots` (forward and back substitution).
     fn solve_with_factor(&mut self) {
-        let n = self.dv.len();
-        let l = &self.newton;
-        for i in 0..n {
-            let mut s = -self.res[i];
-            for j in 0..i {
-                s -= l[(i, j)] * self.dv[j];
-            }
-            self.dv[i] = s / l[(i, i)];
-        }
-        for i in (0..n).rev() {
-            let mut s = self.dv[i];
-            for j in i + 1..n {
-                s -= l[(j, i)] * self.dv[j];
-            }
-            self.dv[i] = s / l[(i, i)];
+        self.dv.copy_from(&self.res);
+        self.dv.neg_mut();
+        match &self.small {
+            Some(lu) => lu.solve(&mut self.dv),
+            None => lu_solve(&self.newton, &self.pivots, &mut self.dv),
         }
     }
 
-    /// Solves `newton dv = -res` in place (Cholesky of the symmetric positive definite Newton
-    /// matrix, no allocation); `false` if the matrix is not positive definite.
+    /// Factors `newton` in place (LU with partial pivoting, no allocation: the Newton matrix
+    /// with the velocity-product derivative is not symmetric) and solves `newton dv = -res`;
+    /// `false` if the matrix is singular.
     fn solve_newton(&mut self) -> bool {
-        let dof = self.newton.nrows();
-        let matrix = std::mem::replace(&mut self.newton, DMatrix::zeros(0, 0));
-        self.dv.copy_from(&self.res);
-        self.dv.neg_mut();
-        match Cholesky::new(matrix) {
-            Some(ch) => {
-                ch.solve_mut(&mut self.dv);
-                self.newton = ch.unpack();
-                true
-            }
-            None => {
-                self.newton = DMatrix::zeros(dof, dof);
-                false
-            }
+        let factored = match &mut self.small {
+            Some(lu) => lu.factor(&self.newton),
+            None => lu_factor(&mut self.newton, &mut self.pivots),
+        };
+        if !factored {
+            return false;
         }
+        self.solve_with_factor();
+        true
     }
 
     /// The BDF2 coefficients `(a1, a0, beta h)` of a step of `h` seconds from the current state
@@ -816,8 +1241,8 @@ impl<A: JointActuation> ActuatedSimulation<A> {
         // of the last two on the second step). Measured on the HS-81 benchmark cases (the
         // nereis-servo `work_per_cycle` test): fine sand 3.07 -> 2.62 Newton iterations a step
         // against the linear guess; viscous unchanged at 7.3 (there the iteration's rate, not
-        // its start, sets the count: the modified Newton matrix leaves out the bias terms'
-        // and the configuration's derivatives, O(h |r'|) relative, about 0.1 at 32 steps).
+        // its start, sets the count; with the velocity-product derivative in the Newton
+        // matrix it is 6.5 from the start, first updates of 0.5-2.7 m/s scaled still).
         self.x.copy_from(&self.v);
         if self.steps > 1 {
             let (hp, hp2) = (self.step_prev, self.step_prev2);
@@ -841,18 +1266,37 @@ impl<A: JointActuation> ActuatedSimulation<A> {
     /// changes. On return `v_trial` and `work` hold the last evaluation (within `tolerance` of
     /// the solution).
     fn solve_step(&mut self, h: f64, tolerance: f64) -> Result<(), ChainError> {
-        let m = self.chain.joint_count();
-        let t1 = self.time + h;
-        let (a1, a0, bh) = self.coefficients(h);
+        let (a1, a0, _) = self.coefficients(h);
         self.v_hat.copy_from(&self.v);
         self.v_hat *= a1;
         self.v_hat.axpy(a0, &self.v_prev, 1.0);
+        // The lag is fixed for the whole iteration: the laws' levels frozen at it once, for the
+        // line search (see `line_length`).
+        let line_model = freeze_levels(&self.env, &self.lag, &mut self.frozen);
+        self.frozen_for_step = true;
+        let outcome = self.newton_iteration(h, tolerance, line_model);
+        self.frozen_for_step = false;
+        outcome
+    }
+
+    /// [`solve_step`](Self::solve_step)'s iteration, the laws frozen at the step's lag in
+    /// `frozen` (`line_model`: every law frozen, one Coulomb-type).
+    fn newton_iteration(
+        &mut self,
+        h: f64,
+        tolerance: f64,
+        line_model: bool,
+    ) -> Result<(), ChainError> {
+        let m = self.chain.joint_count();
+        let t1 = self.time + h;
+        let (a1, a0, bh) = self.coefficients(h);
+        let model_first = line_model && self.tolerance.is_some();
         self.v_trial.copy_from(&self.x);
         let coefficients = (a1, a0, bh);
         let mut norm = self.residual_at_trial(t1, coefficients, true)?;
-        // Whether `mass` and `jac` are those of `x` (else a fresh factor needs an evaluation).
+        // Whether `matrix` is that of `x` (else a fresh factor needs an evaluation).
         let mut matrices_at_x = true;
-        std::mem::swap(&mut self.res, &mut self.trial_res);
+        self.accept_trial();
         let mut converged = false;
         // The step's first factor (in `newton`) is kept while the updates shrink by
         // REFRESH_RATE an iteration and the full step is taken; otherwise the next iteration
@@ -867,11 +1311,10 @@ impl<A: JointActuation> ActuatedSimulation<A> {
                 if !matrices_at_x {
                     self.v_trial.copy_from(&self.x);
                     norm = self.residual_at_trial(t1, coefficients, true)?;
-                    std::mem::swap(&mut self.res, &mut self.trial_res);
+                    self.accept_trial();
                 }
-                // M - beta h (dF/dv + dtau/dphi' + beta h dtau/dphi).
-                self.newton.copy_from(&self.mass);
-                self.newton.zip_apply(&self.jac, |n, j| *n -= bh * j);
+                // M - beta h (dF/dv - dC/dv + dtau/dphi' + beta h dtau/dphi).
+                self.newton.copy_from(&self.matrix);
                 for k in 0..m {
                     self.newton[(3 + k, 3 + k)] -= bh * (self.damping[k] + bh * self.stiffness[k]);
                 }
@@ -890,17 +1333,47 @@ impl<A: JointActuation> ActuatedSimulation<A> {
                 kept = false;
             }
             previous = update;
+            // The step length along the direction: with every law frozen and one of them
+            // Coulomb-type, under error control (a band of 1e-2 tol L / T, which full steps
+            // overshoot) the line model's root, taken as it is; in fixed-step mode the full
+            // step when it reduces the residual, else the model's length; otherwise (user
+            // laws, linear laws) the full step, halved until the residual falls. As
+            // `Simulation`'s Newton iteration.
+            let slopes = if line_model {
+                Some(self.line_slopes(bh))
+            } else {
+                None
+            };
             let mut s = 1.0;
+            if model_first && let Some(length) = slopes.and_then(|ab| self.line_length(ab, bh)) {
+                s = length;
+            }
             loop {
                 self.v_trial.copy_from(&self.x);
                 self.v_trial.axpy(s, &self.dv, 1.0);
                 let trial = self.residual_at_trial(t1, coefficients, false)?;
-                if trial <= (1.0 - 1e-4 * s) * norm || s < 1e-8 {
+                let accept = model_first || trial <= (1.0 - 1e-4 * s) * norm || s < 1e-8;
+                // The full step does not reduce the residual: the model's length, if the laws
+                // have one, else halving.
+                let next = match (s == 1.0, accept, slopes) {
+                    (true, false, Some(ab)) => self.line_length(ab, bh).filter(|&l| l < 1.0),
+                    _ => None,
+                };
+                if accept || next.is_some() {
+                    let trial = match next {
+                        Some(length) => {
+                            s = length;
+                            self.v_trial.copy_from(&self.x);
+                            self.v_trial.axpy(s, &self.dv, 1.0);
+                            self.residual_at_trial(t1, coefficients, false)?
+                        }
+                        None => trial,
+                    };
                     if s < 1.0 {
                         kept = false;
                     }
                     self.x.copy_from(&self.v_trial);
-                    std::mem::swap(&mut self.res, &mut self.trial_res);
+                    self.accept_trial();
                     norm = trial;
                     matrices_at_x = false;
                     break;
@@ -918,6 +1391,55 @@ impl<A: JointActuation> ActuatedSimulation<A> {
             });
         }
         Ok(())
+    }
+
+    /// The last evaluation (at `v_trial`) becomes Newton's iterate's: its residual into `res`,
+    /// its links' line terms into `line_terms`.
+    fn accept_trial(&mut self) {
+        std::mem::swap(&mut self.res, &mut self.trial_res);
+        std::mem::swap(&mut self.line_terms, &mut self.trial_terms);
+    }
+
+    /// For the line search along the Newton direction `dv` from the iterate (whose evaluation
+    /// left its kinematics in `work` and `joints`, its residual in `res`): every link's velocity
+    /// rate `(t_i . W_i dv, n_i . W_i dv)` into `line_terms`, and the slopes `(a, b)` of the
+    /// line model, `a = dv . res` and `b = dv^T M dv - beta h sum_k (dtau_k/dphi_k' + beta h
+    /// dtau_k/dphi_k) dv_k^2` (the kinetic energy of `dv` twice, `sum_i m_i |W_i dv|^2 + J_i
+    /// (w_i dv)^2`, and the actuator's smooth part).
+    fn line_slopes(&mut self, bh: f64) -> (f64, f64) {
+        let c = self.chain.central_link();
+        link_twists(c, &self.joints, &self.dv, &mut self.twists);
+        let data = &self.work;
+        let mut b = 0.0;
+        for (i, link) in self.chain.links().iter().enumerate() {
+            let p = data.pos[i];
+            let tw = self.twists[i];
+            let du = Vector2::new(tw.x - tw.z * p.y, tw.y + tw.z * p.x);
+            let t = data.tangent[i];
+            let rate = Vector2::new(du.dot(&t), du.dot(&perp(t)));
+            self.line_terms[i] = self.line_terms[i].with_rate(rate);
+            b += link.mass() * du.norm_squared() + link.inertia() * tw.z * tw.z;
+        }
+        for k in 0..self.stiffness.len() {
+            let d = self.dv[3 + k];
+            b -= bh * (self.damping[k] + bh * self.stiffness[k]) * d * d;
+        }
+        (self.dv.dot(&self.res), b)
+    }
+
+    /// The line model's step length from the slopes of [`line_slopes`](Self::line_slopes)
+    /// (see `step_length_along`), its law evaluations counted in the run's work record.
+    fn line_length(&mut self, (a, b): (f64, f64), bh: f64) -> Option<f64> {
+        let (s, evaluations) = step_length_along(
+            &self.frozen,
+            &self.regularization,
+            a,
+            b,
+            bh,
+            &self.line_terms,
+        )?;
+        self.stats.line_search_evaluations += evaluations;
+        Some(s)
     }
 
     /// Accepts the solution in `x` as the end of a step of `h` seconds: the end configuration
@@ -938,25 +1460,41 @@ impl<A: JointActuation> ActuatedSimulation<A> {
         self.step_prev = h;
         self.steps += 1;
         self.time = t1;
-        // The forces and torques of the accepted state (no matrices: the next step's first
-        // evaluation forms them), and the next step's lag.
-        self.trial.r.copy_from_slice(&self.q.r);
-        self.v_trial.copy_from(&self.v);
-        self.evaluate(t1, false)?;
-        self.local_velocities_into_lag();
         // The accelerations: the BDF2 formula's own derivative, `v' = (v - v_hat) / (beta h)`
         // (`M^-1 rhs` to within the Newton tolerance over `beta h`), without a solve.
         self.dv.copy_from(&self.v);
         self.dv -= &self.v_hat;
         self.dv /= bh;
-        self.record_state();
+        self.update_data();
+        // The forces and torques of the accepted state from its kinematics in `data` (the
+        // numbers an evaluation there gives, without its matrices, bias terms and generalised
+        // forces), the forces under the step's lag; then the next step's lag.
+        let xi = Vector3::new(self.v[0], self.v[1], self.v[2]);
+        for (i, link) in self.env.links().iter().enumerate() {
+            let t = self.data.tangent[i];
+            let n = perp(t);
+            let u = self.data.link_velocity_body(i, &xi);
+            let local = Vector2::new(u.dot(&t), u.dot(&n));
+            let (fl, _) =
+                link.force_and_jacobian_lagged(&local, &self.lag[i], &self.regularization);
+            self.forces[i] = t * fl.x + n * fl.y;
+            self.lag[i] = local;
+        }
+        let ctx = ActuationContext {
+            time: t1,
+            joint_angles: &self.q.r,
+            joint_rates: &self.data.rd,
+        };
+        self.actuation.torques(&ctx, &mut self.applied)?;
+        self.record_quantities();
         Ok(())
     }
 
-    /// After an evaluation at the current state: the accelerations `v' = M^-1 rhs` into the
+    /// After an evaluation at the current state with `matrix` = `Some(0.0)` (the matrix is then
+    /// `M`): the accelerations `v' = M^-1 rhs` into the
     /// reported kinematics, the state's forces and torques, and the actuator's `accept`.
     fn finish_state(&mut self) -> Result<(), ChainError> {
-        self.newton.copy_from(&self.mass);
+        self.newton.copy_from(&self.matrix);
         self.res.copy_from(&self.rhs);
         self.res.neg_mut();
         // solve_newton solves newton dv = -res, i.e. M dv = rhs.
@@ -970,6 +1508,13 @@ impl<A: JointActuation> ActuatedSimulation<A> {
     /// After an evaluation at the current state, with its accelerations `v'` in `dv`: the
     /// reported kinematics, the state's forces and torques, and the actuator's `accept`.
     fn record_state(&mut self) {
+        self.update_data();
+        self.record_quantities();
+    }
+
+    /// The reported kinematics of the current state (`q`, `v` and the accelerations in `dv`)
+    /// into `data`.
+    fn update_data(&mut self) {
         let m = self.chain.joint_count();
         {
             let (r, rd, rdd) = self.data.shape_buffers();
@@ -980,6 +1525,11 @@ impl<A: JointActuation> ActuatedSimulation<A> {
             }
         }
         self.data.update(&self.chain);
+    }
+
+    /// The state's accelerations (`dv`), start velocities (`lag`), forces and torques into the
+    /// state, and the actuator's `accept`.
+    fn record_quantities(&mut self) {
         self.accel.copy_from(&self.dv);
         self.start_velocities.copy_from_slice(&self.lag);
         self.state_forces.copy_from_slice(&self.forces);
@@ -1046,7 +1596,7 @@ impl<A: JointActuation> ActuatedSimulation<A> {
                 *w = *v;
             }
         }
-        self.work.update(&self.chain);
+        self.work.update_kinematics(&self.chain);
         self.local_velocities_into_lag();
     }
 
@@ -1391,15 +1941,56 @@ mod tests {
     use approx::assert_relative_eq;
     use resistive_friction::ContactLaw;
 
-    /// The partial velocities and the mass matrix against the kinematics module's independent
-    /// recursion: `W_i v` is the link velocity `G_i xi + p'_i`, the group block of `M` is the
-    /// locked inertia `I(r)` and its coupling block times `r'` is the shape momentum `B(r) r'`.
+    /// The partial velocities `W_i` written out column by column (the explicit formula of the
+    /// type's documentation, `N` blocks of 3 rows by `N + 2`): the independent formulation the
+    /// O(N) recursions are checked against.
+    fn explicit_partials(chain: &Chain, data: &ChainData) -> Vec<f64> {
+        let n = chain.link_count();
+        let m = chain.joint_count();
+        let dof = m + 3;
+        let c = chain.central_link();
+        let links = chain.links();
+        let mut out = vec![0.0; n * 3 * dof];
+        for i in 0..n {
+            let w = &mut out[i * 3 * dof..(i + 1) * 3 * dof];
+            let p = data.pos[i];
+            w[0] = 1.0;
+            w[dof + 1] = 1.0;
+            w[2] = -p.y;
+            w[dof + 2] = p.x;
+            w[2 * dof + 2] = 1.0;
+            for j in 0..m {
+                let sign = if j >= c && i > j {
+                    1.0
+                } else if j < c && i <= j {
+                    -1.0
+                } else {
+                    continue;
+                };
+                let o = data.pos[j] + data.tangent[j] * (0.5 * links[j].length());
+                let col = perp(p - o) * sign;
+                w[3 + j] = col.x;
+                w[dof + 3 + j] = col.y;
+                w[2 * dof + 3 + j] = sign;
+            }
+        }
+        out
+    }
+
+    /// The O(N) partial velocities, generalised forces and the composite-tensor matrix against
+    /// the explicit `W_i` and the kinematics module's independent recursion: `W_i v` is the link
+    /// velocity `G_i xi + p'_i`; the matrix at `beta h = 0` is `sum_i W_i^T diag(m_i, m_i, J_i)
+    /// W_i`, its group block the locked inertia `I(r)`, its coupling block times `r'` the shape
+    /// momentum `B(r) r'` and `1/2 v^T M v` the kinetic energy; at `beta h > 0` it is `M - beta h
+    /// sum_i W_i^T D_i W_i` with the law's Jacobian `D_i`; the right-hand side is `sum_i W_i^T
+    /// (F_i - m_i a0_i)`.
     #[test]
     fn partial_velocities_and_mass_matrix_match_the_kinematics() {
         for n in [2, 5, 8, 11] {
             let chain =
                 Chain::uniform(n, crate::Link::plate(0.035, 0.022, 0.033).unwrap()).unwrap();
-            let env = Environment::uniform(&chain, ContactLaw::viscous(0.0, 0.0).unwrap()).unwrap();
+            let env =
+                Environment::uniform(&chain, ContactLaw::viscous(0.44, 0.22).unwrap()).unwrap();
             let m = n - 1;
             let mut start = ActuatedStart::rest(&chain);
             for k in 0..m {
@@ -1407,9 +1998,9 @@ mod tests {
                 start.joint_rates[k] = 0.9 * ((k as f64) * 0.7 + 0.2).cos();
             }
             start.body_velocity = Twist::new(0.01, -0.02, 0.3);
-            let sim = ActuatedSimulation::new(
+            let mut sim = ActuatedSimulation::new(
                 chain.clone(),
-                env,
+                env.clone(),
                 (),
                 Accuracy::default(),
                 Some(1.0),
@@ -1417,35 +2008,7 @@ mod tests {
             )
             .unwrap();
             let dof = m + 3;
-            let data = &sim.work;
             let xi = Vector3::new(0.01, -0.02, 0.3);
-            for i in 0..n {
-                let w = &sim.partial[i * 3 * dof..(i + 1) * 3 * dof];
-                let mut u = Vector2::zeros();
-                let mut om = 0.0;
-                for a in 0..dof {
-                    let va = if a < 3 {
-                        xi[a]
-                    } else {
-                        start.joint_rates[a - 3]
-                    };
-                    u += Vector2::new(w[a], w[dof + a]) * va;
-                    om += w[2 * dof + a] * va;
-                }
-                let exact = data.link_velocity_body(i, &xi);
-                assert_relative_eq!(u, exact, epsilon = 1e-12);
-                assert_relative_eq!(om, xi.z + data.alpha_d[i], epsilon = 1e-12);
-            }
-            for a in 0..3 {
-                for b in 0..3 {
-                    assert_relative_eq!(sim.mass[(a, b)], data.inertia[(a, b)], epsilon = 1e-15);
-                }
-                let coupling: f64 = (0..m)
-                    .map(|k| sim.mass[(a, 3 + k)] * start.joint_rates[k])
-                    .sum();
-                assert_relative_eq!(coupling, data.shape_momentum[a], epsilon = 1e-15);
-            }
-            // 1/2 v^T M v is the kinetic energy.
             let mut v = DVector::zeros(dof);
             for a in 0..dof {
                 v[a] = if a < 3 {
@@ -1454,13 +2017,286 @@ mod tests {
                     start.joint_rates[a - 3]
                 };
             }
-            let ke = 0.5 * v.dot(&(&sim.mass * &v));
+            let c = chain.central_link();
+            // The reference kinematics at the start shape, `r'' = 0` (the bias terms' `a0`).
+            let mut data = ChainData::new(&chain);
+            data.set_shape(
+                &chain,
+                &start.joint_angles,
+                &start.joint_rates,
+                &vec![0.0; m],
+            )
+            .unwrap();
+            let partial = explicit_partials(&chain, &data);
+            let mut twists = vec![Vector3::zeros(); n];
+            link_twists(c, &sim.joints, &v, &mut twists);
+            for i in 0..n {
+                let w = &partial[i * 3 * dof..(i + 1) * 3 * dof];
+                let mut u = Vector2::zeros();
+                let mut om = 0.0;
+                for a in 0..dof {
+                    u += Vector2::new(w[a], w[dof + a]) * v[a];
+                    om += w[2 * dof + a] * v[a];
+                }
+                let exact = data.link_velocity_body(i, &xi);
+                assert_relative_eq!(u, exact, epsilon = 1e-12);
+                assert_relative_eq!(om, xi.z + data.alpha_d[i], epsilon = 1e-12);
+                let p = data.pos[i];
+                let tw = twists[i];
+                let recursive = Vector2::new(tw.x - tw.z * p.y, tw.y + tw.z * p.x);
+                assert_relative_eq!(recursive, exact, epsilon = 1e-12);
+                assert_relative_eq!(tw.z, om, epsilon = 1e-12);
+            }
+            // The explicit sums, at beta h = 0 and 1e-4 s (below the velocity-product
+            // derivative's threshold: that part has its own test).
+            for bh in [0.0, 1e-4] {
+                let mut want = DMatrix::zeros(dof, dof);
+                let mut rhs = DVector::zeros(dof);
+                for (i, link) in chain.links().iter().enumerate() {
+                    let w = &partial[i * 3 * dof..(i + 1) * 3 * dof];
+                    let tg = data.tangent[i];
+                    let nm = perp(tg);
+                    let u = data.link_velocity_body(i, &xi);
+                    let local = Vector2::new(u.dot(&tg), u.dot(&nm));
+                    let (fl, dl) = env.links()[i].force_and_jacobian_lagged(
+                        &local,
+                        &sim.lag[i],
+                        &sim.regularization,
+                    );
+                    let rot = Matrix2::new(tg.x, nm.x, tg.y, nm.y);
+                    let d = rot * dl * rot.transpose();
+                    let net = tg * fl.x + nm * fl.y
+                        - data.link_acceleration_body(i, &xi, &Vector3::zeros()) * link.mass();
+                    for a in 0..dof {
+                        let wa = Vector2::new(w[a], w[dof + a]);
+                        rhs[a] += wa.dot(&net);
+                        for b in 0..dof {
+                            let wb = Vector2::new(w[b], w[dof + b]);
+                            want[(a, b)] += link.mass() * wa.dot(&wb)
+                                + link.inertia() * w[2 * dof + a] * w[2 * dof + b]
+                                - bh * wa.dot(&(d * wb));
+                        }
+                    }
+                }
+                sim.trial.r.copy_from_slice(&start.joint_angles);
+                sim.v_trial.copy_from(&v);
+                sim.evaluate(0.0, Some(bh)).unwrap();
+                let scale = want.amax();
+                for a in 0..dof {
+                    assert_relative_eq!(sim.rhs[a], rhs[a], epsilon = 1e-12 * (1.0 + rhs.amax()));
+                    for b in 0..dof {
+                        assert_relative_eq!(
+                            sim.matrix[(a, b)],
+                            want[(a, b)],
+                            epsilon = 1e-13 * scale
+                        );
+                    }
+                }
+            }
+            sim.evaluate(0.0, Some(0.0)).unwrap();
+            let mass = sim.matrix.clone();
+            for a in 0..3 {
+                for b in 0..3 {
+                    assert_relative_eq!(mass[(a, b)], data.inertia[(a, b)], epsilon = 1e-15);
+                }
+                let coupling: f64 = (0..m)
+                    .map(|k| mass[(a, 3 + k)] * start.joint_rates[k])
+                    .sum();
+                assert_relative_eq!(coupling, data.shape_momentum[a], epsilon = 1e-15);
+            }
+            // 1/2 v^T M v is the kinetic energy.
+            let ke = 0.5 * v.dot(&(&mass * &v));
             assert_relative_eq!(
                 ke,
-                crate::kinetic_energy(&chain, data, &Twist::new(xi.x, xi.y, xi.z)),
+                crate::kinetic_energy(&chain, &data, &Twist::new(xi.x, xi.y, xi.z)),
                 max_relative = 1e-12
             );
         }
+    }
+
+    /// The velocity-product derivative in the Newton matrix is the derivative of the right-hand
+    /// side: without friction and torques, `(matrix(beta h) - M) / beta h = -d rhs / dv` at a
+    /// fixed configuration, against central differences of `rhs` (exact for the quadratic
+    /// velocity-product terms up to rounding).
+    #[test]
+    fn velocity_product_derivative_is_the_derivative_of_the_right_hand_side() {
+        let chain = Chain::prototype_11_link();
+        let env = Environment::uniform(&chain, ContactLaw::viscous(0.0, 0.0).unwrap()).unwrap();
+        let m = chain.joint_count();
+        let dof = m + 3;
+        let mut start = ActuatedStart::rest(&chain);
+        for k in 0..m {
+            start.joint_angles[k] = 0.5 * ((k as f64) * 0.9).sin();
+            start.joint_rates[k] = 2.0 * ((k as f64) * 0.7 + 0.2).cos();
+        }
+        start.body_velocity = Twist::new(0.03, -0.01, 0.8);
+        let mut sim = ActuatedSimulation::new(
+            chain,
+            env,
+            (),
+            Accuracy::default(),
+            Some(1.0),
+            start.clone(),
+        )
+        .unwrap();
+        let mut v = DVector::zeros(dof);
+        v[0] = 0.03;
+        v[1] = -0.01;
+        v[2] = 0.8;
+        for k in 0..m {
+            v[3 + k] = start.joint_rates[k];
+        }
+        sim.trial.r.copy_from_slice(&start.joint_angles);
+        sim.v_trial.copy_from(&v);
+        sim.evaluate(0.0, Some(0.0)).unwrap();
+        let mass = sim.matrix.clone();
+        let bh = 0.5;
+        sim.evaluate(0.0, Some(bh)).unwrap();
+        let derivative = (&sim.matrix - &mass) / bh;
+        let e = 1e-4;
+        for a in 0..dof {
+            let mut rhs = [DVector::zeros(dof), DVector::zeros(dof)];
+            for (s, out) in [e, -e].iter().zip(rhs.iter_mut()) {
+                sim.v_trial.copy_from(&v);
+                sim.v_trial[a] += s;
+                sim.evaluate(0.0, None).unwrap();
+                out.copy_from(&sim.rhs);
+            }
+            let fd = -(&rhs[0] - &rhs[1]) / (2.0 * e);
+            for b in 0..dof {
+                assert_relative_eq!(derivative[(b, a)], fd[b], epsilon = 1e-9);
+            }
+        }
+        assert!(derivative.amax() > 1e-3, "{}", derivative.amax());
+    }
+
+    /// Under error control on fine sand (stick-slip in a band of 1e-2 tol L / T) the line
+    /// model's step length keeps Newton's work per step small: on the 11-link robot under a
+    /// joint PD to the paper's forward gait (0.3 s from the gait's start at 1e-4) measured
+    /// 7.5 force evaluations a step (accepted or rejected) with it, 242 with the residual-norm
+    /// backtracking it replaced (which halves a full step that overshoots the band many
+    /// times); the run agrees with one at a 100x tighter tolerance to within the tolerance
+    /// (joint angles 3e-5 rad apart).
+    #[test]
+    fn error_control_on_sand_takes_the_line_models_step_length() {
+        use gaits::{PaperGait, ShapeTrajectory, one_wavelength_phase_lag};
+        use resistive_friction::Preset;
+        use std::cell::RefCell;
+        struct Pd {
+            gait: PaperGait,
+            buffers: RefCell<[Vec<f64>; 3]>,
+        }
+        impl JointActuation for Pd {
+            fn torques(&self, ctx: &ActuationContext<'_>, t: &mut [f64]) -> Result<(), ChainError> {
+                let mut b = self.buffers.borrow_mut();
+                let [r, rd, rdd] = &mut *b;
+                self.gait.evaluate(ctx.time, r, rd, rdd)?;
+                for (k, t) in t.iter_mut().enumerate() {
+                    *t = 0.5 * (r[k] - ctx.joint_angles[k]) + 0.01 * (rd[k] - ctx.joint_rates[k]);
+                }
+                Ok(())
+            }
+            fn derivatives(&self, _: &ActuationContext<'_>, k: &mut [f64], d: &mut [f64]) {
+                k.iter_mut().for_each(|x| *x = -0.5);
+                d.iter_mut().for_each(|x| *x = -0.01);
+            }
+        }
+        let run = |tol: f64| {
+            let chain = Chain::prototype_11_link();
+            let env =
+                Environment::uniform(&chain, Preset::FineSandSingleBladeTransverse.contact_law())
+                    .unwrap();
+            let gait = PaperGait::forward_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11)).unwrap();
+            let m = chain.joint_count();
+            let mut start = ActuatedStart::rest(&chain);
+            let mut rdd = vec![0.0; m];
+            gait.evaluate(
+                0.0,
+                &mut start.joint_angles,
+                &mut start.joint_rates,
+                &mut rdd,
+            )
+            .unwrap();
+            let pd = Pd {
+                gait,
+                buffers: RefCell::new([vec![0.0; m], vec![0.0; m], vec![0.0; m]]),
+            };
+            let mut sim = ActuatedSimulation::new(
+                chain,
+                env,
+                pd,
+                Accuracy::with_tolerance(tol),
+                Some(1.0),
+                start,
+            )
+            .unwrap();
+            sim.advance_to(0.3).unwrap();
+            (
+                sim.run_stats(),
+                sim.joint_angles().to_vec(),
+                sim.centre_of_mass(),
+            )
+        };
+        let (stats, angles, com) = run(1e-4);
+        let (_, fine_angles, fine_com) = run(1e-6);
+        let steps = (stats.steps_accepted + stats.steps_rejected) as f64;
+        let per_step = stats.force_evaluations as f64 / steps;
+        assert!(
+            per_step < 20.0,
+            "{per_step} force evaluations a step ({stats:?})"
+        );
+        assert!(stats.line_search_evaluations > 0, "{stats:?}");
+        for (a, b) in angles.iter().zip(&fine_angles) {
+            assert!((a - b).abs() < 1e-3, "{a} {b}");
+        }
+        assert!((com - fine_com).norm() < 1e-4 * 0.4, "{com} {fine_com}");
+    }
+
+    /// Both LU paths (fixed-size columns up to `SMALL` unknowns, the matrix's own storage past
+    /// it) solve a non-symmetric system needing row interchanges as nalgebra's LU does.
+    #[test]
+    fn lu_paths_solve_as_nalgebra_does() {
+        for n in [3, 13, SMALL, 21] {
+            let a = DMatrix::from_fn(n, n, |i, j| {
+                let x = ((i * 7 + j * 3) as f64 * 0.37).sin();
+                if i == j { 0.1 * x } else { x }
+            });
+            let b = DVector::from_fn(n, |i, _| (i as f64 * 0.9).cos());
+            let want = a.clone().lu().solve(&b).unwrap();
+            let mut lu_in_place = a.clone();
+            let mut pivots = vec![0; n];
+            assert!(lu_factor(&mut lu_in_place, &mut pivots));
+            let mut x = b.clone();
+            lu_solve(&lu_in_place, &pivots, &mut x);
+            assert_relative_eq!(x, want, max_relative = 1e-9, epsilon = 1e-12);
+            if let Some(mut small) = SmallLu::new(n) {
+                assert!(small.factor(&a));
+                let mut y = b.clone();
+                small.solve(&mut y);
+                assert_relative_eq!(y, want, max_relative = 1e-9, epsilon = 1e-12);
+            } else {
+                assert!(n > SMALL);
+            }
+        }
+        let mut singular = DMatrix::zeros(4, 4);
+        assert!(!SmallLu::new(4).unwrap().factor(&singular));
+        assert!(!lu_factor(&mut singular, &mut [0; 4]));
+    }
+
+    /// `ActuatedStart::on_gait` is the gait's shape at 0 with the body at rest at the pose.
+    #[test]
+    fn start_on_a_gait_is_its_shape_at_zero_at_rest() {
+        use gaits::{PaperGait, ShapeTrajectory, one_wavelength_phase_lag};
+        let gait = PaperGait::forward_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11)).unwrap();
+        let pose = Pose::new(0.1, -0.2, 0.3);
+        let start = ActuatedStart::on_gait(&gait, pose).unwrap();
+        let (mut r, mut rd, mut rdd) = (vec![0.0; 10], vec![0.0; 10], vec![0.0; 10]);
+        gait.evaluate(0.0, &mut r, &mut rd, &mut rdd).unwrap();
+        assert_eq!(start.joint_angles, r);
+        assert_eq!(start.joint_rates, rd);
+        assert_eq!(start.pose, pose);
+        assert_eq!(start.body_velocity, Twist::new(0.0, 0.0, 0.0));
+        assert!(rd.iter().any(|w| w.abs() > 0.1), "{rd:?}");
     }
 
     /// The accelerations a step reports (the BDF2 formula's derivative, no solve) are the
@@ -1503,7 +2339,7 @@ mod tests {
             sim.trial.r.copy_from_slice(&sim.q.r);
             let v = sim.v.clone();
             sim.v_trial.copy_from(&v);
-            sim.evaluate(sim.time, true).unwrap();
+            sim.evaluate(sim.time, Some(0.0)).unwrap();
             sim.finish_state().unwrap();
             let scale = 1.0 + reported.iter().fold(0.0f64, |a, x| a.max(x.abs()));
             for (a, b) in reported.iter().zip(&sim.data.rdd) {
@@ -1569,9 +2405,9 @@ mod tests {
                 act.trial.r.copy_from_slice(&act.q.r);
                 let v = act.v.clone();
                 act.v_trial.copy_from(&v);
-                act.evaluate(0.0, true).unwrap();
+                act.evaluate(0.0, Some(0.0)).unwrap();
                 act.local_velocities_into_lag();
-                act.evaluate(0.0, true).unwrap();
+                act.evaluate(0.0, Some(0.0)).unwrap();
                 act.finish_state().unwrap();
                 let scale = 1.0 + xd.vx.abs() + xd.vy.abs();
                 assert_relative_eq!(act.dv[0], xd.vx, epsilon = 1e-9 * scale);

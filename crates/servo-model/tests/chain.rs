@@ -2,7 +2,7 @@
 
 use chain_dynamics::{Accuracy, ActuatedSimulation, ActuatedStart, Chain, Environment};
 use gaits::{PaperGait, ShapeTrajectory, one_wavelength_phase_lag};
-use lie_se2::{Pose, Twist};
+use lie_se2::Pose;
 use nereis_servo::{ServoActuation, ServoParams, ServoPreset, Supply};
 use resistive_friction::{ContactLaw, Preset};
 
@@ -11,15 +11,7 @@ fn run(law: ContactLaw, params: ServoParams, amplitude_deg: f64) -> (f64, f64) {
     let env = Environment::uniform(&chain, law).unwrap();
     let gait =
         PaperGait::forward_deg(11, amplitude_deg, 1.0, one_wavelength_phase_lag(11)).unwrap();
-    let m = chain.joint_count();
-    let (mut r, mut rd, mut rdd) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
-    gait.evaluate(0.0, &mut r, &mut rd, &mut rdd).unwrap();
-    let start = ActuatedStart {
-        pose: Pose::identity(),
-        body_velocity: Twist::new(0.0, 0.0, 0.0),
-        joint_angles: r.clone(),
-        joint_rates: rd.clone(),
-    };
+    let start = ActuatedStart::on_gait(&gait, Pose::identity()).unwrap();
     let servos = ServoActuation::uniform(gait.clone(), params).unwrap();
     let mut sim = ActuatedSimulation::new(
         chain,
@@ -32,6 +24,8 @@ fn run(law: ContactLaw, params: ServoParams, amplitude_deg: f64) -> (f64, f64) {
     .unwrap();
     sim.advance_to(2.0).unwrap();
     // Cycle 2: the middle joint's peak-to-peak over half and the largest tracking error.
+    let m = gait.joint_count();
+    let (mut r, mut rd, mut rdd) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
     let (mut lo, mut hi, mut err) = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
     while sim.time() < 3.0 {
         sim.step().unwrap();
@@ -86,16 +80,8 @@ fn strong_servos_track_and_weak_ones_fall_short() {
 #[test]
 fn tracking_report_of_strong_and_weak_servos() {
     let chain = Chain::prototype_11_link();
-    let m = chain.joint_count();
     let gait = PaperGait::forward_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11)).unwrap();
-    let (mut r, mut rd, mut rdd) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
-    gait.evaluate(0.0, &mut r, &mut rd, &mut rdd).unwrap();
-    let start = ActuatedStart {
-        pose: Pose::identity(),
-        body_velocity: Twist::new(0.0, 0.0, 0.0),
-        joint_angles: r,
-        joint_rates: rd,
-    };
+    let start = ActuatedStart::on_gait(&gait, Pose::identity()).unwrap();
     let report = |params: ServoParams| {
         let env = Environment::uniform(&chain, Preset::FineSandMultiBladeTransverse.contact_law())
             .unwrap();
@@ -118,7 +104,7 @@ fn tracking_report_of_strong_and_weak_servos() {
         deadband_deg: 0.0,
         ..ServoParams::from_datasheet(50.0, 200.0)
     });
-    for k in 0..m {
+    for k in 0..chain.joint_count() {
         approx::assert_relative_eq!(strong.commanded_amplitude_deg[k], 30.0, max_relative = 1e-4);
         approx::assert_relative_eq!(strong.realised_amplitude_deg[k], 30.0, max_relative = 1e-2);
         assert!(
@@ -156,15 +142,7 @@ fn work_per_cycle_of_the_benchmark_cases() {
         let mut strides = Vec::new();
         for steps in [auto, 4 * auto] {
             let gait = PaperGait::forward_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11)).unwrap();
-            let m = chain.joint_count();
-            let (mut r, mut rd, mut rdd) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
-            gait.evaluate(0.0, &mut r, &mut rd, &mut rdd).unwrap();
-            let start = ActuatedStart {
-                pose: Pose::identity(),
-                body_velocity: Twist::new(0.0, 0.0, 0.0),
-                joint_angles: r,
-                joint_rates: rd,
-            };
+            let start = ActuatedStart::on_gait(&gait, Pose::identity()).unwrap();
             let servos =
                 ServoActuation::uniform(gait, ServoPreset::HitecHs81.params(Supply::V4_8)).unwrap();
             let mut sim = ActuatedSimulation::new(
@@ -225,15 +203,7 @@ fn error_controlled_work_per_cycle_of_the_benchmark_cases() {
         let env = Environment::uniform(&chain, law).unwrap();
         let run = |accuracy: Accuracy| {
             let gait = PaperGait::forward_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11)).unwrap();
-            let m = chain.joint_count();
-            let (mut r, mut rd, mut rdd) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
-            gait.evaluate(0.0, &mut r, &mut rd, &mut rdd).unwrap();
-            let start = ActuatedStart {
-                pose: Pose::identity(),
-                body_velocity: Twist::new(0.0, 0.0, 0.0),
-                joint_angles: r,
-                joint_rates: rd,
-            };
+            let start = ActuatedStart::on_gait(&gait, Pose::identity()).unwrap();
             let servos =
                 ServoActuation::uniform(gait, ServoPreset::HitecHs81.params(Supply::V4_8)).unwrap();
             let mut sim = ActuatedSimulation::new(
@@ -282,7 +252,8 @@ fn error_controlled_work_per_cycle_of_the_benchmark_cases() {
 
 /// One cycle (t = 0 to 1 s, with the model's construction) of a benchmark case at the default
 /// accuracy, for instruction counts under callgrind: viscous, or fine sand with
-/// `NEREIS_SAND=1`; prints the run's work record.
+/// `NEREIS_SAND=1`; under error control at the tolerance `NEREIS_TOLERANCE` if set; prints the
+/// run's work record.
 ///
 /// `NEREIS_SAND=1 valgrind --tool=callgrind target/release/deps/chain-HASH --ignored --exact
 /// one_cycle_for_instruction_counts --nocapture --test-threads 1`
@@ -297,19 +268,84 @@ fn one_cycle_for_instruction_counts() {
     };
     let env = Environment::uniform(&chain, law).unwrap();
     let gait = PaperGait::forward_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11)).unwrap();
-    let m = chain.joint_count();
-    let (mut r, mut rd, mut rdd) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
-    gait.evaluate(0.0, &mut r, &mut rd, &mut rdd).unwrap();
-    let start = ActuatedStart {
-        pose: Pose::identity(),
-        body_velocity: Twist::new(0.0, 0.0, 0.0),
-        joint_angles: r,
-        joint_rates: rd,
-    };
+    let start = ActuatedStart::on_gait(&gait, Pose::identity()).unwrap();
     let servos =
         ServoActuation::uniform(gait, ServoPreset::HitecHs81.params(Supply::V4_8)).unwrap();
-    let mut sim =
-        ActuatedSimulation::new(chain, env, servos, Accuracy::default(), Some(1.0), start).unwrap();
+    let accuracy = match std::env::var("NEREIS_TOLERANCE") {
+        Ok(t) => Accuracy::with_tolerance(t.parse().unwrap()),
+        Err(_) => Accuracy::default(),
+    };
+    let mut sim = ActuatedSimulation::new(chain, env, servos, accuracy, Some(1.0), start).unwrap();
     sim.advance_to(1.0).unwrap();
     println!("{:?}", sim.run_stats());
+}
+
+/// Reference runs for changes to the actuated model's solver that are not bit-identical: the
+/// benchmark robot (HS-81 servos, forward gait A 30 deg, f 1 Hz, 11 links) from the gait's start
+/// over one cycle (0 to 1 s) under the viscous, Coulomb box and fine-sand laws, at the default
+/// fixed steps, 4x those, and under error control at 1e-4 (`NEREIS_TOLERANCES` to change);
+/// prints the centre of mass at 1 s, the heading and the joint angles to 17 digits, and the
+/// run's work, for comparing two builds line by line.
+///
+/// `cargo test -p nereis-servo --release --test chain -- --ignored --nocapture reference_runs`
+#[test]
+#[ignore = "a measurement for comparing builds; run it by name, in release"]
+fn reference_runs_for_solver_changes() {
+    let chain = Chain::prototype_11_link();
+    let tolerances: Vec<f64> = std::env::var("NEREIS_TOLERANCES")
+        .map(|s| {
+            s.split(',')
+                .filter(|t| !t.is_empty())
+                .map(|t| t.parse().unwrap())
+                .collect()
+        })
+        .unwrap_or_else(|_| vec![1e-4]);
+    for (name, law) in [
+        ("viscous", ContactLaw::viscous(0.44, 0.22).unwrap()),
+        ("coulomb", ContactLaw::coulomb_box(0.44, 0.22).unwrap()),
+        (
+            "fine sand",
+            Preset::FineSandSingleBladeTransverse.contact_law(),
+        ),
+    ] {
+        let env = Environment::uniform(&chain, law).unwrap();
+        let auto = Accuracy::default().steps_per_cycle_for(&env);
+        let mut accuracies = vec![
+            Accuracy::fixed_steps_per_cycle(auto),
+            Accuracy::fixed_steps_per_cycle(4 * auto),
+        ];
+        accuracies.extend(tolerances.iter().map(|&t| Accuracy::with_tolerance(t)));
+        for accuracy in accuracies {
+            let gait = PaperGait::forward_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11)).unwrap();
+            let start = ActuatedStart::on_gait(&gait, Pose::identity()).unwrap();
+            let servos =
+                ServoActuation::uniform(gait, ServoPreset::HitecHs81.params(Supply::V4_8)).unwrap();
+            let mut sim = ActuatedSimulation::new(
+                chain.clone(),
+                env.clone(),
+                servos,
+                accuracy,
+                Some(1.0),
+                start,
+            )
+            .unwrap();
+            sim.advance_to(1.0).unwrap();
+            let s = sim.run_stats();
+            let c = sim.centre_of_mass();
+            println!(
+                "{name} | steps {:?} tol {:?} | com {:.17e} {:.17e} heading {:.17e} | angles {:?} \
+                 | {} accepted, {} rejected, {} Newton, {} evaluations",
+                accuracy.steps_per_cycle,
+                accuracy.tolerance,
+                c.x,
+                c.y,
+                sim.heading(),
+                sim.joint_angles(),
+                s.steps_accepted,
+                s.steps_rejected,
+                s.newton_iterations,
+                s.force_evaluations,
+            );
+        }
+    }
 }
