@@ -41,9 +41,9 @@
 //! frame, Newton on the three group velocities, pose reconstruction on the group) that handles
 //! Coulomb-type laws soundly; see its docs for the scheme and [`Accuracy`] for the one set of
 //! knobs: fixed steps chosen from the laws (the default), or error control to a relative
-//! tolerance ([`Accuracy::error_controlled`], 1e-6: every metric within 0.3 % or its absolute
-//! floor of a 100x tighter run on the sampled validation grid of `nereis-metrics`'
-//! `accuracy_grid` test). [`Simulation::run_stats`] reports the work (accepted and rejected
+//! tolerance ([`Accuracy::error_controlled`], 5e-7: every metric within 0.3 % or its absolute
+//! floor of a 100x tighter run on the validation grid of `examples/accuracy_grid.rs`, 33 cases,
+//! and its sampled test in `nereis-metrics`). [`Simulation::run_stats`] reports the work (accepted and rejected
 //! steps, Newton iterations, force evaluations) and flags a user-set fixed step coarser than the
 //! laws' choice. [`QuasiStatic`] is the inertia-free fast path (model page §7): the viscous
 //! resistive connection, and the Coulomb box law by convex dissipation minimisation.
