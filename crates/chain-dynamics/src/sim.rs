@@ -244,7 +244,8 @@ pub struct RunStats {
     pub regularization: f64,
     /// Steps accepted.
     pub steps_accepted: u64,
-    /// Steps rejected (error above the tolerance, or Newton failed) and retried shorter.
+    /// Steps rejected (error above the tolerance, cut at a link's switch, or Newton failed) and
+    /// retried shorter.
     pub steps_rejected: u64,
     /// Newton iterations over all steps tried.
     pub newton_iterations: u64,
@@ -314,8 +315,10 @@ pub enum InitialVelocity {
 ///   at least 0.2x). A step is also cut where a link velocity component switches inside it (a
 ///   sign change, or entry into the band: stick onset, located by linear interpolation): to end
 ///   half the switch resolution `r = tol T` before the switch, so that the following step,
-///   at most `1.5 r` long, crosses it (at most 8 such cuts a step). On a periodic gait the
-///   steps never cross a period boundary and each cycle first proposes the previous cycle's
+///   at most `1.5 r` long, crosses it (at most 8 such cuts a step). A step that the tolerance
+///   rejects is cut the same way when it holds a switch (the jump, not the smooth error, is then
+///   what the estimate sees), instead of being shortened by the controller. On a periodic gait
+///   the steps never cross a period boundary and each cycle first proposes the previous cycle's
 ///   accepted steps.
 ///
 /// Why this and not an explicit or general-purpose stiff solver: inside the regularisation band
@@ -871,26 +874,38 @@ impl<G: ShapeTrajectory> Simulation<G> {
             } else {
                 MAX_GROWTH
             };
-            let locate = err <= 1.0
-                && self.any_set_valued
+            // A link's velocity component that changes sign within the step (from outside the
+            // regularisation band to outside it) or enters the band switches its Coulomb-type
+            // force there, and the other links' forces jump with it: end the step just before the
+            // first switch, so that the next step crosses it in a step no longer than the
+            // resolution (see `SWITCH_RESOLUTION`). Also when the error control rejects the step:
+            // the force's jump is then most often what the estimate sees (it is that of a smooth
+            // solution's third derivative, and a kink makes it fall only as the step, not its
+            // cube), so the controller's shorter step would still hold the switch and be rejected
+            // again; the step that ends before the switch is smooth. (Issue 13: on 11 links this
+            // took Coulomb's rejected steps per cycle from 971 to 512, fine sand's 930 to 691.)
+            let locate = self.any_set_valued
                 && switch_cuts < MAX_LOCATION_CUTS
                 && h > self.switch_resolution;
-            if locate {
+            let cut = if locate {
                 // The predictor's link velocities at the end (`data` holds the end's shape).
                 local_velocities(&self.data, &guess, &mut self.predicted_velocities);
-                // A link's velocity component that changes sign within the step (from outside the
-                // regularisation band to outside it) or enters the band switches its
-                // Coulomb-type force there, and the other links' forces jump with it: end the
-                // step just before the first switch, so that the next step crosses it in a step
-                // no longer than the resolution (see `SWITCH_RESOLUTION`).
-                if let Some(cut) = self.switch_cut(h) {
-                    self.restore(saved);
-                    self.stats.steps_rejected += 1;
-                    switch_cuts += 1;
+                self.switch_cut(h)
+            } else {
+                None
+            };
+            if let Some(cut) = cut {
+                self.restore(saved);
+                self.stats.steps_rejected += 1;
+                switch_cuts += 1;
+                if err <= 1.0 {
                     uncut.get_or_insert(h);
                     h = cut;
-                    continue;
+                } else {
+                    rejected_before = true;
+                    h = cut.min(h * SAFETY);
                 }
+                continue;
             }
             if err <= 1.0 {
                 self.stats.steps_accepted += 1;

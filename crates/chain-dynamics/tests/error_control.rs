@@ -108,6 +108,42 @@ fn switches_do_not_break_the_error_control() {
     }
 }
 
+/// A step rejected by the error control with a switch inside it is retried ending before the
+/// switch, not only shortened by the controller (which mostly left the switch inside and was
+/// rejected again: the estimate sees the force's jump, which falls as the step, not its cube).
+/// Cycle 3 of the 11-link robot at the default tolerance: before this, Coulomb rejected 971
+/// steps for 1407 accepted (0.69 per accepted step) and fine sand 930 for 2453 (0.38); with it
+/// 512 for 1216 (0.42) and 691 for 2391 (0.29).
+#[test]
+fn a_rejected_step_holding_a_switch_is_retried_before_it() {
+    let chain = Chain::prototype_11_link();
+    for (law, bound) in [
+        (ContactLaw::coulomb_box(0.44, 0.22).unwrap(), 0.5),
+        (Preset::FineSandSingleBladeTransverse.contact_law(), 0.33),
+    ] {
+        let env = Environment::uniform(&chain, law).unwrap();
+        let mut sim = Simulation::new(
+            chain.clone(),
+            env,
+            paper_gait(),
+            Accuracy::error_controlled(),
+            Pose::identity(),
+            InitialVelocity::Rest,
+        )
+        .unwrap();
+        sim.advance_to(2.0).unwrap();
+        let before = sim.run_stats();
+        sim.advance_to(3.0).unwrap();
+        let after = sim.run_stats();
+        let accepted = after.steps_accepted - before.steps_accepted;
+        let rejected = after.steps_rejected - before.steps_rejected;
+        assert!(
+            (rejected as f64) < bound * accepted as f64,
+            "{law:?}: {rejected} rejected for {accepted} accepted steps a cycle"
+        );
+    }
+}
+
 /// A user-set fixed step coarser than the laws' choice is flagged; the automatic one is not.
 #[test]
 fn coarse_fixed_steps_are_flagged() {
