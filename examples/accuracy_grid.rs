@@ -14,9 +14,11 @@
 //! Coulomb). `--fast` runs a quarter of the grid and three tolerances; `--part K/N` runs the
 //! cases whose index is K mod N and writes `grid_partKofN.csv` only (the grid in parts).
 //! `--diagnose NAME` splits the head-link force error of the cases whose name contains NAME
-//! into quadrature and state error (see [`diagnose`]).
+//! into quadrature and state error (see [`diagnose`]). `--tolerance T` measures the grid at `T`
+//! instead of the default (how the default was chosen).
 //!
-//! `cargo run --release --example accuracy_grid [-- --fast | --part K/N | --diagnose NAME]`
+//! `cargo run --release --example accuracy_grid [-- --fast | --part K/N | --diagnose NAME |
+//! --tolerance T]`
 
 use std::error::Error;
 use std::fmt::Write as _;
@@ -213,6 +215,16 @@ fn main() -> Result<(), Box<dyn Error>> {
         let (k, n) = p.split_once('/')?;
         Some((k.parse::<usize>().ok()?, n.parse::<usize>().ok()?.max(1)))
     });
+    // `--tolerance T`: the grid at another tolerance than the default (to choose the default).
+    let tolerance = match value("--tolerance") {
+        Some(t) => Some(
+            t.parse::<f64>()
+                .ok()
+                .filter(|t| t.is_finite() && *t > 0.0 && *t <= 0.1)
+                .ok_or_else(|| format!("--tolerance {t}: give a number in (0, 0.1]"))?,
+        ),
+        None => None,
+    };
     let dir = std::path::Path::new("out/accuracy_grid");
     std::fs::create_dir_all(dir)?;
 
@@ -224,7 +236,7 @@ fn main() -> Result<(), Box<dyn Error>> {
     let step = if fast { 4 } else { 1 };
     let mut worst: f64 = 0.0;
     for (i, c) in cases.iter().enumerate().step_by(step) {
-        let acc = Accuracy::error_controlled();
+        let acc = tolerance.map_or_else(Accuracy::error_controlled, Accuracy::with_tolerance);
         if part.is_some_and(|(k, n)| i % n != k) {
             continue;
         }
@@ -274,8 +286,13 @@ fn main() -> Result<(), Box<dyn Error>> {
         dir.join("grid.svg"),
         &LineSpec {
             title: format!(
-                "Error of the worst metric per case at the default tolerance ({:e})",
-                Accuracy::DEFAULT_TOLERANCE
+                "Error of the worst metric per case at tolerance {:e}{}",
+                tolerance.unwrap_or(Accuracy::DEFAULT_TOLERANCE),
+                if tolerance.is_none() {
+                    " (the default)"
+                } else {
+                    ""
+                }
             ),
             x_label: "case (grid.csv row)".into(),
             y_label: "log10 error".into(),

@@ -53,11 +53,11 @@ use crate::{Chain, ChainError, Environment};
 /// parallel parking at psi 20 deg; per-link laws with parallel parking) and on the full 33-case
 /// grid of `examples/accuracy_grid.rs`: stride, power, head-link force, heading change and
 /// lateral displacement of cycle 4 within 0.3 % (or 1e-5 body lengths, 1e-4 rad, 1e-6 W, 1e-6
-/// N) of the run at a 100x tighter tolerance in every case (worst: the light 15-link robot's
-/// head-link force, 0.75 of the allowance). At 1e-6 the full grid holds in 29 of the 33 cases:
-/// the head-link force misses by 0.31-0.47 % on the paper's robot on fine sand at A 50 deg, 5 and
-/// 21 links on fine sand and the light 15-link robot (1.05-1.57x the allowance), quadrature and
-/// state error of similar size (`accuracy_grid --diagnose`); before the switch cuts at band
+/// N) of the run at a 100x tighter tolerance in every case (worst: the paper's robot on fine
+/// sand at A 50 deg, 0.67 of the allowance). At 1e-6 (`accuracy_grid --tolerance 1e-6`) the
+/// full grid holds in 30 of the 33 cases: the head-link force misses by 0.31-0.51 % on the
+/// paper's robot on fine sand at A 50 deg, 5 links on fine sand and the light 15-link robot
+/// (1.05-1.71x the allowance); before the switch cuts at band
 /// entries it missed on 21 links on fine sand by 16x (4.9 %), and tightening the tolerance
 /// without them does not help (21x at 5e-7). Consecutive cycles of a periodic steady state
 /// differ by noise of the size of the error (on fine sand at 1e-5: about 1e-4 rad of heading
@@ -119,7 +119,7 @@ impl Accuracy {
     /// The recommended relative tolerance of error control, 5e-7
     /// ([`Accuracy::error_controlled`]): the loosest of 1e-6 and 5e-7 at which the full
     /// validation grid of issue 13 (`examples/accuracy_grid.rs`, 33 cases) and its sampled test
-    /// (`nereis-metrics`' `accuracy_grid`) hold (see [`Accuracy`]). It was 1e-6, at which 29 of
+    /// (`nereis-metrics`' `accuracy_grid`) hold (see [`Accuracy`]). It was 1e-6, at which 30 of
     /// the 33 cases hold; a cycle at 5e-7 costs 12-26 % more instructions than at 1e-6 (11-link
     /// robot, A 30 deg, f 1 Hz: fine sand +16 %, Coulomb +12 %, viscous +26 %; callgrind on the
     /// `cycle/error_controlled` cases of `cargo bench --bench dynamics`).
