@@ -165,6 +165,30 @@ impl JointActuation for TorqueFeed {
 /// raised them to 290 and 26,067 (the matrix moves with the configuration).
 const REFRESH_RATE: f64 = 0.5;
 
+/// Newton's convergence test: the iterate `x + dv` is accepted when its distance to the
+/// solution, estimated as `rate / (1 - rate) |dv|` from the contraction `rate = |dv| /
+/// |dv_prev|` of the last full update (the geometric tail of a linearly converging iteration:
+/// Hairer & Wanner, *Solving Ordinary Differential Equations II*, 2nd ed., 1996, sec. IV.8,
+/// eqs. (8.10)-(8.11)), is within `tolerance`, or when `|dv|` itself is (`rate` >= 1, or no
+/// full update before it). The plain test `|dv| <= tolerance` bounds the distance of `x`, the
+/// iterate before the update, and so takes one iteration more than the accuracy asked for
+/// whenever the iteration contracts fast: measured on the HS-81 benchmark cycle (viscous, 32
+/// fixed steps, the third cycle) the plain test took 182 Newton iterations and 200 force
+/// evaluations, this one 150 and 168; under error control at 1e-4 3,455 -> 2,322, at 1e-6
+/// 12,065 -> 8,429 (`nereis-servo`'s `error_controlled_work` probe).
+///
+/// Used only when every link's law (frozen at the step's lag) is linear in the velocities:
+/// with a Coulomb-type law the updates' ratio misjudges the distance when an iterate crosses
+/// the regularisation band's kink under a factor formed on its other side (measured: the
+/// Coulomb box law at 1024 steps a cycle ended 2.3e-7 rad in heading off the BDF2 solution,
+/// against 1e-13 with the plain test, more than the step error there; estimating from the
+/// larger of the last two ratios avoided it but saved almost nothing on sand), so there the
+/// plain test stays and the runs are bit-identical to it.
+#[inline]
+fn converged_after(update: f64, rate: f64, tolerance: f64) -> bool {
+    update <= tolerance || (rate < 1.0 && update * rate <= tolerance * (1.0 - rate))
+}
+
 /// Joint `k`'s unit twist at the body origin (body frame): the rotation with unit rate about
 /// the joint's position `o_k`, `(v_o, omega) = (-J o_k, 1) = (o_k.y, -o_k.x, 1)`.
 #[inline(always)]
@@ -584,7 +608,12 @@ struct Config {
 /// (finite-difference) Jacobian formed at every iteration. The matrix is formed and
 /// factored at Newton's first guess and kept for the step's later iterations while they
 /// contract (at least 2x an iteration with full steps; else it is formed afresh), so those
-/// iterations evaluate only the residual, in O(N). The accepted
+/// iterations evaluate only the residual, in O(N). With every law linear in the velocities
+/// (viscous) the iteration stops when the distance to the solution estimated from the
+/// updates' contraction is below [`Accuracy::newton_tolerance`] (`converged_after`), else
+/// when the update is: on the viscous benchmark cycle 207 -> 175 Newton iterations, the end
+/// state within 1.2e-10 m of the BDF2 solution (1e-12 tolerance) where the plain test left
+/// 5e-13 (the step error is 6.6e-4 m). The accepted
 /// state's reported accelerations are the BDF2 formula's own derivative `(v - v_hat) / (beta
 /// h)`, equal to `M^-1 rhs` there to within the Newton tolerance over `beta h`. As in
 /// [`Simulation`](crate::Simulation)'s fixed-step mode the Coulomb-type laws are regularised
@@ -1262,7 +1291,8 @@ impl<A: JointActuation> ActuatedSimulation<A> {
     }
 
     /// Newton's iteration for the end velocities of a step of `h` seconds from the guess in
-    /// `x`, to an update below `tolerance`; the solution is left in `x` and nothing of the state
+    /// `x`, to an update (for linear laws: an estimated distance to the solution, see
+    /// [`converged_after`]) below `tolerance`; the solution is left in `x` and nothing of the state
     /// changes. On return `v_trial` and `work` hold the last evaluation (within `tolerance` of
     /// the solution).
     fn solve_step(&mut self, h: f64, tolerance: f64) -> Result<(), ChainError> {
@@ -1303,6 +1333,14 @@ impl<A: JointActuation> ActuatedSimulation<A> {
         // factors the matrix afresh.
         let mut kept = false;
         let mut previous = f64::INFINITY;
+        // Whether the last update was taken in full (`x` is the previous iterate plus it).
+        let mut full_previous = false;
+        // The contraction estimate is trusted only for laws that are linear in the velocities
+        // (see [`converged_after`]).
+        let smooth = self
+            .frozen
+            .iter()
+            .all(|law| law.as_ref().is_some_and(FrozenLevelLaw::is_linear));
         for _ in 0..self.max_newton_iterations {
             self.stats.newton_iterations += 1;
             if kept {
@@ -1324,7 +1362,14 @@ impl<A: JointActuation> ActuatedSimulation<A> {
                 kept = true;
             }
             let update = self.update_norm(&self.dv);
-            if update <= tolerance {
+            // The distance of `x + dv` to the solution, estimated from the contraction since
+            // the last update if that was taken in full (see [`converged_after`]).
+            let rate = if smooth && full_previous {
+                update / previous
+            } else {
+                f64::INFINITY
+            };
+            if converged_after(update, rate, tolerance) {
                 self.x += &self.dv;
                 converged = true;
                 break;
@@ -1372,6 +1417,7 @@ impl<A: JointActuation> ActuatedSimulation<A> {
                     if s < 1.0 {
                         kept = false;
                     }
+                    full_previous = s == 1.0;
                     self.x.copy_from(&self.v_trial);
                     self.accept_trial();
                     norm = trial;
@@ -2250,6 +2296,82 @@ mod tests {
             assert!((a - b).abs() < 1e-3, "{a} {b}");
         }
         assert!((com - fine_com).norm() < 1e-4 * 0.4, "{com} {fine_com}");
+    }
+
+    /// [`converged_after`] on the scalar iteration `x_(k+1) - a = rho (x_k - a)` (contraction
+    /// `rho` exactly, so the estimate `rate / (1 - rate) |dv|` is the distance in closed form):
+    /// the iterate it accepts is within the tolerance of the fixed point `a` (for `rho <= 1/2`;
+    /// beyond, where it accepts with the plain test `|dv| <= tol`, within that test's `rho /
+    /// (1 - rho) tol`), never later than the plain test and, for fast contraction, an
+    /// iteration before it.
+    #[test]
+    fn contraction_test_accepts_iterates_within_the_tolerance() {
+        let (a, tol) = (0.3, 1e-9);
+        for rho in [0.02, 0.1, 0.3, 0.45, 0.7, 0.95] {
+            let (mut x, mut previous) = (1.5, f64::INFINITY);
+            let (mut accepted, mut plain) = (None, None);
+            for k in 0..2000 {
+                let dv: f64 = a + rho * (x - a) - x;
+                let update = dv.abs();
+                let rate = if k > 0 {
+                    update / previous
+                } else {
+                    f64::INFINITY
+                };
+                if accepted.is_none() && converged_after(update, rate, tol) {
+                    // Within the tolerance, or (slow contraction, where the plain test
+                    // accepts first) within the plain test's `rho / (1 - rho) tol`.
+                    let distance = (x + dv - a).abs();
+                    let bound = tol * (rho / (1.0 - rho)).max(1.0);
+                    assert!(distance <= bound * (1.0 + 1e-6), "rho {rho}: {distance}");
+                    accepted = Some(k);
+                }
+                if update <= tol {
+                    plain = Some(k);
+                    break;
+                }
+                x += dv;
+                previous = update;
+            }
+            let (accepted, plain) = (accepted.unwrap(), plain.unwrap());
+            assert!(accepted <= plain, "rho {rho}: {accepted} {plain}");
+            if rho <= 0.3 {
+                assert!(accepted < plain, "rho {rho}: {accepted} {plain}");
+            }
+        }
+        // No estimate without a contraction (rate >= 1, or none measured).
+        assert!(!converged_after(2.0 * tol, 1.0, tol));
+        assert!(!converged_after(2.0 * tol, f64::INFINITY, tol));
+        assert!(converged_after(tol, f64::INFINITY, tol));
+    }
+
+    /// On a viscous (linear-law) chain, where Newton's iteration stops on the contraction
+    /// estimate, the velocities it accepts are within the Newton tolerance (the scaled update
+    /// norm) of the step's BDF2 solution, found by iterating on from them to 1e-13, over the
+    /// steps of a third of a cycle from the gait's shape at rest.
+    #[test]
+    fn newton_accepts_velocities_within_the_tolerance_of_the_step_solution() {
+        use gaits::{PaperGait, one_wavelength_phase_lag};
+        let chain = Chain::prototype_11_link();
+        let env = Environment::uniform(&chain, ContactLaw::viscous(0.44, 0.22).unwrap()).unwrap();
+        let gait = PaperGait::forward_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11)).unwrap();
+        let start = ActuatedStart::on_gait(&gait, Pose::identity()).unwrap();
+        let accuracy = Accuracy::fixed_steps_per_cycle(32);
+        let tol = accuracy.newton_tolerance;
+        let mut sim = ActuatedSimulation::new(chain, env, (), accuracy, Some(1.0), start).unwrap();
+        let h = sim.nominal_step();
+        let mut worst = 0.0f64;
+        for _ in 0..11 {
+            sim.x.copy_from(&sim.v);
+            sim.solve_step(h, tol).unwrap();
+            let accepted = sim.x.clone();
+            sim.solve_step(h, 1e-13).unwrap();
+            let distance = sim.update_norm(&(&accepted - &sim.x));
+            assert!(distance <= tol, "{distance} at t = {}", sim.time());
+            worst = worst.max(distance);
+            sim.step().unwrap();
+        }
+        assert!(worst > 0.0);
     }
 
     /// Both LU paths (fixed-size columns up to `SMALL` unknowns, the matrix's own storage past

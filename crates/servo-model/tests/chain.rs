@@ -285,7 +285,9 @@ fn one_cycle_for_instruction_counts() {
 /// over one cycle (0 to 1 s) under the viscous, Coulomb box and fine-sand laws, at the default
 /// fixed steps, 4x those, and under error control at 1e-4 (`NEREIS_TOLERANCES` to change);
 /// prints the centre of mass at 1 s, the heading and the joint angles to 17 digits, and the
-/// run's work, for comparing two builds line by line.
+/// run's work, for comparing two builds line by line. `NEREIS_NEWTON_TOLERANCE` sets the
+/// Newton tolerance of every run (e.g. 1e-13: the step's BDF2 solution to rounding, against
+/// which two builds' differences at the default 1e-9 can be judged).
 ///
 /// `cargo test -p nereis-servo --release --test chain -- --ignored --nocapture reference_runs`
 #[test]
@@ -300,6 +302,9 @@ fn reference_runs_for_solver_changes() {
                 .collect()
         })
         .unwrap_or_else(|_| vec![1e-4]);
+    let newton_tolerance: Option<f64> = std::env::var("NEREIS_NEWTON_TOLERANCE")
+        .ok()
+        .map(|t| t.parse().unwrap());
     for (name, law) in [
         ("viscous", ContactLaw::viscous(0.44, 0.22).unwrap()),
         ("coulomb", ContactLaw::coulomb_box(0.44, 0.22).unwrap()),
@@ -315,7 +320,10 @@ fn reference_runs_for_solver_changes() {
             Accuracy::fixed_steps_per_cycle(4 * auto),
         ];
         accuracies.extend(tolerances.iter().map(|&t| Accuracy::with_tolerance(t)));
-        for accuracy in accuracies {
+        for mut accuracy in accuracies {
+            if let Some(t) = newton_tolerance {
+                accuracy.newton_tolerance = t;
+            }
             let gait = PaperGait::forward_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11)).unwrap();
             let start = ActuatedStart::on_gait(&gait, Pose::identity()).unwrap();
             let servos =
