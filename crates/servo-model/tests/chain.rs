@@ -287,7 +287,8 @@ fn one_cycle_for_instruction_counts() {
 /// prints the centre of mass at 1 s, the heading and the joint angles to 17 digits, and the
 /// run's work, for comparing two builds line by line. `NEREIS_NEWTON_TOLERANCE` sets the
 /// Newton tolerance of every run (e.g. 1e-13: the step's BDF2 solution to rounding, against
-/// which two builds' differences at the default 1e-9 can be judged).
+/// which two builds' differences at the default 1e-9 can be judged); `NEREIS_GAIT=A,f` another
+/// gait amplitude (deg) and frequency (Hz).
 ///
 /// `cargo test -p nereis-servo --release --test chain -- --ignored --nocapture reference_runs`
 #[test]
@@ -302,6 +303,12 @@ fn reference_runs_for_solver_changes() {
                 .collect()
         })
         .unwrap_or_else(|_| vec![1e-4]);
+    let (amplitude, frequency) = std::env::var("NEREIS_GAIT")
+        .map(|s| {
+            let (a, f) = s.split_once(',').unwrap();
+            (a.parse().unwrap(), f.parse().unwrap())
+        })
+        .unwrap_or((30.0, 1.0));
     let newton_tolerance: Option<f64> = std::env::var("NEREIS_NEWTON_TOLERANCE")
         .ok()
         .map(|t| t.parse().unwrap());
@@ -324,7 +331,9 @@ fn reference_runs_for_solver_changes() {
             if let Some(t) = newton_tolerance {
                 accuracy.newton_tolerance = t;
             }
-            let gait = PaperGait::forward_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11)).unwrap();
+            let gait =
+                PaperGait::forward_deg(11, amplitude, frequency, one_wavelength_phase_lag(11))
+                    .unwrap();
             let start = ActuatedStart::on_gait(&gait, Pose::identity()).unwrap();
             let servos =
                 ServoActuation::uniform(gait, ServoPreset::HitecHs81.params(Supply::V4_8)).unwrap();
@@ -333,7 +342,7 @@ fn reference_runs_for_solver_changes() {
                 env.clone(),
                 servos,
                 accuracy,
-                Some(1.0),
+                Some(1.0 / frequency),
                 start,
             )
             .unwrap();
