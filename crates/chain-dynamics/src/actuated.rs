@@ -613,7 +613,7 @@ struct Config {
 /// updates' contraction is below [`Accuracy::newton_tolerance`] (`converged_after`), else
 /// when the update is: on the viscous benchmark cycle 207 -> 175 Newton iterations, the end
 /// state within 1.2e-10 m of the BDF2 solution (1e-12 tolerance) where the plain test left
-/// 5e-13 (the step error is 6.6e-4 m). The accepted
+/// 5e-13 (the 32- and 128-step runs differ by 1.9e-3 m). The accepted
 /// state's reported accelerations are the BDF2 formula's own derivative `(v - v_hat) / (beta
 /// h)`, equal to `M^-1 rhs` there to within the Newton tolerance over `beta h`. As in
 /// [`Simulation`](crate::Simulation)'s fixed-step mode the Coulomb-type laws are regularised
