@@ -97,6 +97,9 @@ pub struct Accuracy {
     /// The implicit step's Newton iteration stops when its update is below this velocity (m/s;
     /// the angular part is scaled by the body length; default 1e-9 m/s). In error-controlled
     /// mode the iteration also stops below 1e-3 of the velocity error floor, if that is smaller.
+    /// The actuated model with linear (viscous) laws also stops when the distance to the
+    /// solution estimated from the updates' contraction is below it (see
+    /// [`ActuatedSimulation`](crate::ActuatedSimulation)).
     pub newton_tolerance: f64,
     /// Newton iterations allowed per step before the step is retried shorter (default 60).
     pub max_newton_iterations: usize,
