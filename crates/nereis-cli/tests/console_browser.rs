@@ -238,8 +238,13 @@ async fn console_in_a_headless_browser() {
         text(&c, "stride").await != stride_before
     })
     .await;
-    // Only the last value is simulated (debounced); wait until no request is pending.
-    tokio::time::sleep(Duration::from_millis(400)).await;
+    // Only the last value is simulated (debounced); wait until no request is pending (the
+    // page's own flag: a fixed wait of 400 ms was too short on a loaded machine, where a
+    // debounced request then answered after the wait).
+    wait_until(&c, "the page to be idle", 60, || async {
+        data(&c, "simPending").await == "0"
+    })
+    .await;
     let seq = data(&c, "simSeq").await;
     let stride_after = text(&c, "stride").await;
     assert_ne!(stride_after, stride_before);

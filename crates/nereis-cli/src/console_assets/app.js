@@ -162,10 +162,17 @@ function showFields() {
     : "Choose steering: waypoints, then click the plot to set them.";
 }
 
+// `data-sim-pending` on the body is "1" from a change until its (debounced) simulation has
+// answered, "0" when the page is idle: what a test waits on instead of a fixed time.
+function pending(flag) {
+  document.body.dataset.simPending = flag ? "1" : "0";
+}
+
 function schedule() {
   showFields();
   clearTimeout(state.timer);
-  state.timer = setTimeout(simulate, 150);
+  pending(true);
+  state.timer = setTimeout(() => { state.timer = null; simulate(); }, 150);
 }
 
 async function simulate() {
@@ -189,6 +196,9 @@ async function simulate() {
     $("error").textContent = e.message;
     $("error").hidden = false;
     $("sim-state").textContent = "error";
+  } finally {
+    // Idle once the newest request has answered and no change waits for its debounce.
+    if (controller === state.controller && state.timer === null) pending(false);
   }
 }
 
