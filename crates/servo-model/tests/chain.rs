@@ -6,6 +6,36 @@ use lie_se2::Pose;
 use nereis_servo::{ServoActuation, ServoParams, ServoPreset, Supply};
 use resistive_friction::{ContactLaw, Preset};
 
+/// The benchmark robot (`benches/actuated.rs`): the 11-link prototype in `env`, HS-81 servos at
+/// 4.8 V following the forward gait of amplitude `amplitude_deg` and frequency `frequency_hz`
+/// (one wavelength), started on the gait's shape at rest.
+fn hs81_model(
+    env: &Environment,
+    amplitude_deg: f64,
+    frequency_hz: f64,
+    accuracy: Accuracy,
+) -> ActuatedSimulation<ServoActuation<PaperGait>> {
+    let gait = PaperGait::forward_deg(
+        11,
+        amplitude_deg,
+        frequency_hz,
+        one_wavelength_phase_lag(11),
+    )
+    .unwrap();
+    let start = ActuatedStart::on_gait(&gait, Pose::identity()).unwrap();
+    let servos =
+        ServoActuation::uniform(gait, ServoPreset::HitecHs81.params(Supply::V4_8)).unwrap();
+    ActuatedSimulation::new(
+        Chain::prototype_11_link(),
+        env.clone(),
+        servos,
+        accuracy,
+        Some(1.0 / frequency_hz),
+        start,
+    )
+    .unwrap()
+}
+
 fn run(law: ContactLaw, params: ServoParams, amplitude_deg: f64) -> (f64, f64) {
     let chain = Chain::prototype_11_link();
     let env = Environment::uniform(&chain, law).unwrap();
@@ -141,19 +171,7 @@ fn work_per_cycle_of_the_benchmark_cases() {
         let auto = Accuracy::default().steps_per_cycle_for(&env);
         let mut strides = Vec::new();
         for steps in [auto, 4 * auto] {
-            let gait = PaperGait::forward_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11)).unwrap();
-            let start = ActuatedStart::on_gait(&gait, Pose::identity()).unwrap();
-            let servos =
-                ServoActuation::uniform(gait, ServoPreset::HitecHs81.params(Supply::V4_8)).unwrap();
-            let mut sim = ActuatedSimulation::new(
-                chain.clone(),
-                env.clone(),
-                servos,
-                Accuracy::fixed_steps_per_cycle(steps),
-                Some(1.0),
-                start,
-            )
-            .unwrap();
+            let mut sim = hs81_model(&env, 30.0, 1.0, Accuracy::fixed_steps_per_cycle(steps));
             sim.advance_to(2.0).unwrap();
             let (before, c0) = (sim.run_stats(), sim.centre_of_mass());
             sim.advance_to(3.0).unwrap();
@@ -202,19 +220,7 @@ fn error_controlled_work_per_cycle_of_the_benchmark_cases() {
     ] {
         let env = Environment::uniform(&chain, law).unwrap();
         let run = |accuracy: Accuracy| {
-            let gait = PaperGait::forward_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11)).unwrap();
-            let start = ActuatedStart::on_gait(&gait, Pose::identity()).unwrap();
-            let servos =
-                ServoActuation::uniform(gait, ServoPreset::HitecHs81.params(Supply::V4_8)).unwrap();
-            let mut sim = ActuatedSimulation::new(
-                chain.clone(),
-                env.clone(),
-                servos,
-                accuracy,
-                Some(1.0),
-                start,
-            )
-            .unwrap();
+            let mut sim = hs81_model(&env, 30.0, 1.0, accuracy);
             sim.advance_to(2.0).unwrap();
             let (before, c0) = (sim.run_stats(), sim.centre_of_mass());
             sim.advance_to(3.0).unwrap();
@@ -267,15 +273,11 @@ fn one_cycle_for_instruction_counts() {
         ContactLaw::viscous(0.44, 0.22).unwrap()
     };
     let env = Environment::uniform(&chain, law).unwrap();
-    let gait = PaperGait::forward_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11)).unwrap();
-    let start = ActuatedStart::on_gait(&gait, Pose::identity()).unwrap();
-    let servos =
-        ServoActuation::uniform(gait, ServoPreset::HitecHs81.params(Supply::V4_8)).unwrap();
     let accuracy = match std::env::var("NEREIS_TOLERANCE") {
         Ok(t) => Accuracy::with_tolerance(t.parse().unwrap()),
         Err(_) => Accuracy::default(),
     };
-    let mut sim = ActuatedSimulation::new(chain, env, servos, accuracy, Some(1.0), start).unwrap();
+    let mut sim = hs81_model(&env, 30.0, 1.0, accuracy);
     sim.advance_to(1.0).unwrap();
     println!("{:?}", sim.run_stats());
 }
@@ -331,21 +333,7 @@ fn reference_runs_for_solver_changes() {
             if let Some(t) = newton_tolerance {
                 accuracy.newton_tolerance = t;
             }
-            let gait =
-                PaperGait::forward_deg(11, amplitude, frequency, one_wavelength_phase_lag(11))
-                    .unwrap();
-            let start = ActuatedStart::on_gait(&gait, Pose::identity()).unwrap();
-            let servos =
-                ServoActuation::uniform(gait, ServoPreset::HitecHs81.params(Supply::V4_8)).unwrap();
-            let mut sim = ActuatedSimulation::new(
-                chain.clone(),
-                env.clone(),
-                servos,
-                accuracy,
-                Some(1.0 / frequency),
-                start,
-            )
-            .unwrap();
+            let mut sim = hs81_model(&env, amplitude, frequency, accuracy);
             sim.advance_to(1.0).unwrap();
             let s = sim.run_stats();
             let c = sim.centre_of_mass();
