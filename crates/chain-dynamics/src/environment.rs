@@ -372,7 +372,7 @@ const LINE_TOLERANCE: f64 = 1e-12;
 /// Link `i`'s force `fl` (link frame): its body-frame force into `forces[i]` and its wrench
 /// (body frame, about the central link's centre) added to `f`.
 #[inline(always)]
-fn accumulate(
+pub(crate) fn accumulate(
     data: &ChainData,
     i: usize,
     fl: &Vector2<f64>,

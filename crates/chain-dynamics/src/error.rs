@@ -92,6 +92,13 @@ pub enum ChainError {
         /// Why.
         reason: &'static str,
     },
+    /// Exact stick-slip ([`StickSlip::Exact`](crate::StickSlip::Exact)) cannot be used with
+    /// these settings.
+    #[error("exact stick-slip is not available here: {reason}")]
+    ExactStickUnsupported {
+        /// Why, and what is allowed.
+        reason: &'static str,
+    },
     /// The shape trajectory reported an error.
     #[error(transparent)]
     Gait(#[from] gaits::GaitError),

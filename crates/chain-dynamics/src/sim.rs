@@ -9,9 +9,10 @@ use crate::dynamics::{
     forward_dynamics_vec, inverse_dynamics_vec, solve_spd, twist_vec, vec_twist, vec_wrench,
 };
 use crate::environment::{
-    LineTerm, freeze_levels, local_velocities, newton_step_length, wrench_and_jacobian,
+    LineTerm, accumulate, freeze_levels, local_velocities, newton_step_length, wrench_and_jacobian,
     wrench_and_jacobian_frozen,
 };
+use crate::exact::{Component, ExactSolver};
 use crate::kinematics::ChainData;
 use crate::{Chain, ChainError, Environment};
 
@@ -259,6 +260,11 @@ pub struct RunStats {
     /// force evaluation). Zero for laws without a frozen form (user laws), which backtrack on
     /// the residual with force evaluations instead.
     pub line_search_evaluations: u64,
+    /// Exact stick-slip ([`StickSlip::Exact`]) only: iterations of the per-step friction
+    /// solve (active-set iterations, each one 3 x 3 solve; summed over the outer iterations
+    /// counted in `newton_iterations`). Its passes over the links' frozen laws (line-search
+    /// evaluations and assembly) are counted in `line_search_evaluations`.
+    pub friction_solver_iterations: u64,
     /// Fixed-step mode only: the step is coarser than the laws' automatic choice
     /// ([`Accuracy::steps_per_cycle_for`]), so results can be off by more than the stated
     /// accuracy. Never set in error-controlled mode.
@@ -274,6 +280,32 @@ pub enum InitialVelocity {
     Body(Twist),
     /// Zero body momentum, `xi = -A(r) r'` (the "falling cat" start).
     ZeroMomentum,
+}
+
+/// How a [`Simulation`] treats the set-valued (Coulomb-type) friction of a link velocity
+/// component at zero velocity ([`Simulation::with_stick_slip`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum StickSlip {
+    /// The sign is replaced by a linear ramp of half-width `eps` ([`Accuracy::regularization`],
+    /// [`Regularization`]); the step is solved by Newton's method (see [`Simulation`]). The
+    /// default.
+    #[default]
+    Regularized,
+    /// Opt-in, fixed steps only: no band. Each implicit step is solved exactly as the strictly
+    /// convex, piecewise-quadratic problem of model page §9 in the three body velocities,
+    /// `min 1/2 xi^T I(r+) xi - q^T xi + beta h sum_ij psi_ij(u_ij(xi))` (`psi` the Coulomb
+    /// level times `|u|` plus the viscous part's potential, per side), by an active-set method
+    /// over the stuck components (at most three) with an exact line search over the kinks; the
+    /// rotation of the transported momentum (which depends on the new heading) is iterated
+    /// around it, each iteration solved exactly. A component is stuck exactly (`u = 0`) while
+    /// its constraint force stays inside its bound, and slides at its level otherwise. With
+    /// stiction (law (5), `sigma > mu`) a component stuck at the step's start is weighted by
+    /// its static level `sigma m g` and a sliding one by its level at the previous step's
+    /// velocity (model page §9's convexification); it breaks away when its stick force reaches
+    /// `sigma m g`. Needs every law to be separable and shipped (viscous, Coulomb box or the
+    /// general law (5) per direction). See the crate page for what was measured.
+    Exact,
 }
 
 /// A simulation of the full dynamics (model page §2) of a chain in an environment under a shape
@@ -379,6 +411,11 @@ pub struct Simulation<G> {
     set_valued: Vec<bool>,
     /// Some link's law is set-valued (else no step is cut at switches).
     any_set_valued: bool,
+    /// The treatment of the set-valued friction (see [`StickSlip`]).
+    stick_slip: StickSlip,
+    /// The exact per-step friction solve (components `2 i` and `2 i + 1`: link `i`'s
+    /// tangential and normal velocity); empty unless [`StickSlip::Exact`].
+    exact: ExactSolver,
     /// Error control: the length (s) of a step that may contain a switch (see
     /// [`SWITCH_RESOLUTION`]).
     switch_resolution: f64,
@@ -659,6 +696,8 @@ impl<G: ShapeTrajectory> Simulation<G> {
             predicted_velocities: vec![Vector2::zeros(); n],
             set_valued,
             any_set_valued,
+            stick_slip: StickSlip::Regularized,
+            exact: ExactSolver::default(),
             switch_resolution: SWITCH_RESOLUTION * tolerance * time_scale,
             state: State {
                 time: 0.0,
@@ -684,6 +723,62 @@ impl<G: ShapeTrajectory> Simulation<G> {
                 ..RunStats::default()
             },
         })
+    }
+
+    /// The same simulation with the set-valued friction treated as `mode` says (see
+    /// [`StickSlip`]; the default is [`StickSlip::Regularized`]). Call it before the first step.
+    ///
+    /// # Errors
+    /// [`ChainError::ExactStickUnsupported`] for [`StickSlip::Exact`] under error control (it
+    /// takes fixed steps: set [`Accuracy::steps_per_cycle`] or [`Accuracy::time_step`]) or with
+    /// a law that is not a separable shipped law.
+    pub fn with_stick_slip(mut self, mode: StickSlip) -> Result<Self, ChainError> {
+        if mode == StickSlip::Exact {
+            if self.fixed_step.is_none() {
+                return Err(ChainError::ExactStickUnsupported {
+                    reason: "it takes fixed steps: set Accuracy::steps_per_cycle or \
+                             Accuracy::time_step (error control of it is not built yet)",
+                });
+            }
+            if self
+                .env
+                .links()
+                .iter()
+                .any(|l| l.frozen_level(&Vector2::zeros()).is_none())
+            {
+                return Err(ChainError::ExactStickUnsupported {
+                    reason: "every link's law must be a separable shipped law (viscous, \
+                             Coulomb box or the general law (5) per direction); the friction \
+                             circle, the projected law and user laws are not supported",
+                });
+            }
+            self.exact = ExactSolver::new(2 * self.chain.link_count());
+            self.stats.regularization = 0.0;
+        } else {
+            self.exact = ExactSolver::default();
+            self.stats.regularization = self.regularization.velocity_scale();
+        }
+        self.stick_slip = mode;
+        Ok(self)
+    }
+
+    /// The treatment of the set-valued friction (see [`with_stick_slip`](Self::with_stick_slip)).
+    pub fn stick_slip(&self) -> StickSlip {
+        self.stick_slip
+    }
+
+    /// Under [`StickSlip::Exact`], whether link `link`'s tangential and normal velocity
+    /// components are stuck at the end of the last step (velocity exactly zero, force the
+    /// constraint force inside its bound); `None` under [`StickSlip::Regularized`] or for a
+    /// link out of range.
+    pub fn stuck(&self, link: usize) -> Option<[bool; 2]> {
+        if self.stick_slip != StickSlip::Exact || link >= self.chain.link_count() {
+            return None;
+        }
+        Some([
+            self.exact.is_stuck(2 * link),
+            self.exact.is_stuck(2 * link + 1),
+        ])
     }
 
     /// Advance by one step: in error-controlled mode one accepted adaptive step, in fixed-step
@@ -996,11 +1091,6 @@ impl<G: ShapeTrajectory> Simulation<G> {
         let linear0 = st.momentum_world.xy();
         let half_step_per_mass = 0.5 * h / self.chain.total_mass();
         let com_body = self.data.com;
-        let env = &self.env;
-        let data = &self.data;
-        let lag = &self.lag[..];
-        let frozen = &self.frozen[..];
-        let evaluations = std::cell::Cell::new(0u64);
         // The pose at the end of the step for end velocity x: heading by the trapezoidal rule on
         // omega, centre of mass by the trapezoidal rule on the world linear momentum, and the
         // central link placed so that the chain's centre of mass is there. Returned as the
@@ -1017,6 +1107,16 @@ impl<G: ShapeTrajectory> Simulation<G> {
             );
             (com1 - offset, (c, s), heading, com1)
         };
+        if self.stick_slip == StickSlip::Exact {
+            let (x, f) = self.exact_solve(t1, &guess, &mu_hat, bh, end_pose)?;
+            self.finish_step(h, t1, x, f, end_pose);
+            return Ok(());
+        }
+        let env = &self.env;
+        let data = &self.data;
+        let lag = &self.lag[..];
+        let frozen = &self.frozen[..];
+        let evaluations = std::cell::Cell::new(0u64);
         // Residual of the implicit step and its (approximate) Jacobian at body velocity x.
         let eval = |x: &Vector3<f64>, forces: &mut [Vector2<f64>], terms: &mut [LineTerm]| {
             evaluations.set(evaluations.get() + 1);
@@ -1133,7 +1233,20 @@ impl<G: ShapeTrajectory> Simulation<G> {
                 residual: norm(&res),
             });
         }
-        let p1 = inertia * x + b;
+        self.finish_step(h, t1, x, f, end_pose);
+        Ok(())
+    }
+
+    /// The state update of an implicit step that found the end velocity `x` and wrench `f`.
+    fn finish_step(
+        &mut self,
+        h: f64,
+        t1: f64,
+        x: Vector3<f64>,
+        f: Vector3<f64>,
+        end_pose: impl Fn(&Vector3<f64>, &Vector3<f64>) -> EndPose,
+    ) {
+        let p1 = self.data.inertia * x + self.data.shape_momentum;
         let (pos1, _, heading1, com1) = end_pose(&x, &p1);
         let g1 = Pose::new(pos1.x, pos1.y, heading1);
         let s = &mut self.state;
@@ -1151,7 +1264,102 @@ impl<G: ShapeTrajectory> Simulation<G> {
         s.time = t1;
         s.steps += 1;
         local_velocities(&self.data, &x, &mut self.lag);
-        Ok(())
+        if self.stick_slip == StickSlip::Exact {
+            // A stuck component's velocity is zero exactly (not its rounding): its level in the
+            // next step is the static one.
+            for &j in self.exact.stuck_set() {
+                let v = &mut self.lag[j / 2];
+                if j % 2 == 0 {
+                    v.x = 0.0;
+                } else {
+                    v.y = 0.0;
+                }
+            }
+        }
+    }
+
+    /// The exact implicit step of [`StickSlip::Exact`]: the end velocity and the wrench (and
+    /// the link forces, into `self.forces`). The laws are frozen at `self.lag` (see
+    /// [`freeze_levels`]); the transported momentum's rotation with the new heading is iterated,
+    /// every iteration solving the step's convex problem exactly (see [`ExactSolver`]), until
+    /// the velocity changes by less than the Newton tolerance.
+    fn exact_solve(
+        &mut self,
+        t1: f64,
+        guess: &Vector3<f64>,
+        mu_hat: &Vector3<f64>,
+        bh: f64,
+        end_pose: impl Fn(&Vector3<f64>, &Vector3<f64>) -> EndPose,
+    ) -> Result<(Vector3<f64>, Vector3<f64>), ChainError> {
+        let inertia = self.data.inertia;
+        let b = self.data.shape_momentum;
+        for (i, (rows, law)) in self.data.rows.iter().zip(&self.frozen).enumerate() {
+            let Some(law) = law else {
+                return Err(ChainError::ExactStickUnsupported {
+                    reason: "a link's law has no frozen separable form",
+                });
+            };
+            let (level, viscous) = (law.levels(), law.viscous_coefficients());
+            self.exact.comps[2 * i] = Component {
+                a: rows.tangent,
+                d: rows.offset.x,
+                level: level[0],
+                viscous: viscous[0],
+            };
+            self.exact.comps[2 * i + 1] = Component {
+                a: rows.normal,
+                d: rows.offset.y,
+                level: level[1],
+                viscous: viscous[1],
+            };
+        }
+        let scale_z = self.chain.body_length();
+        let tolerance = self.accuracy.newton_tolerance;
+        let cap = 16 + 4 * self.exact.comps.len() as u32;
+        let mut x = *guess;
+        let (mut converged, mut outer, mut change) = (false, 0, f64::INFINITY);
+        for _ in 0..self.accuracy.max_newton_iterations {
+            outer += 1;
+            // The world momentum transported to the end frame at the current estimate of the
+            // end pose (as the regularised step's residual does).
+            let p_body = inertia * x + b;
+            let (pos1, (c, s), _, _) = end_pose(&x, &p_body);
+            let (ix, iy) = (-(c * pos1.x + s * pos1.y), s * pos1.x - c * pos1.y);
+            let fx = c * mu_hat.x + s * mu_hat.y;
+            let fy = -s * mu_hat.x + c * mu_hat.y;
+            let target = Vector3::new(fx, fy, mu_hat.z + ix * fy - iy * fx);
+            let Some(solved) = self.exact.solve(&inertia, &(target - b), bh, &x, true, cap) else {
+                break;
+            };
+            self.stats.friction_solver_iterations += u64::from(solved.iterations);
+            self.stats.line_search_evaluations += u64::from(solved.passes);
+            let dx = solved.x - x;
+            x = solved.x;
+            change = Vector3::new(dx.x, dx.y, dx.z * scale_z).norm();
+            if change <= tolerance {
+                converged = true;
+                break;
+            }
+        }
+        self.stats.newton_iterations += outer;
+        self.stats.force_evaluations += 1;
+        if !x.iter().all(|v| v.is_finite()) {
+            self.exact.clear_stuck();
+            return Err(ChainError::Diverged { time: t1 });
+        }
+        if !converged {
+            self.exact.clear_stuck();
+            return Err(ChainError::NewtonDidNotConverge {
+                time: t1,
+                residual: change,
+            });
+        }
+        let mut f = Vector3::zeros();
+        for i in 0..self.chain.link_count() {
+            let fl = Vector2::new(self.exact.force(2 * i), self.exact.force(2 * i + 1));
+            accumulate(&self.data, i, &fl, &mut f, &mut self.forces);
+        }
+        Ok((x, f))
     }
 
     /// The work and accuracy record of the run so far.
@@ -1484,6 +1692,10 @@ pub(crate) fn located_switch(
     }
     first
 }
+
+/// The end pose of an implicit step: the central link's position, the heading's (cos, sin),
+/// the heading and the centre of mass.
+type EndPose = (Vector2<f64>, (f64, f64), f64, Vector2<f64>);
 
 fn wrench_vec(w: &Wrench) -> Vector3<f64> {
     Vector3::new(w.fx, w.fy, w.tau)

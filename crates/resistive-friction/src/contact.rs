@@ -309,6 +309,22 @@ impl FrozenLevelLaw {
         self.level == [[0.0; 2]; 2]
     }
 
+    /// The Coulomb-type levels (N), `[tangential, normal]`, each `[v > 0, v < 0]`: the exact
+    /// law's force on a sliding component is `-level[0]` for `v > 0` and `+level[1]` for
+    /// `v < 0` (plus the viscous part), and at rest any force in `[-level[0], level[1]]` (for
+    /// the general law (5) frozen at `v_lag = 0`, the rest bounds `(-sigma_+ m g, sigma_- m g)`).
+    /// For solvers that treat the set-valued law exactly instead of through the band.
+    #[inline]
+    pub fn levels(&self) -> [[f64; 2]; 2] {
+        self.level
+    }
+
+    /// The viscous coefficients (kg/s), indexed as [`levels`](Self::levels).
+    #[inline]
+    pub fn viscous_coefficients(&self) -> [[f64; 2]; 2] {
+        self.viscous
+    }
+
     /// The force `(F_T, F_N)` (N) at link-frame velocity `v` (m/s) and the diagonal of its
     /// Jacobian, `(dF_T/dv_T, dF_N/dv_N)` (N s/m; the law is separable, so the rest is 0).
     #[inline(always)]
