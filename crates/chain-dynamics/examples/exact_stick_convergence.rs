@@ -5,10 +5,12 @@
 //! model page §8's error `|m - m_ref| / max(|m_ref|, floor)` (floors 1e-5 body lengths, 1e-6 W,
 //! 1e-6 N; the stride as the displacement vector's error) against the error-controlled model at
 //! tolerance 5e-9 (band 1e-2 tol L / T). Also the work per cycle: steps, Newton (outer)
-//! iterations, friction-solver iterations, force and line-search evaluations. The wall-clock
+//! iterations, friction-solver iterations, force and line-search evaluations; and the
+//! error-controlled model at tolerances 5e-5 to 5e-8 for comparison. The wall-clock
 //! column is indicative only (a loaded machine; speed claims come from criterion benches).
 //!
-//! `cargo run --release -p chain-dynamics --example exact_stick_convergence [coulomb|sand]`
+//! `cargo run --release -p chain-dynamics --example exact_stick_convergence [coulomb|sand]`;
+//! `... -- probe coulomb|sand exact|regularised STEPS` runs one case (for callgrind).
 
 use std::time::Instant;
 
@@ -104,7 +106,20 @@ fn error(m: f64, reference: f64, floor: f64) -> f64 {
 }
 
 fn main() -> Result<(), ChainError> {
-    let which = std::env::args().nth(1);
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    if args.first().map(String::as_str) == Some("probe") {
+        // `probe coulomb|sand exact|regularised STEPS`: one run (4 cycles) for callgrind.
+        let law = match args.get(1).map(String::as_str) {
+            Some("coulomb") => ContactLaw::coulomb_box(0.44, 0.22)?,
+            _ => Preset::FineSandSingleBladeTransverse.contact_law(),
+        };
+        let exact = args.get(2).map(String::as_str) == Some("exact");
+        let steps = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(256);
+        let c = run(law, Accuracy::fixed_steps_per_cycle(steps), exact)?;
+        println!("{c:?}");
+        return Ok(());
+    }
+    let which = args.first().cloned();
     let cases = [
         ("coulomb", ContactLaw::coulomb_box(0.44, 0.22)?),
         ("sand", Preset::FineSandSingleBladeTransverse.contact_law()),
@@ -115,6 +130,15 @@ fn main() -> Result<(), ChainError> {
             continue;
         }
         let reference = run(law, Accuracy::with_tolerance(5e-9), false)?;
+        // The reference's own error, against a run at a 10x tighter tolerance.
+        let tighter = run(law, Accuracy::with_tolerance(5e-10), false)?;
+        println!(
+            "## {name}: reference at 5e-9 against 5e-10: stride {:.2e}, power {:.2e}, head force {:.2e}",
+            (reference.displacement - tighter.displacement).norm()
+                / tighter.displacement.norm().max(1e-5 * body_length),
+            error(reference.power, tighter.power, 1e-6),
+            error(reference.head_force, tighter.head_force, 1e-6),
+        );
         println!(
             "## {name}: reference (error control 5e-9): stride {:.6e} m, power {:.6e} W, head force {:.6e} N; {} steps, {:.0} ms",
             reference.displacement.norm(),
@@ -127,15 +151,32 @@ fn main() -> Result<(), ChainError> {
             "| scheme | steps/cycle (tried) | stride err | power err | head force err | Newton (outer) it | solver it | force evals | line-search evals | ms (indicative) |"
         );
         println!("|---|---|---|---|---|---|---|---|---|---|");
+        let mut rows: Vec<(String, Accuracy, bool)> = Vec::new();
         for exact in [true, false] {
             for steps in [64usize, 128, 256, 512, 1024, 2048, 4096, 6400, 12800] {
                 let label = if exact { "exact" } else { "regularised 1e-5" };
-                match run(law, Accuracy::fixed_steps_per_cycle(steps), exact) {
+                rows.push((
+                    format!("{label} | {steps}"),
+                    Accuracy::fixed_steps_per_cycle(steps),
+                    exact,
+                ));
+            }
+        }
+        for tol in [5e-5, 5e-6, 5e-7, 5e-8] {
+            rows.push((
+                format!("error control {tol:e} | -"),
+                Accuracy::with_tolerance(tol),
+                false,
+            ));
+        }
+        {
+            for (label, accuracy, exact) in rows {
+                match run(law, accuracy, exact) {
                     Ok(c) => {
                         let stride = (c.displacement - reference.displacement).norm()
                             / reference.displacement.norm().max(1e-5 * body_length);
                         println!(
-                            "| {label} | {steps} ({}) | {:.2e} | {:.2e} | {:.2e} | {} | {} | {} | {} | {:.1} |",
+                            "| {label} ({}) | {:.2e} | {:.2e} | {:.2e} | {} | {} | {} | {} | {:.1} |",
                             c.work.steps,
                             stride,
                             error(c.power, reference.power, 1e-6),
@@ -147,7 +188,7 @@ fn main() -> Result<(), ChainError> {
                             c.millis
                         );
                     }
-                    Err(e) => println!("| {label} | {steps} | failed: {e} |"),
+                    Err(e) => println!("| {label} | failed: {e} |"),
                 }
             }
         }

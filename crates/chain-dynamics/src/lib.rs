@@ -48,6 +48,34 @@
 //! laws' choice. [`QuasiStatic`] is the inertia-free fast path (model page §7): the viscous
 //! resistive connection, and the Coulomb box law by convex dissipation minimisation.
 //!
+//! ## Exact stick-slip (opt-in, fixed steps)
+//! [`Simulation::with_stick_slip`]`(`[`StickSlip::Exact`]`)` replaces the regularisation band of
+//! the Coulomb-type laws by an exact solve of each implicit step (model page §9): the step is the
+//! minimiser of a strictly convex, piecewise-quadratic function of the three body velocities,
+//! found by an active-set method over the stuck link components (at most three) with an exact
+//! line search over the kinks, so a stuck component's velocity is zero and its force inside its
+//! bound, and a sliding one's force is at its level opposite its velocity (tests:
+//! `tests/exact_stick.rs`, the solver's KKT conditions in its unit tests). With stiction a
+//! component stuck at the step's start is weighted by `sigma m g`, a sliding one by its level at
+//! the previous step's velocity. It takes fixed steps and the separable shipped laws; the default
+//! stays the regularised law.
+//!
+//! Measured (`cargo run --release -p chain-dynamics --example exact_stick_convergence`; 11-link
+//! robot, A 30 deg, f 1 Hz, cycle 4 from rest; error as model page §8 against error control at
+//! 5e-9, itself within 1.2e-6 of 5e-10): at equal steps per cycle the exact step and the
+//! regularised one (band 1e-5 m/s) have the same error to within its scatter, so at fixed steps
+//! the band is not what limits accuracy; the step is, as stick and slip switch inside steps (the
+//! errors fall roughly as `1/n` with a scatter of 2-5x). Coulomb 0.44/0.22: stride, power and
+//! head-link force within 2.0e-3, 1.6e-3, 1.1e-2 at 256 steps, 8.5e-4, 9.8e-5, 3.7e-4 at 1024,
+//! 7.0e-5, 1.5e-5, 8.4e-5 at 12 800; fine sand: 3.4e-3, 2.0e-4, 2.7e-2 at 256, 6.4e-4, 8.9e-4,
+//! 5.5e-3 at 1024, 5.2e-4, 1.3e-5, 1.1e-5 at 12 800. Error control at 5e-7 does better with
+//! fewer steps (Coulomb 1692 steps tried: 2.2e-5, 1.4e-5, 5.6e-6; fine sand 3105: 3.2e-5,
+//! 9.4e-6, 1.2e-5), because it locates the switches. The exact step's work per step (256 to
+//! 12 800 steps per cycle): 3.8 to 2.0 outer iterations (the new heading's rotation of the momentum, each
+//! solved exactly), 6.3 to 2.6 active-set iterations in all, and 21 to 9 passes over the links'
+//! frozen laws (no kinematics), against the regularised step's 3.4 to 2.0 Newton iterations and
+//! 3.9 to 2.0 force evaluations.
+//!
 //! ## The actuated model
 //! [`ActuatedSimulation`] makes the joint angles state (`N + 2` degrees of freedom) under joint
 //! torques from a [`JointActuation`] (a servo model, an ideal [`TorqueFeed`], a user's model), in

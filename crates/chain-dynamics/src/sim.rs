@@ -304,7 +304,16 @@ pub enum StickSlip {
     /// its static level `sigma m g` and a sliding one by its level at the previous step's
     /// velocity (model page §9's convexification); it breaks away when its stick force reaches
     /// `sigma m g`. Needs every law to be separable and shipped (viscous, Coulomb box or the
-    /// general law (5) per direction). See the crate page for what was measured.
+    /// general law (5) per direction).
+    ///
+    /// Measured (11-link robot, A 30 deg, f 1 Hz, Coulomb 0.44/0.22 and fine sand; the crate
+    /// page has the figures and `examples/exact_stick_convergence.rs` the table): at equal
+    /// steps per cycle it is as accurate as the regularised fixed step (band 1e-5 m/s), both
+    /// about first order in the step with a scatter, since stick and slip still switch inside
+    /// steps; error control at 5e-7, which locates the switches, is more accurate with fewer
+    /// steps. Its use today is a step without a band parameter whose every state satisfies the
+    /// set-valued law exactly (for checks, and as the building block of event location or an
+    /// order-raising scheme).
     Exact,
 }
 
@@ -355,6 +364,9 @@ pub enum StickSlip {
 ///   what the estimate sees), instead of being shortened by the controller. On a periodic gait
 ///   the steps never cross a period boundary and each cycle first proposes the previous cycle's
 ///   accepted steps.
+///
+/// [`StickSlip::Exact`] (opt-in, fixed steps) replaces the regularised law and Newton's method
+/// by an exact solve of the same implicit step's convex problem (see [`StickSlip`]).
 ///
 /// Why this and not an explicit or general-purpose stiff solver: inside the regularisation band
 /// the Coulomb-type laws have slopes `m g mu / eps` (about 3e4 N s/m for 33 g links at

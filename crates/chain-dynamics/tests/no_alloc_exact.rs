@@ -1,6 +1,6 @@
 //! The exact stick-slip step ([`StickSlip::Exact`]) allocates nothing: a counting global
-//! allocator around `Simulation::step`. Only allocations made by the stepping thread itself are counted (the test
-//! harness's own threads may allocate at any time, and did on a loaded CI machine).
+//! allocator around `Simulation::step`. Only allocations made by the stepping thread itself are
+//! counted (the test harness's own threads may allocate at any time).
 #![allow(unsafe_code)] // a GlobalAlloc impl is unsafe by definition; it only forwards to System.
 
 use std::alloc::{GlobalAlloc, Layout, System};
