@@ -110,6 +110,14 @@ const BOUND_SLACK: f64 = 1e-12;
 /// the metric of the piece's Hessian) above this fraction of the product of their norms.
 const INDEPENDENCE: f64 = 1e-10;
 
+/// A component whose velocity is below this fraction of the size of its terms (`|a| |x| + |d|`)
+/// counts as at zero when the iteration cannot descend otherwise (rounding at a kink).
+const NEAR_ZERO: f64 = 1e-12;
+
+/// A move towards the piece's minimiser shorter than this fraction of the iterate's size is
+/// rounding: the iterate is that minimiser.
+const ROUNDING: f64 = 1024.0 * f64::EPSILON;
+
 /// The outcome of one [`ExactSolver::solve`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) struct Solve {
@@ -374,7 +382,9 @@ impl ExactSolver {
             let piece = self.piece(m, q, w)?;
             let d = piece.x - x;
             let scale = x.abs().max() + piece.x.abs().max();
-            if d.abs().max() <= 4.0 * f64::EPSILON * scale {
+            // At the piece's minimiser to rounding (the solves' rounding is a few hundred ulps
+            // of the largest entry; a smaller move would leave `x` where it is).
+            if d.abs().max() <= ROUNDING * scale {
                 // At the piece's minimiser: the multipliers decide.
                 x = piece.x;
                 self.lambda = piece.lambda;
@@ -458,19 +468,27 @@ impl ExactSolver {
             if g >= 0.0 {
                 // Not a descent direction: a component at zero velocity outside the stuck set
                 // blocks it (it would have to stick).
-                let mut added = false;
-                for j in 0..self.comps.len() {
-                    if !self.stuck_flag[j]
-                        && self.u[j] == 0.0
-                        && self.comps[j].can_stick()
-                        && Some(j) != released
-                        && self.independent(&m_chol, j)
-                    {
-                        self.add_stuck(j);
-                        added = true;
-                        break;
+                // Also one at zero to rounding (its side then flips back and forth between
+                // pieces): the nearest to zero, relative to the size of its terms.
+                let xs = x.abs().max();
+                let mut nearest: Option<(usize, f64)> = None;
+                for (j, c) in self.comps.iter().enumerate() {
+                    if self.stuck_flag[j] || !c.can_stick() || Some(j) == released {
+                        continue;
+                    }
+                    let size = c.a.abs().max() * xs + c.d.abs();
+                    let r = self.u[j].abs() / size.max(f64::MIN_POSITIVE);
+                    if r <= NEAR_ZERO && nearest.is_none_or(|(_, b)| r < b) {
+                        nearest = Some((j, r));
                     }
                 }
+                let added = match nearest {
+                    Some((j, _)) if self.independent(&m_chol, j) => {
+                        self.add_stuck(j);
+                        true
+                    }
+                    _ => false,
+                };
                 released = None;
                 if !added {
                     // Rounding: the iterate is the piece's minimiser to within it.

@@ -1340,7 +1340,14 @@ impl<G: ShapeTrajectory> Simulation<G> {
             let fx = c * mu_hat.x + s * mu_hat.y;
             let fy = -s * mu_hat.x + c * mu_hat.y;
             let target = Vector3::new(fx, fy, mu_hat.z + ix * fy - iy * fx);
-            let Some(solved) = self.exact.solve(&inertia, &(target - b), bh, &x, true, cap) else {
+            let q = target - b;
+            // Warm from the last stuck set; should that fail (the iteration cap), cold from the
+            // current estimate.
+            let Some(solved) = self
+                .exact
+                .solve(&inertia, &q, bh, &x, true, cap)
+                .or_else(|| self.exact.solve(&inertia, &q, bh, &x, false, cap))
+            else {
                 break;
             };
             self.stats.friction_solver_iterations += u64::from(solved.iterations);

@@ -222,6 +222,24 @@ fn the_regularised_model_approaches_the_exact_one_as_the_band_shrinks() {
     }
 }
 
+/// Every exact step is solved at its first try (no step retried as halves). Before the
+/// solver took a move of a few ulps towards the piece's minimiser as arrival, it cycled there
+/// until its iteration cap at two steps of this run (t = 2.501 s and 3.495 s).
+#[test]
+fn exact_steps_are_solved_without_retries() {
+    let chain = Chain::prototype_11_link();
+    let gait = PaperGait::forward_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11)).unwrap();
+    let mut sim = exact(
+        &chain,
+        ContactLaw::coulomb_box(0.44, 0.22).unwrap(),
+        gait,
+        Accuracy::fixed_steps_per_cycle(2048),
+    );
+    sim.advance_to(2.6).unwrap();
+    let stats = sim.run_stats();
+    assert_eq!(stats.steps_rejected, 0, "{stats:?}");
+}
+
 #[test]
 fn unsupported_settings_are_refused() {
     let chain = Chain::prototype_11_link();
