@@ -74,7 +74,11 @@
 //! 12 800 steps per cycle): 3.8 to 2.0 outer iterations (the new heading's rotation of the momentum, each
 //! solved exactly), 6.3 to 2.6 active-set iterations in all, and 21 to 9 passes over the links'
 //! frozen laws (no kinematics), against the regularised step's 3.4 to 2.0 Newton iterations and
-//! 3.9 to 2.0 force evaluations.
+//! 3.9 to 2.0 force evaluations. In instructions (callgrind, the example's `probe` mode, the
+//! marginal cost of a step between 256 and 1024 steps per cycle, with the example's per-step
+//! sampling of torques and forces): about 24 000 per exact step on either law, against 12 600
+//! (fine sand) and 10 800 (Coulomb) per regularised step; two thirds of the exact step's are
+//! the active-set solver's, which re-assembles the piece over every link at each iteration.
 //!
 //! ## The actuated model
 //! [`ActuatedSimulation`] makes the joint angles state (`N + 2` degrees of freedom) under joint
