@@ -92,6 +92,28 @@ pub enum MetricsError {
         /// What differs (scenario, grid, nereis version, a row's axis values).
         what: String,
     },
+    /// A results file without the `fingerprint` column (written by an older nereis, or by
+    /// [`write_csv`](crate::write_csv)) holds rows: nothing proves they are this sweep's.
+    #[error(
+        "{path}: cannot resume: the file has no `fingerprint` column (an older nereis wrote it), \
+         so nothing proves its rows are this sweep's; run without --resume to start it afresh, \
+         or move it away (its rows stay readable) and run again"
+    )]
+    UnprovenResults {
+        /// The file.
+        path: PathBuf,
+    },
+    /// Another sweep is writing this output (it holds the lock on `lock`).
+    #[error(
+        "{path}: another sweep is writing this file (it holds the lock on {lock}); wait for it \
+         to end or use another output file"
+    )]
+    OutputLocked {
+        /// The results file.
+        path: PathBuf,
+        /// The file whose lock is held (the sidecar `FILE.meta.json` or the file itself).
+        lock: PathBuf,
+    },
     /// An output path that must not be written (a FIFO, a symbolic link, a directory, the
     /// scenario file itself).
     #[error("{path}: {reason}")]

@@ -128,9 +128,16 @@
 //! already in the file when rerun (and reruns error rows with [`RunOptions::retry_failed`]),
 //! drops a truncated last line left by a kill, and rewrites the file sorted at the end through
 //! a uniquely named temporary file and an atomic rename. A fingerprint of the canonical
-//! scenario, the grid and the version ([`Fingerprint`]) is written next to the file
-//! (`FILE.meta.json`) and a resume refuses a file whose fingerprint differs, saying what
-//! differs. Rows are checked when read ([`read_results`]: numbers parse, metrics are finite).
+//! scenario, the grid and the version ([`Fingerprint`]) ends every row (the
+//! [`FINGERPRINT_COLUMN`]), so the file alone proves which sweep wrote it, and is written next
+//! to the file (`FILE.meta.json`); a resume refuses a row or sidecar whose fingerprint differs,
+//! saying what differs, and an older file without the column. While it runs, the sweep holds an
+//! exclusive lock on the sidecar and the file: a second sweep of the same output fails at once.
+//! Rows are checked when read ([`read_results`]: numbers parse, metrics are finite).
+//!
+//! **Threads.** [`RunOptions::threads`] asks for a pool of that many threads; it is bounded by
+//! the machine ([`std::thread::available_parallelism`]) and by the points to run
+//! ([`sweep_threads`], which front ends with their own pools use too).
 //!
 //! **Shards.** [`Shard`] `{ k, n }` (0-based `k < n`) runs the `k`-th contiguous block of
 //! indices, so the shards' files, concatenated in `k` order with all headers but the first
@@ -189,9 +196,10 @@ pub use scenario::{
     json_schema, parse_phase_lag,
 };
 pub use sweep::{
-    Axis, AxisEntry, AxisValue, FileRun, Fingerprint, Grid, MAX_GRID_POINTS, Progress, Row,
-    RowMetrics, RunOptions, Setter, Shard, Sweep, VERSION, check_output_path, csv_header,
-    fingerprint_path, parse_results_text, read_results, to_json, write_csv,
+    Axis, AxisEntry, AxisValue, FINGERPRINT_COLUMN, FileRun, Fingerprint, Grid, MAX_GRID_POINTS,
+    Progress, Row, RowMetrics, RunOptions, Setter, Shard, Sweep, VERSION, check_output_path,
+    csv_header, fingerprint_path, parse_results_text, read_results, sweep_threads, to_json,
+    write_csv,
 };
 pub use torques::JointRequirements;
 

@@ -4,8 +4,8 @@
 //! [`Sweep::run_to_file`].
 
 use std::collections::{BTreeMap, HashSet};
-use std::fs::OpenOptions;
-use std::io::Write;
+use std::fs::{File, OpenOptions, TryLockError};
+use std::io::{Read, Seek, Write};
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -506,10 +506,31 @@ pub struct Progress {
     pub index: usize,
 }
 
+/// The worker threads a sweep asked for `requested` runs `points` points on: at most
+/// `requested`, at most the threads this machine runs at once
+/// ([`std::thread::available_parallelism`], which honours CPU affinity and cgroup quotas), at
+/// most one per point, and at least 1. Sweeps are CPU-bound, so threads beyond these only cost
+/// their start-up (a pool of 4,000 threads took 42 s to run 3 points on 2 cores).
+///
+/// [`Sweep::run`] and [`Sweep::run_to_file`] build their pools of this size, and front ends
+/// that build their own pool (the Python bindings) call it too.
+///
+/// # Example
+/// ```
+/// let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+/// assert_eq!(nereis_metrics::sweep_threads(4000, 3), cores.min(3));
+/// assert_eq!(nereis_metrics::sweep_threads(1, 0), 1);
+/// ```
+pub fn sweep_threads(requested: usize, points: usize) -> usize {
+    let machine = std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get);
+    requested.min(machine).min(points).max(1)
+}
+
 /// How to run a sweep.
 #[derive(Clone, Copy)]
 pub struct RunOptions<'a> {
-    /// Worker threads (`None`, the default: rayon's global pool, one per core).
+    /// Worker threads (`None`, the default: rayon's global pool, one per core). A request is
+    /// bounded by the machine and the points to run ([`sweep_threads`]).
     pub threads: Option<usize>,
     /// Run only this shard (default: the whole grid).
     pub shard: Option<Shard>,
@@ -877,7 +898,9 @@ fn csv_line(cells: &[String]) -> Result<Vec<u8>, MetricsError> {
     })
 }
 
-/// Writes rows as CSV with the header of [`csv_header`] (the axis names taken from `grid`).
+/// Writes rows as CSV with the header of [`csv_header`] (the axis names taken from `grid`),
+/// without the [`FINGERPRINT_COLUMN`] of [`Sweep::run_to_file`]'s files (an export: such a file
+/// is read by [`read_results`] but not resumed).
 ///
 /// # Errors
 /// [`MetricsError::Serialize`] if writing fails.
@@ -914,25 +937,43 @@ fn io_err(path: &Path) -> impl Fn(std::io::Error) -> MetricsError + '_ {
 
 /// A results file read back: its header, rows (file order) and the length of its valid prefix.
 struct ResultsFile {
+    /// The columns of [`csv_header`] (without the [`FINGERPRINT_COLUMN`]).
     header: Vec<String>,
+    /// Whether the header ends with the [`FINGERPRINT_COLUMN`].
+    fingerprinted: bool,
     header_line: String,
-    rows: Vec<Row>,
+    rows: Vec<FileRow>,
     valid_len: usize,
 }
 
+impl ResultsFile {
+    fn empty() -> Self {
+        Self {
+            header: Vec::new(),
+            fingerprinted: false,
+            header_line: String::new(),
+            rows: Vec::new(),
+            valid_len: 0,
+        }
+    }
+}
+
+/// A row of a results file, its fingerprint cell (in a file that has the column) and its line.
+struct FileRow {
+    row: Row,
+    fingerprint: Option<String>,
+    line: usize,
+}
+
 /// Parses a results file's text. Only newline-terminated lines are complete; a kill mid-write
-/// leaves a partial last line, which is dropped (and cut off the file before appending).
+/// leaves a partial last line, which is dropped (and cut off the file before appending). Files
+/// with and without the [`FINGERPRINT_COLUMN`] are read.
 fn parse_results(path: &Path, text: &str) -> Result<ResultsFile, MetricsError> {
     let valid_len = text.rfind('\n').map_or(0, |i| i + 1);
     let complete = &text[..valid_len];
     let mut lines = complete.lines();
     let Some(header_line) = lines.next() else {
-        return Ok(ResultsFile {
-            header: Vec::new(),
-            header_line: String::new(),
-            rows: Vec::new(),
-            valid_len: 0,
-        });
+        return Ok(ResultsFile::empty());
     };
     let record = |line: &str| {
         csv::ReaderBuilder::new()
@@ -947,22 +988,44 @@ fn parse_results(path: &Path, text: &str) -> Result<ResultsFile, MetricsError> {
         line: n,
         message,
     };
-    let header: Vec<String> = record(header_line)
+    let mut header: Vec<String> = record(header_line)
         .map_err(|e| parse(1, e.to_string()))?
         .map(|r| r.iter().map(str::to_owned).collect())
         .unwrap_or_default();
+    let fingerprinted = header.last().is_some_and(|h| h == FINGERPRINT_COLUMN);
+    if fingerprinted {
+        header.pop();
+    }
     let mut rows = Vec::new();
     for (i, line) in lines.enumerate() {
         if line.is_empty() {
             continue;
         }
-        let rec = record(line)
+        let mut rec = record(line)
             .map_err(|e| parse(i + 2, e.to_string()))?
             .unwrap_or_default();
-        rows.push(Row::from_cells(&header, &rec).map_err(|m| parse(i + 2, m))?);
+        let fingerprint = if fingerprinted {
+            if rec.len() != header.len() + 1 {
+                return Err(parse(
+                    i + 2,
+                    format!("{} fields, expected {}", rec.len(), header.len() + 1),
+                ));
+            }
+            let cell = rec.get(header.len()).unwrap_or("").to_owned();
+            rec.truncate(header.len());
+            Some(cell)
+        } else {
+            None
+        };
+        rows.push(FileRow {
+            row: Row::from_cells(&header, &rec).map_err(|m| parse(i + 2, m))?,
+            fingerprint,
+            line: i + 2,
+        });
     }
     Ok(ResultsFile {
         header,
+        fingerprinted,
         header_line: cut(header_line),
         rows,
         valid_len,
@@ -976,7 +1039,7 @@ fn parse_results(path: &Path, text: &str) -> Result<ResultsFile, MetricsError> {
 pub fn parse_results_text(path: &Path, text: &str) -> Result<Vec<Row>, MetricsError> {
     let mut by_index = BTreeMap::new();
     for r in parse_results(path, text)?.rows {
-        by_index.insert(r.index, r);
+        by_index.insert(r.row.index, r.row);
     }
     Ok(by_index.into_values().collect())
 }
@@ -984,7 +1047,9 @@ pub fn parse_results_text(path: &Path, text: &str) -> Result<Vec<Row>, MetricsEr
 /// Reads a CSV results file (a sweep's output, or several shards' outputs concatenated with
 /// their headers dropped but the first) and returns its rows in grid order, one per index
 /// (the last occurrence wins). A truncated last line is dropped; every other row is checked
-/// (numbers parse, metrics finite, metrics or an error).
+/// (numbers parse, metrics finite, metrics or an error). Files with the
+/// [`FINGERPRINT_COLUMN`] (those of [`Sweep::run_to_file`]) and without it (older files,
+/// [`write_csv`]) are read alike; the fingerprints are checked by a resume, not here.
 ///
 /// # Errors
 /// [`MetricsError::Io`] if the file cannot be read, [`MetricsError::Parse`] for a malformed
@@ -998,8 +1063,13 @@ pub fn read_results(path: impl AsRef<Path>) -> Result<Vec<Row>, MetricsError> {
 /// The version written into result fingerprints.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");
 
-/// What a results file was made from: written next to it as `FILE.meta.json` and checked by
-/// [`Sweep::run_to_file`] on resume.
+/// The last column of the files of [`Sweep::run_to_file`]: every row's
+/// [`Fingerprint::cell`], so that the file alone proves which sweep wrote each row.
+pub const FINGERPRINT_COLUMN: &str = "fingerprint";
+
+/// What a results file was made from: each row of the file carries it ([`Fingerprint::cell`]
+/// in the [`FINGERPRINT_COLUMN`]), it is written next to the file as `FILE.meta.json`, and
+/// [`Sweep::run_to_file`] checks both on resume.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Fingerprint {
@@ -1011,6 +1081,56 @@ pub struct Fingerprint {
     pub grid: String,
     /// The axis names, outermost first.
     pub axes: Vec<String>,
+}
+
+impl Fingerprint {
+    /// The fingerprint as one CSV cell, `VERSION:SCENARIO:GRID` (the nereis version and the two
+    /// hashes; the axes are the file's header), as every row of a results file ends.
+    ///
+    /// # Example
+    /// ```
+    /// use nereis_metrics::{Axis, Grid, Scenario, Sweep, VERSION};
+    /// let sweep = Sweep::new(Scenario::default(), Grid::new(vec![Axis::new("gait.amplitude_deg", [20.0])]))?;
+    /// let f = sweep.fingerprint();
+    /// assert_eq!(f.cell(), format!("{VERSION}:{}:{}", f.scenario, f.grid));
+    /// # Ok::<(), nereis_metrics::MetricsError>(())
+    /// ```
+    pub fn cell(&self) -> String {
+        format!("{}:{}:{}", self.nereis, self.scenario, self.grid)
+    }
+
+    /// Parses [`Fingerprint::cell`] (`None` if malformed), with these axes.
+    fn from_cell(cell: &str, axes: &[String]) -> Option<Self> {
+        let mut parts = cell.rsplitn(3, ':');
+        let grid = parts.next()?;
+        let scenario = parts.next()?;
+        let nereis = parts.next()?;
+        Some(Self {
+            nereis: nereis.to_owned(),
+            scenario: scenario.to_owned(),
+            grid: grid.to_owned(),
+            axes: axes.to_vec(),
+        })
+    }
+
+    /// What differs between this sweep's fingerprint and `found` (empty if nothing).
+    fn differences(&self, found: &Fingerprint) -> Vec<String> {
+        let mut differs = Vec::new();
+        if found.scenario != self.scenario {
+            differs.push("the scenario differs (another file or other values)".to_owned());
+        }
+        if found.grid != self.grid || found.axes != self.axes {
+            differs.push("the grid differs (other --vary keys or values)".to_owned());
+        }
+        if found.nereis != self.nereis {
+            differs.push(format!(
+                "it was written by nereis {}, this is {}",
+                cut(&found.nereis),
+                self.nereis
+            ));
+        }
+        differs
+    }
 }
 
 fn fnv1a(bytes: &[u8]) -> String {
@@ -1279,15 +1399,18 @@ impl Sweep {
         }
     }
 
+    /// Runs `f` on rayon's global pool (`threads = None`) or on a pool of
+    /// [`sweep_threads`]`(n, points)` threads.
     fn in_pool<T: Send>(
         threads: Option<usize>,
+        points: usize,
         f: impl FnOnce() -> T + Send,
     ) -> Result<T, MetricsError> {
         match threads {
             None => Ok(f()),
             Some(n) => {
                 let pool = rayon::ThreadPoolBuilder::new()
-                    .num_threads(n.max(1))
+                    .num_threads(sweep_threads(n, points))
                     .build()
                     .map_err(|e| MetricsError::ThreadPool {
                         message: e.to_string(),
@@ -1303,7 +1426,8 @@ impl Sweep {
     }
 
     /// Runs every point of the grid (or of `options.shard`) in parallel and returns the rows in
-    /// grid order, whatever the number of threads.
+    /// grid order, whatever the number of threads (`options.threads`, bounded by
+    /// [`sweep_threads`]).
     ///
     /// # Errors
     /// [`MetricsError::ThreadPool`] if a pool of `options.threads` cannot be built. Points that
@@ -1312,7 +1436,7 @@ impl Sweep {
         let range = self.range(options);
         let total = range.len();
         let done = AtomicUsize::new(0);
-        Self::in_pool(options.threads, || {
+        Self::in_pool(options.threads, total, || {
             range
                 .into_par_iter()
                 .map(|index| {
@@ -1331,9 +1455,10 @@ impl Sweep {
     }
 
     /// Reads the rows of an existing results file for a resume, checking that the file belongs
-    /// to this sweep: its fingerprint sidecar (if any), its header, and every row's index and
-    /// axis values.
-    fn existing(&self, path: &Path) -> Result<(ResultsFile, usize), MetricsError> {
+    /// to this sweep: its header, every row's fingerprint cell, index and axis values, and the
+    /// sidecar's fingerprint (`sidecar`, its text; empty if there is none). The rows decide: a
+    /// file without the fingerprint column is refused unless it has no rows.
+    fn existing(&self, path: &Path, sidecar: &str) -> Result<(ResultsFile, usize), MetricsError> {
         let mismatch = |what: String| MetricsError::ResumeMismatch {
             path: path.to_path_buf(),
             what,
@@ -1341,22 +1466,16 @@ impl Sweep {
         let text = match std::fs::read_to_string(path) {
             Ok(text) => text,
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-                return Ok((
-                    ResultsFile {
-                        header: Vec::new(),
-                        header_line: String::new(),
-                        rows: Vec::new(),
-                        valid_len: 0,
-                    },
-                    0,
-                ));
+                return Ok((ResultsFile::empty(), 0));
             }
             Err(e) => return Err(io_err(path)(e)),
         };
         let file = parse_results(path, &text)?;
-        let header = self.header();
-        if !file.header.is_empty() && file.header != header {
-            let expected = String::from_utf8_lossy(&csv_line(&header)?)
+        if file.header.is_empty() {
+            return Ok((file, text.len()));
+        }
+        if file.header != self.header() {
+            let expected = String::from_utf8_lossy(&csv_line(&self.file_header())?)
                 .trim_end()
                 .to_owned();
             return Err(MetricsError::HeaderMismatch {
@@ -1365,39 +1484,51 @@ impl Sweep {
                 found: file.header_line,
             });
         }
-        let meta = fingerprint_path(path);
-        match std::fs::read_to_string(&meta) {
-            Ok(text) => {
-                let found: Fingerprint = serde_json::from_str(&text).map_err(|e| {
-                    mismatch(format!(
-                        "its fingerprint {} is unreadable ({e})",
-                        meta.display()
-                    ))
-                })?;
-                let mine = self.fingerprint();
-                let mut differs = Vec::new();
-                if found.scenario != mine.scenario {
-                    differs.push("the scenario differs (another file or other values)".to_owned());
-                }
-                if found.grid != mine.grid || found.axes != mine.axes {
-                    differs.push("the grid differs (other --vary keys or values)".to_owned());
-                }
-                if found.nereis != mine.nereis {
-                    differs.push(format!(
-                        "it was written by nereis {}, this is {}",
-                        cut(&found.nereis),
-                        mine.nereis
-                    ));
-                }
-                if !differs.is_empty() {
-                    return Err(mismatch(differs.join("; ")));
-                }
+        if !file.fingerprinted {
+            if file.rows.is_empty() {
+                // An older file's header and no row: nothing to keep, so it starts afresh.
+                return Ok((ResultsFile::empty(), text.len()));
             }
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-            Err(e) => return Err(io_err(&meta)(e)),
+            return Err(MetricsError::UnprovenResults {
+                path: path.to_path_buf(),
+            });
         }
+        let mine = self.fingerprint();
+        if !sidecar.trim().is_empty() {
+            let meta = fingerprint_path(path);
+            let found: Fingerprint = serde_json::from_str(sidecar).map_err(|e| {
+                mismatch(format!(
+                    "its fingerprint {} is unreadable ({e})",
+                    meta.display()
+                ))
+            })?;
+            let differs = mine.differences(&found);
+            if !differs.is_empty() {
+                return Err(mismatch(format!(
+                    "{}: {}",
+                    meta.display(),
+                    differs.join("; ")
+                )));
+            }
+        }
+        let cell = mine.cell();
         let len = self.len();
-        for row in &file.rows {
+        for r in &file.rows {
+            let row = &r.row;
+            if r.fingerprint.as_deref() != Some(cell.as_str()) {
+                let found = r.fingerprint.as_deref().unwrap_or("");
+                let differs = Fingerprint::from_cell(found, &mine.axes)
+                    .map(|f| mine.differences(&f))
+                    .filter(|d| !d.is_empty())
+                    .map_or_else(
+                        || format!("its fingerprint `{}` is not this sweep's", cut(found)),
+                        |d| d.join("; "),
+                    );
+                return Err(mismatch(format!(
+                    "row {} (line {}) was written by another sweep: {differs}",
+                    row.index, r.line
+                )));
+            }
             let same = row.index < len && {
                 let point = self.grid.point(row.index).unwrap_or_default();
                 point.len() == row.axes.len()
@@ -1413,6 +1544,14 @@ impl Sweep {
         Ok((file, text.len()))
     }
 
+    /// The header of the files [`Sweep::run_to_file`] writes: [`Sweep::header`] and
+    /// [`FINGERPRINT_COLUMN`].
+    pub fn file_header(&self) -> Vec<String> {
+        let mut h = self.header();
+        h.push(FINGERPRINT_COLUMN.to_owned());
+        h
+    }
+
     /// Runs the grid (or `options.shard`) writing each finished row to the CSV file `path` as
     /// it completes, and with `options.resume` (the default) resumes from that file: rows
     /// already in it are not recomputed (error rows are, with `options.retry_failed`). At the
@@ -1421,16 +1560,33 @@ impl Sweep {
     ///
     /// While running, rows land in completion order (each row carries its index) and each is
     /// flushed as soon as it is written, so killing the process loses no finished point; a
-    /// partially written last line is detected and dropped on the next run. The fingerprint
-    /// ([`Sweep::fingerprint`]) is written next to the file (`FILE.meta.json`, see
-    /// [`fingerprint_path`]) and a resume refuses a file whose fingerprint differs. Points are
+    /// partially written last line is detected and dropped on the next run. Points are
     /// generated lazily, so the grid's size costs no memory.
+    ///
+    /// **Fingerprints.** Every row ends with this sweep's [`Fingerprint::cell`] (the
+    /// [`FINGERPRINT_COLUMN`]: nereis version, canonical scenario, grid), so the file alone
+    /// proves which sweep wrote each row: a resume refuses a file with a row of another sweep
+    /// (naming what differs) and a file without the column (an older one) that has rows. The
+    /// fingerprint is also written next to the file (`FILE.meta.json`, see
+    /// [`fingerprint_path`]), for people and tools, and a resume refuses a sidecar that
+    /// differs; a missing sidecar is rewritten.
+    ///
+    /// **Lock.** For its whole life the sweep holds an exclusive lock ([`File::try_lock`]) on
+    /// the sidecar, which is written in place and never renamed, so every sweep of one output
+    /// path contends for the same lock, and on the CSV file it appends to. A second sweep of
+    /// the same output fails at once with [`MetricsError::OutputLocked`]. (On file systems
+    /// without locks the sweep runs unlocked.)
+    ///
+    /// **Threads.** `options.threads` is bounded by [`sweep_threads`] over the points this call
+    /// runs.
     ///
     /// # Errors
     /// [`MetricsError::BadOutput`] for a path that is not a regular file,
+    /// [`MetricsError::OutputLocked`] while another sweep writes it,
     /// [`MetricsError::HeaderMismatch`] / [`MetricsError::ResumeMismatch`] if the file holds
-    /// another sweep's results, [`MetricsError::Io`] or [`MetricsError::Parse`] for unreadable
-    /// files, and the errors of [`Sweep::run`].
+    /// another sweep's results, [`MetricsError::UnprovenResults`] for an older file without
+    /// fingerprints, [`MetricsError::Io`] or [`MetricsError::Parse`] for unreadable files, and
+    /// the errors of [`Sweep::run`].
     pub fn run_to_file(
         &self,
         path: impl AsRef<Path>,
@@ -1439,31 +1595,41 @@ impl Sweep {
         let path = path.as_ref();
         check_output_path(path)?;
         check_output_path(&fingerprint_path(path))?;
-        let header_bytes = csv_line(&self.header())?;
-        let (file, len) = if options.resume {
-            self.existing(path)?
-        } else {
-            (
-                ResultsFile {
-                    header: Vec::new(),
-                    header_line: String::new(),
-                    rows: Vec::new(),
-                    valid_len: 0,
-                },
-                0,
-            )
-        };
-        let meta = serde_json::to_vec_pretty(&self.fingerprint()).map_err(|e| {
-            MetricsError::Serialize {
-                message: e.to_string(),
-            }
-        })?;
-        write_atomically(&fingerprint_path(path), &meta)?;
+        let mut lock = OutputLock::take(path)?;
+        let result = self.run_locked(path, options, &mut lock);
+        if result.is_err() {
+            lock.abandon();
+        }
+        result
+    }
+
+    fn run_locked(
+        &self,
+        path: &Path,
+        options: &RunOptions<'_>,
+        lock: &mut OutputLock,
+    ) -> Result<FileRun, MetricsError> {
+        // The file's own lock too (before reading it): another path to the same file (a hard
+        // link) has another sidecar.
         let mut writer = OpenOptions::new()
             .create(true)
             .append(true)
             .open(path)
             .map_err(io_err(path))?;
+        lock_file(&writer, path, path)?;
+        let (file, len) = if options.resume {
+            let sidecar = lock.read()?;
+            self.existing(path, &sidecar)?
+        } else {
+            (ResultsFile::empty(), 0)
+        };
+        let fingerprint = self.fingerprint();
+        let meta =
+            serde_json::to_vec_pretty(&fingerprint).map_err(|e| MetricsError::Serialize {
+                message: e.to_string(),
+            })?;
+        lock.write(&meta)?;
+        let cell = fingerprint.cell();
         if !options.resume || file.valid_len < len {
             writer
                 .set_len(file.valid_len as u64)
@@ -1471,11 +1637,15 @@ impl Sweep {
         }
         if file.header.is_empty() {
             writer
-                .write_all(&header_bytes)
+                .write_all(&csv_line(&self.file_header())?)
                 .and_then(|_| writer.flush())
                 .map_err(io_err(path))?;
         }
-        let mut rows: BTreeMap<usize, Row> = file.rows.into_iter().map(|r| (r.index, r)).collect();
+        let mut rows: BTreeMap<usize, Row> = file
+            .rows
+            .into_iter()
+            .map(|r| (r.row.index, r.row))
+            .collect();
         let range = self.range(options);
         let have: HashSet<usize> = rows
             .values()
@@ -1486,15 +1656,16 @@ impl Sweep {
         let total = range.len();
         let reused = have.len();
         let done = AtomicUsize::new(reused);
+        // The CSV's handle keeps its lock until the rename below replaces the file.
         let writer = Mutex::new(writer);
-        let fresh: Vec<Row> = Self::in_pool(options.threads, || {
+        let fresh: Vec<Row> = Self::in_pool(options.threads, total - reused, || {
             range
                 .clone()
                 .into_par_iter()
                 .filter(|i| !have.contains(i))
                 .map(|index| {
                     let row = self.run_point(index);
-                    let line = csv_line(&row.to_cells())?;
+                    let line = file_line(&row, &cell)?;
                     {
                         let mut w = writer.lock().unwrap_or_else(|p| p.into_inner());
                         w.write_all(&line)
@@ -1512,13 +1683,15 @@ impl Sweep {
                 })
                 .collect::<Result<Vec<Row>, MetricsError>>()
         })??;
-        drop(writer);
         let ran = fresh.len();
         rows.extend(fresh.into_iter().map(|r| (r.index, r)));
         let sorted: Vec<Row> = rows.into_values().collect();
-        let mut bytes = Vec::new();
-        write_csv(&self.grid, &sorted, &mut bytes)?;
+        let mut bytes = csv_line(&self.file_header())?;
+        for r in &sorted {
+            bytes.extend(file_line(r, &cell)?);
+        }
         write_atomically(path, &bytes)?;
+        drop(writer);
         Ok(FileRun {
             rows: sorted
                 .into_iter()
@@ -1527,5 +1700,91 @@ impl Sweep {
             ran,
             reused,
         })
+    }
+}
+
+/// A row as a line of a file of [`Sweep::run_to_file`]: its cells and the fingerprint cell.
+fn file_line(row: &Row, fingerprint: &str) -> Result<Vec<u8>, MetricsError> {
+    let mut cells = row.to_cells();
+    cells.push(fingerprint.to_owned());
+    csv_line(&cells)
+}
+
+/// Takes `file`'s exclusive lock without waiting; `path` is the output named in the error,
+/// `lock` the file locked.
+fn lock_file(file: &File, path: &Path, lock: &Path) -> Result<(), MetricsError> {
+    match file.try_lock() {
+        Ok(()) => Ok(()),
+        Err(TryLockError::WouldBlock) => Err(MetricsError::OutputLocked {
+            path: path.to_path_buf(),
+            lock: lock.to_path_buf(),
+        }),
+        // A file system without locks: run unlocked rather than not at all.
+        Err(TryLockError::Error(e)) if e.kind() == std::io::ErrorKind::Unsupported => Ok(()),
+        Err(TryLockError::Error(e)) => Err(io_err(lock)(e)),
+    }
+}
+
+/// The sidecar of a running sweep, opened and exclusively locked for the sweep's life (the
+/// lock goes with the handle). It is written in place, never renamed, so that every sweep of
+/// one output locks the same file.
+struct OutputLock {
+    path: PathBuf,
+    file: File,
+    /// This sweep created the sidecar and has not written it yet (it is removed on failure).
+    created: bool,
+}
+
+impl OutputLock {
+    fn take(results: &Path) -> Result<Self, MetricsError> {
+        let path = fingerprint_path(results);
+        let open = |new: bool| {
+            OpenOptions::new()
+                .read(true)
+                .write(true)
+                .create_new(new)
+                .open(&path)
+        };
+        let (file, created) = match open(true) {
+            Ok(f) => (f, true),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                (open(false).map_err(io_err(&path))?, false)
+            }
+            Err(e) => return Err(io_err(&path)(e)),
+        };
+        lock_file(&file, results, &path)?;
+        Ok(Self {
+            path,
+            file,
+            created,
+        })
+    }
+
+    /// The sidecar's text (empty for a new one).
+    fn read(&mut self) -> Result<String, MetricsError> {
+        let mut text = String::new();
+        self.file
+            .rewind()
+            .and_then(|_| self.file.read_to_string(&mut text))
+            .map_err(io_err(&self.path))?;
+        Ok(text)
+    }
+
+    /// Replaces the sidecar's contents with `bytes`.
+    fn write(&mut self, bytes: &[u8]) -> Result<(), MetricsError> {
+        self.created = false;
+        self.file
+            .set_len(0)
+            .and_then(|_| self.file.rewind())
+            .and_then(|_| self.file.write_all(bytes))
+            .and_then(|_| self.file.sync_data())
+            .map_err(io_err(&self.path))
+    }
+
+    /// After a failure: removes the sidecar if this sweep created it and wrote nothing to it.
+    fn abandon(&mut self) {
+        if self.created {
+            let _ = std::fs::remove_file(&self.path);
+        }
     }
 }

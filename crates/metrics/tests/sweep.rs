@@ -326,3 +326,199 @@ fn grid_without_axes_is_the_base_scenario() {
     assert_eq!(grid.point(0), Some(vec![]));
     assert_eq!(grid.point(1), None);
 }
+
+/// Issue 28, defect 3. The 5-link sweep with 7 links: another scenario, the same grid.
+fn seven_links() -> Sweep {
+    let mut base = cheap_base();
+    base.robot.links = 7;
+    Sweep::new(base, sweep().grid).unwrap()
+}
+
+/// A results file and its sidecar, both removed.
+fn fresh(name: &str) -> (std::path::PathBuf, std::path::PathBuf) {
+    let path = temp(name);
+    let meta = nereis_metrics::fingerprint_path(&path);
+    let _ = std::fs::remove_file(&meta);
+    (path, meta)
+}
+
+/// Without its `.meta.json`, a resume took another scenario's rows (5- and 7-link rows mixed,
+/// and a fresh fingerprint written over the mix). Now every row carries its sweep's
+/// fingerprint: the file alone decides.
+#[test]
+fn resume_without_the_sidecar_refuses_another_scenarios_rows() {
+    let (a, b) = (sweep(), seven_links());
+    let (path, meta) = fresh("unproven.csv");
+    let half = RunOptions {
+        shard: Some(Shard::new(0, 2).unwrap()),
+        ..RunOptions::default()
+    };
+    a.run_to_file(&path, &half).unwrap();
+    std::fs::remove_file(&meta).unwrap();
+    let before = std::fs::read_to_string(&path).unwrap();
+    let err = b.run_to_file(&path, &RunOptions::default()).unwrap_err();
+    assert!(
+        matches!(err, MetricsError::ResumeMismatch { .. }) && err.to_string().contains("scenario"),
+        "{err}"
+    );
+    assert_eq!(
+        std::fs::read_to_string(&path).unwrap(),
+        before,
+        "nothing mixed in"
+    );
+    assert!(!meta.exists(), "no fingerprint written over the file");
+    // The rows prove their own sweep: it resumes without the sidecar and runs only the rest.
+    let done = a.run_to_file(&path, &RunOptions::default()).unwrap();
+    assert_eq!((done.ran, done.reused), (5, 4));
+    assert_eq!(done.rows, a.run(&RunOptions::default()).unwrap());
+    assert!(meta.exists());
+    // One row of the other sweep in the file (as a writer without the lock could leave) is
+    // found and named, sidecar or not.
+    let (other, _) = fresh("unproven-other.csv");
+    b.run_to_file(&other, &RunOptions::default()).unwrap();
+    let foreign = std::fs::read_to_string(&other).unwrap();
+    let mut mixed = std::fs::read_to_string(&path).unwrap();
+    mixed.push_str(foreign.lines().nth(3).unwrap());
+    mixed.push('\n');
+    std::fs::write(&path, &mixed).unwrap();
+    let err = a.run_to_file(&path, &RunOptions::default()).unwrap_err();
+    let text = err.to_string();
+    assert!(
+        text.contains("row 2 (line 11)") && text.contains("scenario"),
+        "{text}"
+    );
+    assert_eq!(std::fs::read_to_string(&path).unwrap(), mixed);
+}
+
+/// Files without the fingerprint column (older ones; `write_csv` exports) are read, but a
+/// resume refuses them when they have rows, even with a matching sidecar.
+#[test]
+fn files_without_fingerprints_are_read_but_never_resumed() {
+    let s = sweep();
+    let full = s.run(&RunOptions::default()).unwrap();
+    let (path, meta) = fresh("old-format.csv");
+    let mut old = Vec::new();
+    nereis_metrics::write_csv(&s.grid, &full[..4], &mut old).unwrap();
+    std::fs::write(&path, &old).unwrap();
+    std::fs::write(&meta, serde_json::to_vec(&s.fingerprint()).unwrap()).unwrap();
+    assert_eq!(read_results(&path).unwrap(), full[..4].to_vec());
+    let err = s.run_to_file(&path, &RunOptions::default()).unwrap_err();
+    assert!(matches!(err, MetricsError::UnprovenResults { .. }), "{err}");
+    let text = err.to_string();
+    assert!(
+        text.contains(&path.display().to_string()) && text.contains("without --resume"),
+        "{text}"
+    );
+    assert_eq!(std::fs::read(&path).unwrap(), old);
+    // Started afresh, it is written in the new format: every row ends with the fingerprint.
+    let fresh_run = RunOptions {
+        resume: false,
+        ..RunOptions::default()
+    };
+    assert_eq!(s.run_to_file(&path, &fresh_run).unwrap().ran, 9);
+    let text = std::fs::read_to_string(&path).unwrap();
+    let cell = s.fingerprint().cell();
+    let mut lines = text.lines();
+    assert!(lines.next().unwrap().ends_with(",error,fingerprint"));
+    assert!(lines.all(|l| l.ends_with(&format!(",{cell}"))), "{text}");
+    assert_eq!(read_results(&path).unwrap(), full);
+    // An older header without rows has nothing to prove: the resume starts it afresh.
+    std::fs::write(
+        &path,
+        &old[..=old.iter().position(|&b| b == b'\n').unwrap()],
+    )
+    .unwrap();
+    assert_eq!(s.run_to_file(&path, &RunOptions::default()).unwrap().ran, 9);
+    assert_eq!(std::fs::read_to_string(&path).unwrap(), text);
+}
+
+/// Issue 28, defect 4: two sweeps of one output left one's rows and the other's fingerprint.
+/// Now a sweep holds an exclusive lock on its output for its life, and a second one (of the
+/// same path, or of a hard link to the file) fails at once, naming the file.
+#[test]
+fn a_second_sweep_of_a_locked_output_fails_at_once() {
+    let (a, b) = (sweep(), seven_links());
+    let (path, meta) = fresh("locked.csv");
+    let (link, link_meta) = fresh("locked-link.csv");
+    let seen = std::sync::Mutex::new(Vec::new());
+    let cb = |p: Progress| {
+        if p.done == 1 {
+            let afresh = RunOptions {
+                resume: false,
+                ..RunOptions::default()
+            };
+            let mut seen = seen.lock().unwrap();
+            seen.push(b.run_to_file(&path, &afresh).map(|_| ()));
+            std::fs::hard_link(&path, &link).unwrap();
+            seen.push(b.run_to_file(&link, &afresh).map(|_| ()));
+        }
+    };
+    let opts = RunOptions {
+        progress: Some(&cb),
+        threads: Some(1),
+        ..RunOptions::default()
+    };
+    let rows = a.run_to_file(&path, &opts).unwrap().rows;
+    let seen = seen.into_inner().unwrap();
+    assert_eq!(seen.len(), 2);
+    match &seen[0] {
+        Err(e @ MetricsError::OutputLocked { path: p, lock }) => {
+            assert_eq!((p, lock), (&path, &meta));
+            assert!(e.to_string().contains(&path.display().to_string()), "{e}");
+        }
+        other => panic!("{other:?}"),
+    }
+    match &seen[1] {
+        Err(MetricsError::OutputLocked { path: p, lock }) => assert_eq!((p, lock), (&link, &link)),
+        other => panic!("{other:?}"),
+    }
+    assert!(!link_meta.exists(), "the refused sweep leaves no sidecar");
+    // The file and its sidecar are the first sweep's alone.
+    assert_eq!(rows, a.run(&RunOptions::default()).unwrap());
+    assert_eq!(read_results(&path).unwrap(), rows);
+    let found: nereis_metrics::Fingerprint =
+        serde_json::from_str(&std::fs::read_to_string(&meta).unwrap()).unwrap();
+    assert_eq!(found, a.fingerprint());
+    // The lock ends with the sweep.
+    assert_eq!(a.run_to_file(&path, &RunOptions::default()).unwrap().ran, 0);
+}
+
+/// Issue 28, defect 12: `threads: Some(4000)` built a pool of 4,000 threads for 3 points.
+/// Requests are bounded by the machine's parallelism and by the points to run.
+#[test]
+fn thread_requests_are_bounded_by_the_machine_and_the_points() {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let s = Sweep::new(
+        cheap_base(),
+        Grid::new(vec![Axis::new("gait.amplitude_deg", [20.0, 30.0, 40.0])]),
+    )
+    .unwrap();
+    let most = AtomicUsize::new(0);
+    let cb = |_: Progress| {
+        most.fetch_max(rayon::current_num_threads(), Ordering::Relaxed);
+    };
+    let opts = RunOptions {
+        threads: Some(64),
+        progress: Some(&cb),
+        ..RunOptions::default()
+    };
+    s.run(&opts).unwrap();
+    assert_eq!(most.load(Ordering::Relaxed), cores.min(3));
+    // A resume with one point missing runs it on one thread.
+    let (path, _) = fresh("threads.csv");
+    s.run_to_file(&path, &RunOptions::default()).unwrap();
+    let text = std::fs::read_to_string(&path).unwrap();
+    let kept: Vec<&str> = text.lines().take(3).collect();
+    std::fs::write(&path, kept.join("\n") + "\n").unwrap();
+    most.store(0, Ordering::Relaxed);
+    assert_eq!(s.run_to_file(&path, &opts).unwrap().ran, 1);
+    assert_eq!(most.load(Ordering::Relaxed), 1);
+    for (asked, points, used) in [
+        (4000, 3, cores.min(3)),
+        (1, 0, 1),
+        (2, 1000, cores.min(2)),
+        (0, 5, 1),
+    ] {
+        assert_eq!(nereis_metrics::sweep_threads(asked, points), used);
+    }
+}

@@ -17,8 +17,9 @@
 //!   [--shard K/N] [--resume [--retry-failed]] [--threads N]`: a grid over any numeric key of the
 //!   file (array entries too: `robot.link[0].mass_kg`), run in parallel by the library's sweep
 //!   engine, each finished point appended to the CSV at once (so `--resume` continues a killed
-//!   sweep; a fingerprint next to the file refuses a resume with another scenario or grid),
-//!   shards being contiguous blocks of points that concatenate to the whole.
+//!   sweep; the fingerprint every row carries refuses a resume with another scenario or grid,
+//!   and a lock on the file refuses a second sweep of it while one runs), shards being
+//!   contiguous blocks of points that concatenate to the whole.
 //! * `nereis schema`: prints the JSON Schema of scenario files.
 //! * `nereis stream SCENARIO.toml (--capture FILE | --port PATH) [--protocol P]
 //!   [--calibration FILE.toml] [--seconds S] [--rate HZ]`: sends the scenario's gait to a Pololu
@@ -113,14 +114,14 @@ enum Command {
         /// Run only shard K of N (0-based K: 0 <= K < N), a contiguous block of points.
         #[arg(long, value_name = "K/N")]
         shard: Option<String>,
-        /// Keep the points already in the output file and run only the missing ones (the file's
-        /// fingerprint must match this scenario and grid).
+        /// Keep the points already in the output file and run only the missing ones (every
+        /// row's fingerprint must match this scenario and grid).
         #[arg(long)]
         resume: bool,
         /// With --resume: also rerun the points whose rows are errors.
         #[arg(long)]
         retry_failed: bool,
-        /// Worker threads (default: one per core).
+        /// Worker threads (default: one per core; at most one per core and one per point).
         #[arg(long, value_name = "N")]
         threads: Option<usize>,
     },

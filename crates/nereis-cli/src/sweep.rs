@@ -1,8 +1,8 @@
 //! `nereis sweep`: a thin wrapper over the library's sweep engine
 //! ([`nereis::metrics::Sweep::run_to_file`]): `--vary KEY=...` becomes a path axis on the
 //! scenario's schema (any numeric key, array entries included: `robot.link[0].mass_kg`,
-//! `gait.amplitudes_deg[2]`), and append, resume, shards, sorting and the fingerprint are the
-//! library's. Shard `K/N` is `metrics::Shard { k: K, n: N }`, a contiguous block of indices.
+//! `gait.amplitudes_deg[2]`), and append, resume, shards, sorting, the fingerprints, the lock on
+//! `--out` and the bound on `--threads` are the library's. Shard `K/N` is `metrics::Shard { k: K, n: N }`, a contiguous block of indices.
 
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -232,6 +232,16 @@ pub fn run(args: &SweepArgs) -> Result<(), CliError> {
     {
         bar.set_style(style);
     }
+    if let Some(n) = args.threads {
+        // The library bounds the threads by the machine (and the points); say so.
+        let machine = nereis::metrics::sweep_threads(n, usize::MAX);
+        if machine < n {
+            eprintln!(
+                "nereis: --threads {n}: this machine runs {machine} at once; using at most \
+                 {machine} (and at most one per point)"
+            );
+        }
+    }
     let progress = |p: Progress| bar.set_position(p.done as u64);
     let options = RunOptions {
         threads: args.threads,
@@ -243,9 +253,10 @@ pub fn run(args: &SweepArgs) -> Result<(), CliError> {
     let done = sweep
         .run_to_file(&args.out, &options)
         .map_err(|e| match e {
-            MetricsError::ResumeMismatch { .. } | MetricsError::BadOutput { .. } => {
-                CliError::user(cut_message(&e.to_string()))
-            }
+            MetricsError::ResumeMismatch { .. }
+            | MetricsError::UnprovenResults { .. }
+            | MetricsError::OutputLocked { .. }
+            | MetricsError::BadOutput { .. } => CliError::user(cut_message(&e.to_string())),
             MetricsError::HeaderMismatch { .. } => CliError::user(cut_message(&format!(
                 "{}: cannot resume: its header does not match this sweep's --vary keys ({e}); use \
              another --out file",

@@ -1141,3 +1141,180 @@ fn scenario_files_are_capped_and_long_values_cut() {
     assert!(stderr(&o).len() < 1000, "{} bytes", stderr(&o).len());
     assert!(stderr(&o).contains("long.toml"));
 }
+
+// ---------------------------------------------------------------------------------------------
+// Issue 28, defects 3, 4 and 12: resumes that never mix, a lock on --out, bounded threads.
+
+/// The tests' 5-link viscous robot with `links` links (and `extra` added to `[simulation]`).
+fn links_scenario(dir: &Path, links: usize, extra: &str) -> PathBuf {
+    let text = std::fs::read_to_string(scenarios().join("viscous-ratio2.toml"))
+        .unwrap()
+        .replace("links = 5", &format!("links = {links}"))
+        .replace(
+            "model = \"quasi-static\"",
+            &format!("model = \"quasi-static\"\n{extra}"),
+        );
+    let path = dir.join(format!("links-{links}.toml"));
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// The `links` column of every row of a results file.
+fn links_column(path: &Path) -> Vec<usize> {
+    nereis::metrics::read_results(path)
+        .unwrap()
+        .iter()
+        .map(|r| r.links)
+        .collect()
+}
+
+/// `sweep --resume` without its `.meta.json` mixed 7-link rows into a 5-link file, exit 0, and
+/// wrote a fresh fingerprint over the mix. Now the rows carry their fingerprint.
+#[test]
+fn resume_without_the_sidecar_refuses_another_scenarios_rows() {
+    let dir = scratch("unproven");
+    let out = dir.join("res.csv");
+    let meta = nereis::metrics::fingerprint_path(&out);
+    let (five, seven) = (links_scenario(&dir, 5, ""), links_scenario(&dir, 7, ""));
+    let mut first = small_grid(seven.to_str().unwrap(), out.to_str().unwrap());
+    first.extend(["--shard", "0/2"]);
+    ok(sweep(&first));
+    std::fs::remove_file(&meta).unwrap();
+    let before = std::fs::read_to_string(&out).unwrap();
+    let mut other = small_grid(five.to_str().unwrap(), out.to_str().unwrap());
+    other.push("--resume");
+    user_error(
+        &[&["sweep"], &other[..]].concat(),
+        &["res.csv", "cannot resume", "row 0", "scenario differs"],
+    );
+    assert_eq!(std::fs::read_to_string(&out).unwrap(), before);
+    assert!(!meta.exists());
+    // Its own sweep resumes from the file alone.
+    let mut own = small_grid(seven.to_str().unwrap(), out.to_str().unwrap());
+    own.push("--resume");
+    let o = ok(sweep(&own));
+    assert!(
+        stdout(&o).contains("1 run now, 1 from the file"),
+        "{}",
+        stdout(&o)
+    );
+    assert_eq!(links_column(&out), [7, 7]);
+    assert!(meta.exists());
+
+    // A file without the fingerprint column (an older nereis's) is refused with what to do.
+    let text = std::fs::read_to_string(&out).unwrap();
+    let old: String = text
+        .lines()
+        .map(|l| format!("{}\n", &l[..l.rfind(',').unwrap()]))
+        .collect();
+    assert!(old.starts_with("index,gait.amplitude_deg,") && old.contains(",error\n"));
+    std::fs::write(&out, &old).unwrap();
+    user_error(
+        &[&["sweep"], &own[..]].concat(),
+        &["res.csv", "no `fingerprint` column", "without --resume"],
+    );
+    assert_eq!(std::fs::read_to_string(&out).unwrap(), old);
+    // Read as before; started afresh, it is the new format again.
+    assert_eq!(links_column(&out), [7, 7]);
+    ok(sweep(&small_grid(
+        seven.to_str().unwrap(),
+        out.to_str().unwrap(),
+    )));
+    assert_eq!(std::fs::read_to_string(&out).unwrap(), text);
+}
+
+/// Two sweeps of different scenarios writing one `--out` left one's CSV and the other's
+/// fingerprint (a later resume: "0 run now, 120 from the file"). Now the second fails at once,
+/// naming the file, and the first's file is its own.
+#[test]
+fn a_second_sweep_of_the_same_out_fails_at_once() {
+    use std::io::Read;
+    let dir = scratch("locked");
+    let out = dir.join("res.csv");
+    // About 0.1 s a point in a debug build: the first sweep runs for a second or so.
+    let slow = "min_cycles = 10\nsteps_per_cycle = 2000";
+    let (five, seven) = (links_scenario(&dir, 5, slow), links_scenario(&dir, 7, slow));
+    let mut first = Command::new(BIN)
+        .arg("sweep")
+        .arg(&five)
+        .args([
+            "--vary",
+            "gait.amplitude_deg=10:50:12",
+            "--threads",
+            "1",
+            "--out",
+        ])
+        .arg(&out)
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Its first row is written: it holds the lock and has points left.
+    let waited = std::time::Instant::now();
+    while std::fs::read_to_string(&out).map_or(0, |t| t.lines().count()) < 2 {
+        assert!(
+            waited.elapsed().as_secs() < 60,
+            "the first sweep wrote no row"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    let started = std::time::Instant::now();
+    user_error(
+        &[
+            "sweep",
+            seven.to_str().unwrap(),
+            "--vary",
+            "gait.amplitude_deg=10:50:12",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        &[out.to_str().unwrap(), "another sweep is writing this file"],
+    );
+    let refused = started.elapsed();
+    let status = first.wait().unwrap();
+    let mut report = String::new();
+    first
+        .stdout
+        .take()
+        .unwrap()
+        .read_to_string(&mut report)
+        .unwrap();
+    assert!(status.success(), "{report}");
+    assert!(
+        report.contains("12 run now"),
+        "the second sweep was refused while the first ran ({refused:?}): {report}"
+    );
+    assert_eq!(links_column(&out), [5; 12]);
+    let mut again = vec!["sweep", five.to_str().unwrap()];
+    again.extend(["--vary", "gait.amplitude_deg=10:50:12", "--resume", "--out"]);
+    again.push(out.to_str().unwrap());
+    assert!(stdout(&ok(nereis(&again))).contains("0 run now, 12 from the file"));
+}
+
+/// `--threads 4000` took 42 s for a 3-point sweep (0.03 s on 2): a pool of 4,000 threads. The
+/// library bounds the pool by the machine and the points, and the command says so.
+#[test]
+fn thread_counts_are_bounded_by_the_machine() {
+    let dir = scratch("threads");
+    let out = dir.join("res.csv");
+    let a = scenarios().join("viscous-ratio2.toml");
+    let o = ok(sweep(&[
+        a.to_str().unwrap(),
+        "--vary",
+        "gait.amplitude_deg=20,30,40",
+        "--threads",
+        "4000",
+        "--out",
+        out.to_str().unwrap(),
+    ]));
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    if cores < 4000 {
+        assert!(
+            stderr(&o).contains(&format!(
+                "--threads 4000: this machine runs {cores} at once; using at most {cores}"
+            )),
+            "{}",
+            stderr(&o)
+        );
+    }
+    assert_eq!(nereis::metrics::read_results(&out).unwrap().len(), 3);
+}
