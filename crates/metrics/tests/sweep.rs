@@ -522,3 +522,25 @@ fn thread_requests_are_bounded_by_the_machine_and_the_points() {
         assert_eq!(nereis_metrics::sweep_threads(asked, points), used);
     }
 }
+
+/// The fuzz target's seeds (`fuzz/seeds/sweep_csv`), in the format before the fingerprint
+/// column and in the current one, read alike: the 16-point files give their 16 rows, equal
+/// between the formats up to the metrics (written by different builds), the cut files a prefix.
+#[test]
+fn fuzz_seeds_of_both_formats_are_read() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fuzz/seeds/sweep_csv");
+    let read = |name: &str| read_results(dir.join(name)).unwrap();
+    let (old, new) = (read("grid-16.csv"), read("grid-16-fingerprint.csv"));
+    assert_eq!((old.len(), new.len()), (16, 16));
+    for (a, b) in old.iter().zip(&new) {
+        assert_eq!((a.index, &a.axes, a.links), (b.index, &b.axes, b.links));
+    }
+    for (name, whole) in [
+        ("grid-partial.csv", &old),
+        ("grid-partial-fingerprint.csv", &new),
+    ] {
+        let part = read(name);
+        assert!(!part.is_empty() && part.len() < 16, "{name}");
+        assert_eq!(part[..], whole[..part.len()], "{name}");
+    }
+}

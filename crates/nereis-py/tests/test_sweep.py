@@ -82,7 +82,10 @@ def test_equals_the_cli_sweep_csv(tmp_path: Path) -> None:
         nereis.Scenario.from_file(path),
         {"gait.amplitude_deg": np.linspace(10, 50, 3), "gait.frequency_hz": [0.5, 1.5]},
     )
-    assert list(rows[0]) == list(r)
+    # The file's last column is the sweep's fingerprint (the same in every row); the rest are
+    # the columns of `nereis.sweep`.
+    assert list(rows[0]) == list(r) + ["fingerprint"]
+    assert len({row.pop("fingerprint") for row in rows}) == 1
     assert len(rows) == len(r["index"]) == 6
     for i, row in enumerate(rows):
         for name, cell in row.items():
