@@ -1573,9 +1573,10 @@ impl Sweep {
     ///
     /// **Lock.** For its whole life the sweep holds an exclusive lock ([`File::try_lock`]) on
     /// the sidecar, which is written in place and never renamed, so every sweep of one output
-    /// path contends for the same lock, and on the CSV file it appends to. A second sweep of
-    /// the same output fails at once with [`MetricsError::OutputLocked`]. (On file systems
-    /// without locks the sweep runs unlocked.)
+    /// path contends for the same lock, and (on Unix) on the CSV file while it appends to it,
+    /// so a hard link to the file is locked too. A second sweep of the same output fails at
+    /// once with [`MetricsError::OutputLocked`]. (On file systems without locks the sweep runs
+    /// unlocked.)
     ///
     /// **Threads.** `options.threads` is bounded by [`sweep_threads`] over the points this call
     /// runs.
@@ -1610,12 +1611,14 @@ impl Sweep {
         lock: &mut OutputLock,
     ) -> Result<FileRun, MetricsError> {
         // The file's own lock too (before reading it): another path to the same file (a hard
-        // link) has another sidecar.
+        // link) has another sidecar. Unix only: Windows' locks are mandatory and would refuse
+        // this sweep's own reads of the file.
         let mut writer = OpenOptions::new()
             .create(true)
             .append(true)
             .open(path)
             .map_err(io_err(path))?;
+        #[cfg(unix)]
         lock_file(&writer, path, path)?;
         let (file, len) = if options.resume {
             let sidecar = lock.read()?;
@@ -1656,7 +1659,6 @@ impl Sweep {
         let total = range.len();
         let reused = have.len();
         let done = AtomicUsize::new(reused);
-        // The CSV's handle keeps its lock until the rename below replaces the file.
         let writer = Mutex::new(writer);
         let fresh: Vec<Row> = Self::in_pool(options.threads, total - reused, || {
             range
@@ -1683,6 +1685,8 @@ impl Sweep {
                 })
                 .collect::<Result<Vec<Row>, MetricsError>>()
         })??;
+        // The file is replaced below; the sidecar's lock covers the rename.
+        drop(writer);
         let ran = fresh.len();
         rows.extend(fresh.into_iter().map(|r| (r.index, r)));
         let sorted: Vec<Row> = rows.into_values().collect();
@@ -1691,7 +1695,6 @@ impl Sweep {
             bytes.extend(file_line(r, &cell)?);
         }
         write_atomically(path, &bytes)?;
-        drop(writer);
         Ok(FileRun {
             rows: sorted
                 .into_iter()
