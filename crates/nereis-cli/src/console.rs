@@ -291,11 +291,10 @@ async fn serve(
         state.stream.capture_dir().display()
     );
     match &state.access.token {
-        Some(t) => println!("nereis console: http://{local}/?token={t}"),
-        None => println!("nereis console: http://{local}/"),
+        Some(t) => outln!("nereis console: http://{local}/?token={t}")?,
+        None => outln!("nereis console: http://{local}/")?,
     }
-    use std::io::Write as _;
-    let _ = std::io::stdout().flush();
+    crate::files::flush_stdout()?;
     // Register SIGINT and SIGTERM before accepting anything.
     let signals = crate::stream::Signals::new();
     let mut shutdown = std::pin::pin!(signals.recv());

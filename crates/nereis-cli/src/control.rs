@@ -1,7 +1,6 @@
 //! `nereis simulate` of a scenario with `[control]`: the closed loop (issue 16) until the
 //! controller is done (the last waypoint reached) or `control.max_time_s`.
 
-use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::Path;
 
@@ -99,7 +98,7 @@ pub fn run(
         }
     };
     if let Some(out) = trajectory {
-        write_rows(&report.rows, out)?;
+        write_rows(&report.rows, out, path)?;
     }
     let s = &report.summary;
     if json {
@@ -115,18 +114,19 @@ pub fn run(
             "reached_at_s": report.reached_at,
             "final_heading_deg": report.rows.last().map(|r| r.heading_rad.to_degrees()),
         });
-        println!("{value}");
+        outln!("{value}")?;
     } else {
-        println!("{}: closed loop ({:?})", path.display(), control.kind);
-        println!("reached            {}", s.reached);
-        println!("time               {:.3} s", s.time_s);
-        println!("path length        {:.4} m", s.path_length_m);
-        println!(
+        outln!("{}: closed loop ({:?})", path.display(), control.kind)?;
+        outln!("reached            {}", s.reached)?;
+        outln!("time               {:.3} s", s.time_s)?;
+        outln!("path length        {:.4} m", s.path_length_m)?;
+        outln!(
             "final position     ({:.4}, {:.4}) m",
-            s.final_position_m.x, s.final_position_m.y
-        );
+            s.final_position_m.x,
+            s.final_position_m.y
+        )?;
         if let Some(r) = report.rows.last() {
-            println!("final heading      {:.2} deg", r.heading_rad.to_degrees());
+            outln!("final heading      {:.2} deg", r.heading_rad.to_degrees())?;
         }
         if control.kind == ControlKind::Waypoints {
             let times: Vec<String> = report
@@ -134,12 +134,12 @@ pub fn run(
                 .iter()
                 .map(|t| format!("{t:.2}"))
                 .collect();
-            println!(
+            outln!(
                 "waypoints reached  {} of {} (at [{}] s)",
                 report.reached_at.len(),
                 report.waypoints,
                 times.join(", ")
-            );
+            )?;
         }
     }
     Ok(())
@@ -413,9 +413,15 @@ fn loop_with<P: Plant + ?Sized, C: Controller>(
     run_loop(plant, controller, sensor, limits, record).map_err(|e| e.to_string())
 }
 
-fn write_rows(rows: &[Row], out: &Path) -> Result<(), CliError> {
+/// Writes the `--trajectory` rows into a temporary file renamed onto `out` when complete.
+fn write_rows(rows: &[Row], out: &Path, scenario_path: &Path) -> Result<(), CliError> {
     let fail = |e: std::io::Error| CliError::run(format!("{}: {e}", out.display()));
-    let mut w = BufWriter::new(File::create(out).map_err(fail)?);
+    let mut replacement = crate::files::Replacement::create(
+        "--trajectory",
+        out,
+        &[("the scenario file", scenario_path)],
+    )?;
+    let mut w = BufWriter::new(replacement.file());
     let mut header = String::from("time_s,com_x_m,com_y_m,heading_deg,body_axis_deg");
     for j in 1..=rows.first().map_or(0, |r| r.joint_angles_rad.len()) {
         header.push_str(&format!(",phi{j}_rad"));
@@ -437,5 +443,7 @@ fn write_rows(rows: &[Row], out: &Path) -> Result<(), CliError> {
         }
         writeln!(w).map_err(fail)?;
     }
-    w.flush().map_err(fail)
+    w.flush().map_err(fail)?;
+    drop(w);
+    replacement.commit()
 }

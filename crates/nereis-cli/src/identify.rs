@@ -85,7 +85,7 @@ struct RunEntry {
 /// Reads a `time_s,link,x_m,y_m` file into tracks (every link sampled at the same times).
 pub fn read_markers(path: &Path) -> Result<MarkerTracks, CliError> {
     let bad = |m: String| CliError::user(format!("{}: {m}", path.display()));
-    let mut reader = csv::Reader::from_path(path).map_err(|e| bad(e.to_string()))?;
+    let mut reader = csv::Reader::from_reader(crate::files::open_input(path)?);
     let header: Vec<String> = reader
         .headers()
         .map_err(|e| bad(e.to_string()))?
@@ -153,6 +153,18 @@ pub fn read_markers(path: &Path) -> Result<MarkerTracks, CliError> {
 /// Runs `nereis identify`.
 pub fn run(args: &IdentifyArgs) -> Result<(), CliError> {
     let path = &args.runs;
+    // `--residuals` may be none of the files read (checked before each is read, and again
+    // when the table is renamed into place).
+    let mut inputs: Vec<(&str, PathBuf)> = vec![("the identify file", path.clone())];
+    let check_residuals = |inputs: &[(&str, PathBuf)]| match &args.residuals {
+        Some(out) => {
+            let list: Vec<crate::files::Input<'_>> =
+                inputs.iter().map(|(w, p)| (*w, p.as_path())).collect();
+            crate::files::check_output("--residuals", out, &list)
+        }
+        None => Ok(()),
+    };
+    check_residuals(&inputs)?;
     let text = read_text(path)?;
     let file: RunsFile = toml::from_str(&text).map_err(|e| toml_error(path, &text, &e))?;
     let dir = path.parent().unwrap_or(Path::new("."));
@@ -177,6 +189,10 @@ pub fn run(args: &IdentifyArgs) -> Result<(), CliError> {
     let mut runs = Vec::new();
     for r in &file.run {
         let scenario_path = dir.join(&r.scenario);
+        let markers = dir.join(&r.markers);
+        inputs.push(("the scenario file", scenario_path.clone()));
+        inputs.push(("the marker file", markers.clone()));
+        check_residuals(&inputs)?;
         let parsed =
             crate::scenario::ScenarioFile::parse(&scenario_path, &read_text(&scenario_path)?)?;
         let base = checked(&scenario_path, &parsed)?;
@@ -187,7 +203,6 @@ pub fn run(args: &IdentifyArgs) -> Result<(), CliError> {
             ))
         })?;
         bases.push(base);
-        let markers = dir.join(&r.markers);
         runs.push(MeasuredRun {
             name: r
                 .name
@@ -229,8 +244,12 @@ pub fn run(args: &IdentifyArgs) -> Result<(), CliError> {
         other => CliError::user(format!("{}: {other}", path.display())),
     })?;
     if let Some(out) = &args.residuals {
-        std::fs::write(out, result.residual_csv())
+        let list: Vec<crate::files::Input<'_>> =
+            inputs.iter().map(|(w, p)| (*w, p.as_path())).collect();
+        let mut table = crate::files::Replacement::create("--residuals", out, &list)?;
+        std::io::Write::write_all(table.file(), result.residual_csv().as_bytes())
             .map_err(|e| CliError::run(format!("{}: cannot write: {e}", out.display())))?;
+        table.commit()?;
     }
     if args.json {
         let params: Vec<serde_json::Value> = (0..keys.len())
@@ -273,7 +292,7 @@ pub fn run(args: &IdentifyArgs) -> Result<(), CliError> {
                 })
             })
             .collect();
-        println!(
+        outln!(
             "{}",
             serde_json::json!({
                 "parameters": params,
@@ -288,9 +307,9 @@ pub fn run(args: &IdentifyArgs) -> Result<(), CliError> {
                 "frames": frames,
                 "residuals": residuals,
             })
-        );
+        )?;
     } else {
-        println!(
+        outln!(
             "{}: {} runs, {} {} residuals, {:.0} % intervals (t = {:.4}, {} dof), noise {:.3e} m",
             path.display(),
             runs.len(),
@@ -300,25 +319,32 @@ pub fn run(args: &IdentifyArgs) -> Result<(), CliError> {
             result.t_quantile,
             result.dof,
             result.noise_m
-        );
+        )?;
         for (i, key) in keys.iter().enumerate() {
-            println!(
+            outln!(
                 "  {:<28} {:.6} +- {:.6}  [{:.6}, {:.6}]",
-                key, result.estimate[i], result.std_error[i], result.ci_low[i], result.ci_high[i]
-            );
+                key,
+                result.estimate[i],
+                result.std_error[i],
+                result.ci_low[i],
+                result.ci_high[i]
+            )?;
         }
         for (f, run) in result.frames.iter().zip(&runs) {
-            println!(
+            outln!(
                 "  camera frame of {}: angle {:.6} rad, shift ({:.6}, {:.6}) m",
-                run.name, f.angle_rad, f.x_m, f.y_m
-            );
+                run.name,
+                f.angle_rad,
+                f.x_m,
+                f.y_m
+            )?;
         }
         match result.kind {
             FitResiduals::Metrics => {
-                println!("  run,cycle,metric,measured_m,fitted_m,residual_m");
+                outln!("  run,cycle,metric,measured_m,fitted_m,residual_m")?;
                 for r in &result.residuals {
                     if let ResidualSource::Metric { cycle, metric } = r.source {
-                        println!(
+                        outln!(
                             "  {},{},{},{:.6e},{:.6e},{:.3e}",
                             r.run,
                             cycle,
@@ -326,14 +352,12 @@ pub fn run(args: &IdentifyArgs) -> Result<(), CliError> {
                             r.measured,
                             r.fitted,
                             r.residual()
-                        );
+                        )?;
                     }
                 }
             }
             FitResiduals::Positions if args.residuals.is_none() => {
-                println!(
-                    "  (--residuals FILE.csv writes the residual table: one row per residual)"
-                );
+                outln!("  (--residuals FILE.csv writes the residual table: one row per residual)")?;
             }
             FitResiduals::Positions => {}
         }

@@ -31,9 +31,14 @@
 //! # Exit status
 //! 0 on success; 2 for a user mistake (bad arguments, a missing, malformed or out-of-range
 //! scenario file, an unknown key), with a one-line message naming the file and the key; 1 when
-//! a simulation fails at run time.
+//! a simulation fails at run time (or standard output cannot be written: a full disk); 141 (as
+//! if killed by SIGPIPE, without a message) when standard output is a pipe whose reader has
+//! gone, as in `nereis schema | head -c 10`.
 
 #![deny(missing_docs)]
+
+#[macro_use]
+mod files;
 
 mod console;
 mod control;
@@ -47,6 +52,7 @@ mod stream;
 mod sweep;
 mod torques;
 
+use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -59,6 +65,9 @@ pub enum CliError {
     User(String),
     /// A failure at run time: exit status 1.
     Run(String),
+    /// Standard output was a pipe whose reader has gone (`nereis schema | head`): the command
+    /// ends quietly, with the conventional status 141 (128 + SIGPIPE).
+    ClosedPipe,
 }
 
 impl CliError {
@@ -171,8 +180,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
         Command::Schema => {
             let schema = serde_json::to_string_pretty(&nereis::metrics::json_schema())
                 .map_err(|e| CliError::run(e.to_string()))?;
-            println!("{schema}");
-            Ok(())
+            outln!("{schema}")
         }
         Command::Stream(args) => stream::run(&args),
         Command::Console(args) => console::run(&args),
@@ -191,15 +199,19 @@ fn main() -> ExitCode {
             return ExitCode::from(if e.use_stderr() { 2 } else { 0 });
         }
     };
-    match run(cli) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(CliError::User(m)) => {
-            eprintln!("nereis: error: {}", scenario::cut_message(&m));
-            ExitCode::from(2)
-        }
-        Err(CliError::Run(m)) => {
-            eprintln!("nereis: error: {}", scenario::cut_message(&m));
-            ExitCode::from(1)
-        }
-    }
+    // Whatever is still buffered is written (and its failure reported) before the status.
+    let result = run(cli).and_then(|()| files::flush_stdout());
+    let (message, status) = match result {
+        Ok(()) => return ExitCode::SUCCESS,
+        Err(CliError::ClosedPipe) => return ExitCode::from(141),
+        Err(CliError::User(m)) => (m, 2),
+        Err(CliError::Run(m)) => (m, 1),
+    };
+    // A failing stderr (`2>/dev/full`) must not panic either: the status still tells.
+    let _ = writeln!(
+        std::io::stderr(),
+        "nereis: error: {}",
+        scenario::cut_message(&message)
+    );
+    ExitCode::from(status)
 }

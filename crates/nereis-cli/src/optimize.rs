@@ -83,6 +83,10 @@ pub fn run(args: &OptimizeArgs) -> Result<(), CliError> {
         .collect::<Result<Vec<_>, _>>()?;
     let file = crate::scenario::ScenarioFile::parse(path, &crate::scenario::read_text(path)?)?;
     let base = checked(path, &file)?;
+    if let Some(history) = &args.history {
+        // Appended to (and read back by --resume): a regular file, not the scenario.
+        crate::files::check_output("--history", history, &[("the scenario file", path)])?;
+    }
     let keys: Vec<String> = params.iter().map(|p| p.name.clone()).collect();
     // Every key must be settable: try the box's corners' midpoint.
     let mid: Vec<f64> = params.iter().map(|p| 0.5 * (p.min + p.max)).collect();
@@ -113,7 +117,7 @@ pub fn run(args: &OptimizeArgs) -> Result<(), CliError> {
             .zip(&result.best)
             .map(|(k, v)| (k.clone(), serde_json::json!(v)))
             .collect();
-        println!(
+        outln!(
             "{}",
             serde_json::json!({
                 "best": best,
@@ -122,30 +126,34 @@ pub fn run(args: &OptimizeArgs) -> Result<(), CliError> {
                 "metrics": result.metrics.to_json_steady(result.steady),
                 "evaluations": result.evaluations,
             })
-        );
+        )?;
     } else {
-        println!("{}", path.display());
-        println!(
+        outln!("{}", path.display())?;
+        outln!(
             "  {} over {} after {} evaluations: {}",
             objective.name(),
             keys.join(", "),
             result.evaluations,
             result.objective
-        );
+        )?;
         for (k, v) in keys.iter().zip(&result.best) {
-            println!("  {k:<28} {v}");
+            outln!("  {k:<28} {v}")?;
         }
         let m = &result.metrics;
-        println!(
+        outln!(
             "  velocity {:.3} m/h, power {:.6e} W, efficiency {:.6e}, cost of transport {:.6e}",
-            m.velocity_m_per_h, m.power_w, m.efficiency, m.cost_of_transport
-        );
+            m.velocity_m_per_h,
+            m.power_w,
+            m.efficiency,
+            m.cost_of_transport
+        )?;
         if !result.steady {
-            println!(
+            outln!(
                 "  not steady within the cycle cap: the mean of its last {} cycles, whose \
                  objective agrees to {:e}",
-                options.settle_cycles, options.settle_rtol
-            );
+                options.settle_cycles,
+                options.settle_rtol
+            )?;
         }
     }
     Ok(())

@@ -62,31 +62,31 @@ pub fn run(json: bool) -> Result<(), CliError> {
                 "normal": dir(&normal, on),
             }));
         } else {
-            println!("{}", preset.name());
-            println!(
+            outln!("{}", preset.name())?;
+            outln!(
                 "  {:?} contact module, mounted {} (Table I, fine sand)",
                 preset.module(),
                 format!("{:?}", preset.mounting()).to_lowercase()
-            );
-            println!(
+            )?;
+            outln!(
                 "  tangential: {} (blades {} to the motion)",
                 describe(&tangential),
                 format!("{ot:?}").to_lowercase()
-            );
-            println!(
+            )?;
+            outln!(
                 "  normal:     {} (blades {} to the motion)",
                 describe(&normal),
                 format!("{on:?}").to_lowercase()
-            );
+            )?;
         }
     }
     if json {
-        println!("{}", serde_json::Value::Array(all));
+        outln!("{}", serde_json::Value::Array(all))?;
     } else {
-        println!(
+        outln!(
             "Use one in a scenario file as: [substrate] preset = \"{}\"",
             Preset::ALL[0].name()
-        );
+        )?;
     }
     Ok(())
 }

@@ -4,7 +4,8 @@
 //! `[start]`, `[simulation]`; `nereis schema` prints its JSON Schema). Unknown keys are rejected
 //! by serde and toml's error carries the key and the line; [`nereis::metrics::Scenario::validate`]
 //! checks every range and names the dotted key. Files are read up to
-//! [`nereis::metrics::MAX_SCENARIO_BYTES`] (1 MiB), so `simulate /dev/zero` stops at once.
+//! [`nereis::metrics::MAX_SCENARIO_BYTES`] (1 MiB), and only regular files are read
+//! ([`crate::files::open_input`]): `simulate /dev/zero` or a FIFO is refused at once.
 
 use std::io::Read;
 use std::path::Path;
@@ -48,15 +49,13 @@ pub fn cut_message(text: &str) -> String {
     }
 }
 
-/// Reads a file of at most [`MAX_SCENARIO_BYTES`], with a one-line message on failure.
+/// Reads a regular file of at most [`MAX_SCENARIO_BYTES`], with a one-line message on failure.
 pub fn read_text(path: &Path) -> Result<String, CliError> {
     let fail = |e: &dyn std::fmt::Display| {
         CliError::user(format!("{}: cannot read the file: {e}", path.display()))
     };
-    let file = std::fs::File::open(path).map_err(|e| fail(&e))?;
-    if file.metadata().is_ok_and(|m| m.is_dir()) {
-        return Err(fail(&"it is a directory"));
-    }
+    // A regular file only: a FIFO, socket or device is refused without blocking.
+    let file = crate::files::open_input(path)?;
     let mut bytes = Vec::new();
     file.take(MAX_SCENARIO_BYTES + 1)
         .read_to_end(&mut bytes)

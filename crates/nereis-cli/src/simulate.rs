@@ -19,6 +19,10 @@ pub fn run(
     torques: bool,
 ) -> Result<(), CliError> {
     let (_, scenario) = scenario::load(path)?;
+    // Checked before the run (and again when the file is renamed into place).
+    if let Some(out) = trajectory {
+        crate::files::check_output("--trajectory", out, &[("the scenario file", path)])?;
+    }
     if scenario.control.is_some() {
         return crate::control::run(path, &scenario, json, trajectory, verify);
     }
@@ -49,7 +53,7 @@ pub fn run(
         .last()
         .ok_or_else(|| CliError::run(format!("{}: no cycle was simulated", path.display())))?;
     if let Some(out) = trajectory {
-        write_trajectory(&scenario, outcome.state.cycles, out)?;
+        write_trajectory(&scenario, outcome.state.cycles, out, path)?;
     }
     let verified = verification
         .as_ref()
@@ -64,25 +68,25 @@ pub fn run(
         {
             out.extend(extra);
         }
-        println!("{value}");
+        outln!("{value}")?;
     } else {
-        print_text(path, &scenario, &outcome, last);
+        print_text(path, &scenario, &outcome, last)?;
         if let Some(j) = outcome.state.joints.as_ref().filter(|_| torques) {
-            crate::torques::print_table(j);
+            crate::torques::print_table(j)?;
         }
         if let Some(t) = &tracking {
-            crate::torques::print_tracking(t);
+            crate::torques::print_tracking(t)?;
         }
         if let Some(v) = &verified {
             match v["max_error"].as_f64() {
-                Some(e) => println!(
+                Some(e) => outln!(
                     "verified against {VERIFY_FACTOR}x tighter accuracy: largest metric error \
                      {e:.2e} (relative, or over its floor; <= 3e-3 is within 0.3 %)"
-                ),
-                None => println!(
+                )?,
+                None => outln!(
                     "verified against {VERIFY_FACTOR}x tighter accuracy: the re-run did not \
                      reach a steady state"
-                ),
+                )?,
             }
         }
     }
@@ -148,7 +152,7 @@ fn to_json(s: &Scenario, o: &Outcome, m: &CycleMetrics) -> serde_json::Value {
     nereis::metrics::simulate_json(s, o, m)
 }
 
-fn print_text(path: &Path, s: &Scenario, o: &Outcome, m: &CycleMetrics) {
+fn print_text(path: &Path, s: &Scenario, o: &Outcome, m: &CycleMetrics) -> Result<(), CliError> {
     let state = if o.state.steady {
         format!("steady after {} cycles", o.state.cycles)
     } else {
@@ -157,8 +161,8 @@ fn print_text(path: &Path, s: &Scenario, o: &Outcome, m: &CycleMetrics) {
             o.state.cycles
         )
     };
-    println!("{}", path.display());
-    println!(
+    outln!("{}", path.display())?;
+    outln!(
         "  {} links, {}, {} gait A = {} deg, f = {} Hz, {} model: {state}",
         s.robot.link_count(),
         s.substrate.label(),
@@ -166,7 +170,7 @@ fn print_text(path: &Path, s: &Scenario, o: &Outcome, m: &CycleMetrics) {
         s.gait.summary_amplitude_deg(),
         s.gait.frequency_hz,
         s.simulation.model.name()
-    );
+    )?;
     let rows: [(&str, String); 8] = [
         (
             "stride",
@@ -197,13 +201,20 @@ fn print_text(path: &Path, s: &Scenario, o: &Outcome, m: &CycleMetrics) {
         ("cycles", o.state.cycles.to_string()),
     ];
     for (name, value) in rows {
-        println!("  {name:<16} {value}");
+        outln!("  {name:<16} {value}")?;
     }
+    Ok(())
 }
 
 /// Replays the run on a fresh model (the models are deterministic) on the meter's step grid and
-/// writes every step: `time_s,x_m,y_m,theta_rad,link0_x_m,link0_y_m,...`.
-fn write_trajectory(s: &Scenario, cycles: usize, out: &Path) -> Result<(), CliError> {
+/// writes every step: `time_s,x_m,y_m,theta_rad,link0_x_m,link0_y_m,...`, into a temporary
+/// file renamed onto `out` when complete (a failed write leaves an existing `out` as it was).
+fn write_trajectory(
+    s: &Scenario,
+    cycles: usize,
+    out: &Path,
+    scenario_path: &Path,
+) -> Result<(), CliError> {
     let fail = |e: &dyn std::fmt::Display| {
         CliError::run(format!(
             "{}: cannot write the trajectory: {e}",
@@ -221,11 +232,12 @@ fn write_trajectory(s: &Scenario, cycles: usize, out: &Path) -> Result<(), CliEr
         .ok_or_else(|| CliError::run("trajectory: the gait has no period"))?;
     let h = period / steps as f64;
     let n = model.chain().link_count();
-    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| fail(&e))?;
-    }
-    let file = File::create(out).map_err(|e| fail(&e))?;
-    let mut w = BufWriter::new(file);
+    let mut replacement = crate::files::Replacement::create(
+        "--trajectory",
+        out,
+        &[("the scenario file", scenario_path)],
+    )?;
+    let mut w = BufWriter::new(replacement.file());
     let mut header = String::from("time_s,x_m,y_m,theta_rad");
     for i in 0..n {
         header.push_str(&format!(",link{i}_x_m,link{i}_y_m"));
@@ -233,7 +245,7 @@ fn write_trajectory(s: &Scenario, cycles: usize, out: &Path) -> Result<(), CliEr
     writeln!(w, "{header}").map_err(|e| fail(&e))?;
     let mut line = String::new();
     let mut sample = |model: &dyn nereis::dynamics::Locomotor,
-                      w: &mut BufWriter<File>|
+                      w: &mut BufWriter<&mut File>|
      -> Result<(), CliError> {
         use std::fmt::Write as _;
         line.clear();
@@ -265,5 +277,7 @@ fn write_trajectory(s: &Scenario, cycles: usize, out: &Path) -> Result<(), CliEr
             sample(model.as_ref(), &mut w)?;
         }
     }
-    w.flush().map_err(|e| fail(&e))
+    w.flush().map_err(|e| fail(&e))?;
+    drop(w);
+    replacement.commit()
 }

@@ -14,8 +14,8 @@ use nereis::pololu::calibration::{
 };
 use nereis::pololu::frame::{FrameEncoder, FrameProtocol};
 use nereis::pololu::stream::{
-    AngleSource, Clock, Control, SafePose, SourceError, StreamConfig, StreamError, StreamStats,
-    Streamer, record_capture,
+    AngleSource, Clock, Control, ManualClock, SafePose, SourceError, StreamConfig, StreamEnd,
+    StreamStats, Streamer, Transport,
 };
 use serde::Deserialize;
 
@@ -32,7 +32,8 @@ pub struct StreamArgs {
     #[arg(long, value_name = "PATH")]
     port: Option<String>,
     /// Dry run: write the exact bytes to this file, without real-time pacing (written to a
-    /// temporary file next to it and renamed when complete).
+    /// temporary file next to it and renamed when it ends with the safe pose; not a FIFO,
+    /// device, link or input file).
     #[arg(long, value_name = "FILE")]
     capture: Option<PathBuf>,
     /// maestro-compact (Set Multiple Targets, Mini Maestro), maestro-pololu (the same with
@@ -201,8 +202,8 @@ fn calibration(path: Option<&Path>, joints: usize) -> Result<(Calibration, Limit
         .map_err(|m| CliError::user(format!("{name}: {m}")))
 }
 
-fn print_stats(s: &StreamStats) {
-    println!(
+fn print_stats(s: &StreamStats) -> Result<(), CliError> {
+    outln!(
         "sent {} frames, {} bytes; period mean {:.3} ms (nominal {:.3}); max lateness {:.3} ms; \
          {} overruns; safe pose {}",
         s.frames,
@@ -212,7 +213,7 @@ fn print_stats(s: &StreamStats) {
         1e3 * s.max_lateness_s,
         s.overruns,
         if s.safe_pose_sent { "sent" } else { "NOT sent" },
-    );
+    )
 }
 
 /// A real-time clock whose sleeps end early once `cancel` is set (the setter unparks the
@@ -260,7 +261,6 @@ impl Control for Flag<'_> {
     }
 }
 
-#[cfg(feature = "serialport")]
 /// Sets `flag` (and unparks `thread`) on SIGINT or SIGTERM, from a small background thread.
 /// The signals no longer end the process: the stream ends at its safe pose instead.
 pub(crate) fn cancel_on_signals(flag: Arc<AtomicBool>, thread: std::thread::Thread) {
@@ -352,6 +352,10 @@ pub fn run(a: &StreamArgs) -> Result<(), CliError> {
     let source: BoxedSource = Box::new(move |t, out| source(t, out).map_err(SourceError::from));
     let protocol = a.protocol.with_device_number(a.device);
     let (cal, policy) = calibration(a.calibration.as_deref(), links - 1)?;
+    if let Some(capture) = &a.capture {
+        // Checked before anything runs (and again when the capture is renamed into place).
+        crate::files::check_output("--capture", capture, &inputs(a))?;
+    }
     let encoder = FrameEncoder::new(cal, protocol, policy)
         .map_err(|e| CliError::user(format!("--protocol {}: {e}", a.protocol)))?;
     let config = StreamConfig::new(a.rate, a.seconds)
@@ -394,21 +398,71 @@ pub fn run(a: &StreamArgs) -> Result<(), CliError> {
     let Some(capture) = &a.capture else {
         return Err(CliError::user("give --port PATH or --capture FILE"));
     };
-    if let Some(dir) = capture.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir)
-            .map_err(|e| CliError::run(format!("{}: {e}", dir.display())))?;
+    let inputs = inputs(a);
+    // Every frame is checked before the file is touched.
+    streamer
+        .check_all()
+        .map_err(|e| CliError::user(format!("{}: {e}; nothing written", a.scenario.display())))?;
+    let stats = record(&mut streamer, capture, &inputs)?;
+    print_stats(&stats)?;
+    if stats.end == Some(StreamEnd::Cancelled) {
+        return Err(CliError::run(format!(
+            "{}: interrupted after {} frames; the capture ends with the safe pose",
+            capture.display(),
+            stats.frames
+        )));
     }
-    // Every frame is checked before the file is touched; an existing file is replaced only
-    // when the whole capture was written.
-    let stats = record_capture(&mut streamer, capture, a.max_bytes).map_err(|e| match e {
-        StreamError::Frame { .. } | StreamError::Source { .. } => {
-            CliError::user(format!("{}: {e}; nothing written", a.scenario.display()))
-        }
-        e => CliError::run(format!("{}: {e}", capture.display()).replace('\n', " ")),
-    })?;
-    print_stats(&stats);
-    println!("dry run: capture written to {}", capture.display());
+    outln!("dry run: capture written to {}", capture.display())?;
     Ok(())
+}
+
+/// The files `nereis stream` reads (no output may be one of them).
+fn inputs(a: &StreamArgs) -> Vec<crate::files::Input<'_>> {
+    let mut inputs = vec![("the scenario file", a.scenario.as_path())];
+    if let Some(c) = &a.calibration {
+        inputs.push(("the calibration file", c.as_path()));
+    }
+    inputs
+}
+
+/// A write-only transport without a flush per frame (the file is synced once, at the end).
+struct Unflushed<W>(W);
+
+impl<W: std::io::Write> Transport for Unflushed<W> {
+    fn send(&mut self, bytes: &[u8]) -> std::io::Result<()> {
+        self.0.write_all(bytes)
+    }
+}
+
+/// The dry run: the stream, unpaced, into a temporary file next to `capture` that is renamed
+/// onto it when the stream has ended with the safe pose, whole or cut short by SIGINT or
+/// SIGTERM (which end it at the next frame); on an error the temporary is removed and an
+/// existing `capture` is as it was.
+fn record<S: AngleSource>(
+    streamer: &mut Streamer<S>,
+    capture: &Path,
+    inputs: &[crate::files::Input<'_>],
+) -> Result<StreamStats, CliError> {
+    let failed = |e: &dyn std::fmt::Display| {
+        CliError::run(format!("{}: {e}; nothing written", capture.display()).replace('\n', " "))
+    };
+    // The handlers are in place before the temporary file exists, so a signal never leaves
+    // one behind.
+    let cancel = Arc::new(AtomicBool::new(false));
+    cancel_on_signals(cancel.clone(), std::thread::current());
+    let mut out = crate::files::Replacement::create("--capture", capture, inputs)?;
+    let mut w = std::io::BufWriter::new(out.file());
+    let stats = nereis::pololu::stream::run(
+        streamer,
+        &mut Unflushed(&mut w),
+        &mut ManualClock::default(),
+        &mut Flag(&cancel),
+    )
+    .map_err(|f| failed(&f))?;
+    std::io::Write::flush(&mut w).map_err(|e| failed(&e))?;
+    drop(w);
+    out.commit()?;
+    Ok(stats)
 }
 
 #[cfg(feature = "serialport")]
@@ -418,7 +472,7 @@ fn to_port<S: AngleSource>(
     mut streamer: Streamer<S>,
     prelude: &str,
 ) -> Result<(), CliError> {
-    use nereis::pololu::stream::{Duplex, StreamEnd, run};
+    use nereis::pololu::stream::{Duplex, run};
     eprintln!("{prelude}");
     let serial = nereis::pololu::stream::open_serial_port(port, baud)
         .map_err(|e| CliError::user(format!("{port}: {e}")))?;
@@ -441,11 +495,11 @@ fn to_port<S: AngleSource>(
     let stats = match result {
         Ok(stats) => stats,
         Err(f) => {
-            print_stats(&f.stats);
+            print_stats(&f.stats)?;
             return Err(CliError::run(format!("{port}: {f}")));
         }
     };
-    print_stats(&stats);
+    print_stats(&stats)?;
     if !stats.controller_errors.is_empty() {
         let names: Vec<String> = stats
             .controller_errors

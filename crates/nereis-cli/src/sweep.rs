@@ -130,14 +130,6 @@ fn check_point(path: &Path, sweep: &Sweep, index: usize) -> Result<(), CliError>
     s.check().map_err(|e| fail(build_error(&e)))
 }
 
-/// Whether two paths name the same existing file.
-fn same_file(a: &Path, b: &Path) -> bool {
-    match (std::fs::canonicalize(a), std::fs::canonicalize(b)) {
-        (Ok(x), Ok(y)) => x == y,
-        _ => false,
-    }
-}
-
 /// Runs `nereis sweep`.
 pub fn run(args: &SweepArgs) -> Result<(), CliError> {
     let path = &args.scenario;
@@ -169,18 +161,15 @@ pub fn run(args: &SweepArgs) -> Result<(), CliError> {
     let len = sweep.len();
     let range = shard.map_or(0..len, |s| s.range(len));
 
-    // The output: not the scenario file, not a FIFO, a symbolic link or a directory.
-    if same_file(&args.out, path) {
-        return Err(CliError::user(format!(
-            "--out {}: is the scenario file; give another file for the results",
-            args.out.display()
-        )));
-    }
-    nereis::metrics::check_output_path(&args.out)
-        .and_then(|_| {
-            nereis::metrics::check_output_path(&nereis::metrics::fingerprint_path(&args.out))
-        })
-        .map_err(|e| CliError::user(format!("--out {e}")))?;
+    // The output and its sidecar: absent or regular files (not a FIFO, a device, a symbolic
+    // link or a directory), and not the scenario file (by device and inode: nor a link to it).
+    let scenario_input = [("the scenario file", path.as_path())];
+    crate::files::check_output("--out", &args.out, &scenario_input)?;
+    crate::files::check_output(
+        "--out",
+        &nereis::metrics::fingerprint_path(&args.out),
+        &scenario_input,
+    )?;
 
     // Every point of this shard is checked before anything runs (each axis value on its own
     // for very large shards).
@@ -264,14 +253,14 @@ pub fn run(args: &SweepArgs) -> Result<(), CliError> {
         .filter(|r| r.error.is_none() && !r.steady)
         .count();
     let shard_text = shard.map_or(String::new(), |s| format!(" (shard {}/{})", s.k, s.n));
-    println!(
+    outln!(
         "{} points{shard_text} of {len}: {} run now, {} from the file; {failed} failed, \
          {unsteady} not steady -> {}",
         range.len(),
         done.ran,
         done.reused,
         args.out.display()
-    );
+    )?;
     Ok(())
 }
 

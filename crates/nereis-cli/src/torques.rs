@@ -5,14 +5,19 @@
 use nereis::metrics::JointRequirements;
 
 /// The table of `--torques`: one row per joint (the paper's numbering, 1-based).
-pub(crate) fn print_table(j: &JointRequirements) {
-    println!("  joint torque requirements over the steady cycle:");
-    println!(
+pub(crate) fn print_table(j: &JointRequirements) -> Result<(), crate::CliError> {
+    outln!("  joint torque requirements over the steady cycle:")?;
+    outln!(
         "  {:>5} {:>14} {:>14} {:>16} {:>14} {:>14}",
-        "joint", "peak tau N m", "rms tau N m", "peak speed rad/s", "peak power W", "mean power W"
-    );
+        "joint",
+        "peak tau N m",
+        "rms tau N m",
+        "peak speed rad/s",
+        "peak power W",
+        "mean power W"
+    )?;
     for k in 0..j.joint_count() {
-        println!(
+        outln!(
             "  {:>5} {:>14.6e} {:>14.6e} {:>16.4} {:>14.6e} {:>14.6e}",
             k + 1,
             j.peak_torque_n_m[k],
@@ -20,9 +25,9 @@ pub(crate) fn print_table(j: &JointRequirements) {
             j.peak_speed_rad_per_s[k],
             j.peak_power_w[k],
             j.mean_power_w[k]
-        );
+        )?;
     }
-    println!(
+    outln!(
         "  {:>5} {:>14.6e} {:>14} {:>16.4} {:>14} {:>14.6e}",
         "max",
         j.max_peak_torque_n_m(),
@@ -30,24 +35,30 @@ pub(crate) fn print_table(j: &JointRequirements) {
         j.max_peak_speed_rad_per_s(),
         "",
         j.net_power_w()
-    );
+    )?;
+    Ok(())
 }
 
 /// The servo table of a servo-driven scenario: one row per joint (1-based).
-pub(crate) fn print_tracking(t: &nereis::servo::Tracking) {
-    println!("  servo tracking over the steady cycle:");
-    println!(
+pub(crate) fn print_tracking(t: &nereis::servo::Tracking) -> Result<(), crate::CliError> {
+    outln!("  servo tracking over the steady cycle:")?;
+    outln!(
         "  {:>5} {:>15} {:>15} {:>14} {:>14}",
-        "joint", "commanded deg", "realised deg", "phase lag deg", "limited frac"
-    );
+        "joint",
+        "commanded deg",
+        "realised deg",
+        "phase lag deg",
+        "limited frac"
+    )?;
     for k in 0..t.commanded_amplitude_deg.len() {
-        println!(
+        outln!(
             "  {:>5} {:>15.3} {:>15.3} {:>14.3} {:>14.3}",
             k + 1,
             t.commanded_amplitude_deg[k],
             t.realised_amplitude_deg[k],
             t.phase_lag_deg[k],
             t.torque_limited_fraction[k]
-        );
+        )?;
     }
+    Ok(())
 }

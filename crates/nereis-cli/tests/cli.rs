@@ -1119,11 +1119,16 @@ fn out_of_range_scenarios_exit_2() {
     assert!(num(&v, "velocity_m_per_h").abs() < 1e-6, "{v}");
 }
 
-/// `simulate /dev/zero` read until memory ran out; a 10 MB value was echoed in one line.
+/// `simulate /dev/zero` read until memory ran out; a 10 MB value was echoed in one line. A
+/// device is no scenario file (issue 28: only regular files are read), and a regular file is
+/// read up to 1 MiB.
 #[test]
 fn scenario_files_are_capped_and_long_values_cut() {
     let start = std::time::Instant::now();
-    user_error(&["simulate", "/dev/zero"], &["/dev/zero", "1 MiB"]);
+    user_error(
+        &["simulate", "/dev/zero"],
+        &["/dev/zero", "not a regular file"],
+    );
     assert!(start.elapsed().as_secs() < 20);
     let dir = scratch("cap");
     let big = dir.join("big.toml");
