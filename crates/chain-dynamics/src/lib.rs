@@ -80,6 +80,60 @@
 //! (fine sand) and 10 800 (Coulomb) per regularised step; two thirds of the exact step's are
 //! the active-set solver's, which re-assembles the piece over every link at each iteration.
 //!
+//! Events per cycle, the floor of an event-driven method (model page §9: a high-order smooth
+//! method between events, each event located to the tolerance). Counted on the exact fixed
+//! steps at 12 800, 51 200 and 204 800 steps per cycle, on cycle 4 (`cargo run --release -p
+//! chain-dynamics --example exact_stick_events`). An event is a stick onset, a break-away, or a
+//! slip reversal (a sliding component's velocity changes sign, so its force jumps). A stick of
+//! one step (0 to 36 a cycle) is the fixed step landing near zero, not a real stick: it is
+//! counted as a reversal when the velocity reversed across it (all but 4 of them). Per cycle, at the finest
+//! step: paper's robot on Coulomb 0.44/0.22, 16 tangential sticks (none shorter than 2.6e-3 T),
+//! 48 to 52 reversals, 64 to 68 event instants, 30 to 32 intervals of constant stuck set (8 distinct
+//! sets, the longest 0.196 T), at most 2 stuck at once, some stuck during 39 % of the cycle; on
+//! fine sand 34 sticks (6 shorter than 1e-3 T, the shortest 1.0e-4 T), 40 reversals, 81, 86 and
+//! 90 event instants, 52 to 64 intervals (at most 2 stuck, 69 % of the cycle). The count still
+//! rises slowly at the finest step on sand, so it is a lower bound. Off the paper's case:
+//! A 15 deg, f 0.5 Hz, Coulomb 100, 102 and 122 events (68 to 76 sticks, at most 3 stuck, always some
+//! stuck), fine sand 126 to 142; a 21-link robot of the same length and mass, Coulomb 76 (8
+//! sticks, 62 reversals), fine sand 220, 232 and 240, not converged (142 normal-component sticks,
+//! 48 of them shorter than 1e-3 T, the shortest 1.5e-5 T).
+//!
+//! The arithmetic. Take about 10 instructions a nanosecond. That comes from pairing the
+//! instruction baseline (`benches/baseline/instructions.json`: fixed-step cycles of 5.11 M
+//! instructions on Coulomb, 72.2 M on fine sand, 0.437 M viscous) with issue 27's criterion times
+//! for the same cycles (500 us, 7.0 ms, 45 us). The three ratios agree within 6 %. So the targets
+//! are about 5 M instructions (fine sand, 0.5 ms) and 2 M (Coulomb, 200 us). At 24 000 per
+//! exact solve that is about 210 and 85 solves a cycle. An event-driven method ends a step at
+//! every event. So per cycle it spends `E x c_locate` solves to find the `E` events (3 to 5 each
+//! by bisection or secant on re-solved steps, none by root-finding on dense output), plus
+//! `(E + S) x c_step` for its steps: at least one in each interval, and `S` more for the smooth
+//! motion. An order-3 to 5 method needs perhaps `S` = 15 to 75 a cycle, scaling BDF2's 648 viscous
+//! steps at 5e-7 as `tol^(-1/p)` (an estimate, not a measurement). `c_step` is 2 to 3 solves for a
+//! Radau IIA or ESDIRK step built from today's exact solve.
+//!
+//! (a) Today's solve, bracketing location (`c_locate` = 4, `c_step` = 1, the most favourable
+//! step): Coulomb, paper's case, `E` = 66: 66 x 5 = 330 solves, 7.9 M instructions, about
+//! 0.8 ms, 4x the 200 us target. Fine sand, `E` = 90: 450 solves, 10.8 M, about 1.1 ms, 2x the
+//! 0.5 ms target. With `c_step` = 2.5 and `S` = 30 it is 1.2 ms and 1.6 ms.
+//!
+//! (b) Location on the dense output (`c_locate` = 0), `S` = 30, with today's solve in every stage
+//! (`c_step` = 2.5): Coulomb 96 x 2.5 = 240 solves, 0.58 ms; fine sand 300 solves, 0.72 ms.
+//! Still over both targets.
+//!
+//! (c) As (b), but each stage a mode-fixed step. The stuck set is known between events, so the
+//! active-set search, two thirds of today's solve, falls away, leaving an equality-constrained
+//! Newton stage of at most 3 x 3 rows: an estimated 8 000 instructions, 24 000 a 3-stage step.
+//! Coulomb 96 steps: 2.3 M, 0.23 ms, just over 200 us. Fine sand 120 steps: 2.9 M, 0.29 ms,
+//! inside 0.5 ms.
+//!
+//! So an event-driven method reaches the fine-sand target only with (c): events located on the
+//! dense output without extra solves, and a stage several times cheaper than today's exact step.
+//! It misses the Coulomb target even then, unless the 48 to 52 slip reversals (3/4 of the Coulomb
+//! events) are crossed without ending a step: a reversal changes no constraint, only the force's
+//! sign. Off the paper's case the counts are 1.2x to 2.7x higher. The 21-link robot on sand has at
+//! least 240 events: 5.8 M instructions (0.58 ms) at 24 000 each, step included. So a fixed time
+//! target is further away there.
+//!
 //! ## The actuated model
 //! [`ActuatedSimulation`] makes the joint angles state (`N + 2` degrees of freedom) under joint
 //! torques from a [`JointActuation`] (a servo model, an ideal [`TorqueFeed`], a user's model), in
