@@ -2131,8 +2131,27 @@ impl Scenario {
     /// As [`Scenario::build`] and [`run_to_steady`]. Hitting the cycle cap is not an error here:
     /// it shows in [`SteadyState::steady`] and in [`Outcome::steady_metrics`].
     pub fn run(&self) -> Result<Outcome, MetricsError> {
+        self.run_with(|model, wave, options| run_to_steady(model, wave, options))
+    }
+
+    /// [`run`](Self::run) with the caller running the cycles: `cycles` gets the model at the
+    /// start, its wave direction and the scenario's steady-state options, and returns what
+    /// [`run_to_steady`] on them returns (`run` is `run_with(run_to_steady)`). A caller with a
+    /// cancel flag runs `run_to_steady` on a wrapper of the model that checks the flag before
+    /// every step, so the run stops within one step and is otherwise the same run.
+    ///
+    /// # Errors
+    /// As [`run`](Self::run), and any error of `cycles`.
+    pub fn run_with(
+        &self,
+        cycles: impl FnOnce(
+            &mut dyn Locomotor,
+            Option<WaveDirection>,
+            &SteadyOptions,
+        ) -> Result<SteadyState, MetricsError>,
+    ) -> Result<Outcome, MetricsError> {
         let (mut model, wave) = self.build_at(self.first_pose())?;
-        let mut state = run_to_steady(model.as_mut(), wave, &self.simulation.steady())?;
+        let mut state = cycles(model.as_mut(), wave, &self.simulation.steady())?;
         if let Some(first) = state.series.first() {
             let delta = self.mean_axis_correction(first.body_axis);
             if delta != 0.0 {

@@ -1,4 +1,4 @@
-//! Python objects to the library's serde types and back, through `serde_json` values, with
+//! Python objects to the library's serde types (read directly) and back, with
 //! errors that name the key.
 
 use pyo3::exceptions::PyValueError;
@@ -11,10 +11,14 @@ pub fn value_error(e: impl std::fmt::Display) -> PyErr {
     PyValueError::new_err(e.to_string())
 }
 
-/// A JSON value into `T`; a failure names the dotted key (`gait.amplitude_deg: ...`) and is
-/// prefixed with `what` (the file name or `"scenario"`).
-pub fn from_value<T: DeserializeOwned>(value: serde_json::Value, what: &str) -> PyResult<T> {
-    serde_path_to_error::deserialize(value).map_err(|e| {
+/// `T` from `de`; a failure names the dotted key (`gait.amplitude_deg: ...`) and is prefixed
+/// with `what` (the file name or `"scenario"`).
+fn deserialize<'de, D, T>(de: D, what: &str) -> PyResult<T>
+where
+    D: serde::Deserializer<'de>,
+    T: DeserializeOwned,
+{
+    serde_path_to_error::deserialize(de).map_err(|e| {
         let path = e.path().to_string();
         let inner = e.into_inner();
         if path == "." || path.is_empty() {
@@ -25,14 +29,18 @@ pub fn from_value<T: DeserializeOwned>(value: serde_json::Value, what: &str) -> 
     })
 }
 
-/// A Python object (dict, list, numbers, strings) into `T`, as [`from_value`].
+/// A JSON value into `T`, as [`from_py`].
+pub fn from_value<T: DeserializeOwned>(value: serde_json::Value, what: &str) -> PyResult<T> {
+    deserialize(value, what)
+}
+
+/// A Python object (dict, list, numbers, strings) into `T`, read directly from the Python
+/// objects (not through a `serde_json` value, which has no NaN or infinity and would read them
+/// as missing keys): a non-finite number reaches `T` as it is and its validation refuses it, as
+/// the command refuses `nan` and `inf` in a TOML file. A failure names the dotted key
+/// (`gait.amplitude_deg: ...`) and is prefixed with `what` (`"scenario"`, ...).
 pub fn from_py<T: DeserializeOwned>(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<T> {
-    let value: serde_json::Value = pythonize::depythonize(obj).map_err(|e| {
-        value_error(format!(
-            "{what}: expected dicts, lists, numbers, strings and booleans: {e}"
-        ))
-    })?;
-    from_value(value, what)
+    deserialize(&mut pythonize::Depythonizer::from_object(obj), what)
 }
 
 /// A serde value as Python objects (dicts, lists, floats, ...).

@@ -2,8 +2,9 @@
 //!
 //! The Python bindings of `nereis` (`import nereis`), built with pyo3 and maturin against the
 //! stable ABI (one wheel for every CPython >= 3.9). This crate is a thin layer over the `nereis`
-//! facade: Python dicts and TOML files become the library's serde types (`serde_json` values in
-//! between, so new schema fields need no binding change), results become Python objects and
+//! facade: Python dicts and TOML files become the library's serde types (through serde, so new
+//! schema fields need no binding change; NaN and infinities reach the library's checks as they
+//! are), results become Python objects and
 //! numpy arrays. SI units throughout (m, s, kg, N, W, rad), degrees where a name says `_deg`.
 //!
 //! | Python | Rust |
@@ -27,6 +28,7 @@ mod commanded;
 mod convert;
 mod friction;
 mod gait;
+mod interrupt;
 mod scenario;
 mod servo;
 mod simulation;

@@ -4,7 +4,9 @@ use std::io::Read;
 use std::path::PathBuf;
 
 use nereis::dynamics::Locomotor;
-use nereis::metrics::{CycleMeter, MAX_SCENARIO_BYTES, MetricsError, Scenario, simulate_report};
+use nereis::metrics::{
+    CycleMeter, MAX_SCENARIO_BYTES, MetricsError, Scenario, run_to_steady, simulate_report,
+};
 use numpy::ndarray::{Array1, Array2, Array3};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3};
 use pyo3::exceptions::{PyAttributeError, PyOSError, PyRuntimeError};
@@ -12,6 +14,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use crate::convert::{from_py, to_py, value_error};
+use crate::interrupt::{Interruptible, Signals};
 
 /// Longest message (characters) before it is cut, as the `nereis` command cuts its messages.
 const MAX_MESSAGE_CHARS: usize = 400;
@@ -157,27 +160,41 @@ impl PyScenario {
     /// Runs whole gait cycles from rest until successive cycles agree (the steady state) or
     /// the cycle cap, with the GIL released. Returns a `SimulationResult` (the last cycle's
     /// metrics, named like `nereis simulate --json`'s keys). With `trajectory=True` the run is
-    /// replayed and every time step is kept in `result.trajectory`.
+    /// replayed and every time step is kept in `result.trajectory`. Ctrl-C (KeyboardInterrupt)
+    /// stops the run within a time step (checked every 20 ms) and propagates, as does an
+    /// exception raised by any other Python signal handler.
     #[pyo3(signature = (trajectory = false))]
     fn simulate(&self, py: Python<'_>, trajectory: bool) -> PyResult<SimulationResult> {
-        let scenario = self.inner.clone();
-        let (outcome, traj) = py
-            .detach(move || -> Result<_, MetricsError> {
-                let outcome = scenario.run()?;
-                let traj = if trajectory {
-                    Some(record(&scenario, outcome.state.cycles)?)
-                } else {
-                    None
-                };
-                Ok((outcome, traj))
-            })
-            .map_err(|e| PyRuntimeError::new_err(format!("the simulation failed: {e}")))?;
-        let last = outcome
-            .state
-            .last()
-            .ok_or_else(|| PyRuntimeError::new_err("no cycle was simulated"))?;
-        let json = simulate_report(&self.inner, &outcome, last)
-            .map_err(|e| PyRuntimeError::new_err(format!("the servo tracking failed: {e}")))?;
+        let scenario = &self.inner;
+        let mut signals = Signals::new();
+        let result = py.detach(|| -> PyResult<_> {
+            let failed =
+                |e: MetricsError| PyRuntimeError::new_err(format!("the simulation failed: {e}"));
+            let outcome = scenario
+                .run_with(|model, wave, options| {
+                    let mut model = Interruptible {
+                        inner: model,
+                        signals: &mut signals,
+                    };
+                    run_to_steady(&mut model, wave, options)
+                })
+                .map_err(failed)?;
+            let traj = if trajectory {
+                Some(record(scenario, outcome.state.cycles, &mut signals).map_err(failed)?)
+            } else {
+                None
+            };
+            let last = outcome
+                .state
+                .last()
+                .ok_or_else(|| PyRuntimeError::new_err("no cycle was simulated"))?;
+            // Servo-driven scenarios measure the tracking in a second run (GIL-free too, but
+            // not checked for signals).
+            let json = simulate_report(scenario, &outcome, last)
+                .map_err(|e| PyRuntimeError::new_err(format!("the servo tracking failed: {e}")))?;
+            Ok((json, traj))
+        });
+        let (json, traj) = signals.finish(result, |e| e)?;
         let values = to_py(py, &json)?.cast_into::<PyDict>()?.unbind();
         let trajectory = traj
             .map(|t| t.into_py(py).and_then(|t| Py::new(py, t)))
@@ -237,7 +254,11 @@ impl Recorded {
 
 /// Replays `cycles` cycles of `scenario` from rest on the metrics' step grid (the models are
 /// deterministic, so this is the run that was measured) and keeps every step.
-fn record(scenario: &Scenario, cycles: usize) -> Result<Recorded, MetricsError> {
+fn record(
+    scenario: &Scenario,
+    cycles: usize,
+    signals: &mut Signals,
+) -> Result<Recorded, MetricsError> {
     let (mut model, wave) = scenario.build()?;
     let steps = CycleMeter::new(model.as_ref(), wave)?.steps_per_cycle();
     let period = model.period().ok_or(MetricsError::InvalidOption {
@@ -257,6 +278,7 @@ fn record(scenario: &Scenario, cycles: usize) -> Result<Recorded, MetricsError> 
     for _ in 0..cycles {
         let t0 = model.time();
         for j in 1..=steps {
+            signals.poll()?;
             model.advance_to(t0 + j as f64 * h)?;
             rec.sample(model.as_ref())?;
         }

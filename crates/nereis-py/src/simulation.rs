@@ -3,15 +3,16 @@
 use nereis::dynamics::{
     ChainError, Environment, InitialVelocity, Locomotor, QuasiStatic, Simulation,
 };
-use nereis::gaits::GaitKind;
-use nereis::metrics::{MetricsError, ModelKind, Scenario};
+use nereis::gaits::PaperGait;
+use nereis::metrics::{GaitName, GaitSpec, MetricsError, ModelKind, Scenario};
 use nereis::se2::Pose;
 use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1, PyArray2};
 use pyo3::prelude::*;
 
 use crate::commanded::{Command, CommandedGait};
-use crate::convert::value_error;
+use crate::convert::{from_value, value_error};
+use crate::interrupt::Signals;
 use crate::scenario::PyScenario;
 
 enum Model {
@@ -75,7 +76,8 @@ impl Model {
 /// link's, as with `start.heading = "central-link"`). Paper gaits only (forward, turning,
 /// rotation, parking).
 /// `set_amplitude(deg)`, `set_frequency(hz)`, `set_phase_lag(rad)`, `set_offset(deg)`,
-/// `set_kind(name)` take effect at the next `advance`: the new gait starts in phase with the old
+/// `set_kind(name)` check their value with the scenario file's checks (`ValueError` with its
+/// message, naming the `gait.` key) and take effect at the next `advance`: the new gait starts in phase with the old
 /// one and is blended in over `blend_s` seconds (default: half the new period; 0 switches at
 /// once) so that the joint angles, velocities and accelerations stay continuous.
 ///
@@ -89,13 +91,54 @@ pub struct PySimulation {
     pending: Command,
     blend_s: Option<f64>,
     torques: Vec<f64>,
+    /// The gait after the pending commands, as a scenario's `[gait]` (what the setters check).
+    target: GaitSpec,
+    /// Links of the robot.
+    links: usize,
+}
+
+/// `gait` (a paper gait the simulation runs) as a scenario's `[gait]` table: the scenario's
+/// table `base` with the kind and parameters of `gait` (a serpenoid as the turning or forward
+/// gait it is, the phase lag in rad, no ramp).
+fn spec_of(base: &GaitSpec, gait: &PaperGait) -> GaitSpec {
+    let p = gait.params();
+    GaitSpec {
+        kind: GaitName::from(gait.kind()),
+        amplitude_deg: p.amplitude_rad.to_degrees(),
+        frequency_hz: p.frequency_hz,
+        phase_lag_rad: Some(p.phase_lag_rad),
+        phase_lag: None,
+        offset_deg: p.offset_rad.to_degrees(),
+        ramp_s: None,
+        ..base.clone()
+    }
 }
 
 impl PySimulation {
+    /// Checks `change` of the gait after the pending commands with the scenario file's checks
+    /// ([`GaitSpec::validate`], the one path for both), and keeps it. The forward gait's zero
+    /// offset, a combination of two setters, is checked when the commands are applied.
+    fn set(&mut self, change: impl FnOnce(&mut GaitSpec)) -> PyResult<()> {
+        let mut target = self.target.clone();
+        change(&mut target);
+        let mut ranges = target.clone();
+        if ranges.kind == GaitName::Forward {
+            ranges.kind = GaitName::Turning;
+        }
+        ranges
+            .validate(self.links)
+            .map_err(|e| value_error(format!("gait command: {e}")))?;
+        self.target = target;
+        Ok(())
+    }
+
     fn apply_pending(&mut self) -> PyResult<()> {
         if self.pending.is_empty() {
             return Ok(());
         }
+        self.target
+            .validate(self.links)
+            .map_err(|e| value_error(format!("gait command: {e}")))?;
         let gait = self.model.gait();
         let f_new = self
             .pending
@@ -129,18 +172,24 @@ impl PySimulation {
         let loco = model.loco();
         let period = loco.period().unwrap_or(f64::NAN);
         let steps_per_cycle = (period / loco.nominal_step()).round();
+        let links = loco.chain().link_count();
         let torques = vec![0.0; loco.chain().joint_count()];
+        let target = spec_of(&scenario.inner.gait, &model.gait().current());
         Ok(Self {
             model,
             steps_per_cycle,
             pending: Command::default(),
             blend_s: None,
             torques,
+            target,
+            links,
         })
     }
 
     /// Advances by `duration_s` seconds (>= 0) in equal steps no longer than the nominal step,
     /// landing exactly on the end, with the GIL released. Pending gait commands start first.
+    /// Ctrl-C (KeyboardInterrupt) stops it between two steps (checked every 20 ms) and
+    /// propagates; the simulation stays at the last step it took (`time_s`).
     fn advance(&mut self, py: Python<'_>, duration_s: f64) -> PyResult<()> {
         if !(duration_s.is_finite() && duration_s >= 0.0) {
             return Err(value_error(format!(
@@ -156,50 +205,69 @@ impl PySimulation {
         let n = (duration_s / h_max - 1e-9).ceil().max(1.0);
         let h = duration_s / n;
         let model = &mut self.model;
-        py.detach(|| -> Result<(), ChainError> {
+        let mut signals = Signals::new();
+        let result = py.detach(|| -> Result<(), ChainError> {
             for _ in 0..n as u64 {
+                signals.poll()?;
                 model.step_by(h)?;
             }
             Ok(())
-        })
-        .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(format!("simulation: {e}")))
-    }
-
-    /// Sets the amplitude A (deg, >= 0) from the next `advance`.
-    fn set_amplitude(&mut self, amplitude_deg: f64) {
-        self.pending.amplitude_rad = Some(amplitude_deg.to_radians());
-    }
-
-    /// Sets the frequency f (Hz, > 0) from the next `advance`.
-    fn set_frequency(&mut self, frequency_hz: f64) {
-        self.pending.frequency_hz = Some(frequency_hz);
-    }
-
-    /// Sets the phase lag (rad) from the next `advance`.
-    fn set_phase_lag(&mut self, phase_lag_rad: f64) {
-        self.pending.phase_lag_rad = Some(phase_lag_rad);
-    }
-
-    /// Sets the offset psi (deg; the forward gait needs 0: use kind "turning") from the next
-    /// `advance`.
-    fn set_offset(&mut self, offset_deg: f64) {
-        self.pending.offset_rad = Some(offset_deg.to_radians());
-    }
-
-    /// Sets the gait kind (`forward`, `turning`, `rotation`, `parking`, the names of a
-    /// scenario's `gait.kind`) from the next `advance`.
-    fn set_kind(&mut self, kind: &str) -> PyResult<()> {
-        self.pending.kind = Some(match kind {
-            "forward" => GaitKind::Forward,
-            "turning" => GaitKind::Turning,
-            "in-place-rotation" | "rotation" => GaitKind::InPlaceRotation,
-            "parallel-parking" | "parking" => GaitKind::ParallelParking,
-            _ => {
-                return Err(value_error(format!(
-                    "kind = {kind:?}: expected forward, turning, rotation or parking"
-                )));
-            }
         });
+        signals.finish(result, |e| {
+            pyo3::exceptions::PyRuntimeError::new_err(format!("simulation: {e}"))
+        })
+    }
+
+    /// Sets the amplitude A (deg, 0 to 180, as the scenario's `gait.amplitude_deg`) from the
+    /// next `advance`. Raises `ValueError` with the scenario file's message otherwise.
+    fn set_amplitude(&mut self, amplitude_deg: f64) -> PyResult<()> {
+        self.set(|g| g.amplitude_deg = amplitude_deg)?;
+        self.pending.amplitude_rad = Some(amplitude_deg.to_radians());
+        Ok(())
+    }
+
+    /// Sets the frequency f (Hz, 1e-6 to 100, as `gait.frequency_hz`) from the next `advance`.
+    fn set_frequency(&mut self, frequency_hz: f64) -> PyResult<()> {
+        self.set(|g| g.frequency_hz = frequency_hz)?;
+        self.pending.frequency_hz = Some(frequency_hz);
+        Ok(())
+    }
+
+    /// Sets the phase lag (rad, |lag| up to 2 pi, as `gait.phase_lag_rad`) from the next
+    /// `advance`.
+    fn set_phase_lag(&mut self, phase_lag_rad: f64) -> PyResult<()> {
+        self.set(|g| g.phase_lag_rad = Some(phase_lag_rad))?;
+        self.pending.phase_lag_rad = Some(phase_lag_rad);
+        Ok(())
+    }
+
+    /// Sets the offset psi (deg, -180 to 180, as `gait.offset_deg`) from the next `advance`.
+    /// The forward gait needs 0 (use kind "turning"): that combination is refused by the
+    /// `advance` that would apply it, so the kind may be set before or after the offset.
+    fn set_offset(&mut self, offset_deg: f64) -> PyResult<()> {
+        self.set(|g| g.offset_deg = offset_deg)?;
+        self.pending.offset_rad = Some(offset_deg.to_radians());
+        Ok(())
+    }
+
+    /// Sets the gait kind (`forward`, `turning`, `rotation`, `parking`: the paper's gaits
+    /// among the names of a scenario's `gait.kind`; also `in-place-rotation`,
+    /// `parallel-parking`) from the next `advance`. Rotation and parking need an odd number of
+    /// links, as in a scenario file.
+    fn set_kind(&mut self, kind: &str) -> PyResult<()> {
+        let name = match kind {
+            "in-place-rotation" => GaitName::Rotation,
+            "parallel-parking" => GaitName::Parking,
+            _ => from_value::<GaitName>(serde_json::Value::from(kind), "kind")?,
+        };
+        let Some(paper) = name.paper_kind() else {
+            return Err(value_error(format!(
+                "kind = {kind:?}: a Simulation runs the paper's gaits: forward, turning, \
+                 rotation or parking"
+            )));
+        };
+        self.set(|g| g.kind = name)?;
+        self.pending.kind = Some(paper);
         Ok(())
     }
 

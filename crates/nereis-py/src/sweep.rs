@@ -2,7 +2,6 @@
 
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::mpsc;
-use std::time::Duration;
 
 use nereis::metrics::{Axis, AxisValue, Grid, Row, RowMetrics, Sweep};
 use numpy::{PyArray1, PyReadonlyArray1};
@@ -11,10 +10,8 @@ use pyo3::types::{PyDict, PyString};
 use rayon::prelude::*;
 
 use crate::convert::{from_py, to_py, value_error};
+use crate::interrupt::POLL;
 use crate::scenario::PyScenario;
-
-/// How often the calling thread wakes to check for Ctrl-C and report progress.
-const POLL: Duration = Duration::from_millis(20);
 
 /// The friction-ratio axis: not one field of the scenario, so a closure axis
 /// ([`nereis::metrics::Substrate::set_ratio`]: the smaller coefficient is kept).
@@ -55,6 +52,14 @@ fn axis(parameter: String, values: &Bound<'_, PyAny>) -> PyResult<Axis> {
     }
     let values: Vec<AxisValue> = from_py(values, &format!("sweep axis {parameter}"))?;
     Ok(Axis::values(parameter, values))
+}
+
+/// `threads` bounded by the machine: at most one per core the process may use
+/// (`std::thread::available_parallelism`, 1 if unknown) and one per point, at least 1 (a
+/// thread more than either only costs its start-up: `threads=10**6` would start a million).
+fn bounded_threads(threads: usize, points: usize) -> usize {
+    let cores = std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get);
+    threads.min(cores).min(points).max(1)
 }
 
 /// Runs the points of `sweep` on `threads` workers (rayon's pool by default); `None` for a
@@ -106,7 +111,8 @@ fn run_points(
 /// is checked before anything runs (a misspelt key raises `ValueError`); a later point that
 /// fails gives a row with its `error` and NaN metrics.
 ///
-/// The points run in Rust on `threads` workers (default: one per core) with the GIL released.
+/// The points run in Rust on `threads` workers (default: one per core; a larger number is
+/// bounded by the cores the process may use and by the number of points) with the GIL released.
 /// `progress(done, total)` is called from the calling thread each time `every` more points
 /// have finished (and at the end). Ctrl-C (KeyboardInterrupt) stops the sweep: points already
 /// running finish, no new one starts, and the exception propagates; so does an exception raised
@@ -152,6 +158,7 @@ pub fn sweep<'py>(
             ))
         })?;
     }
+    let threads = threads.map(|n| bounded_threads(n, total));
     let cancel = AtomicBool::new(false);
     let done = AtomicUsize::new(0);
     let rows = std::thread::scope(|s| -> PyResult<Vec<Row>> {

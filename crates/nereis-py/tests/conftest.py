@@ -6,9 +6,14 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import signal
 import subprocess
+import threading
+import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -73,3 +78,69 @@ def cli_error(path: Path) -> str:
 @pytest.fixture(scope="session")
 def root() -> Path:
     return ROOT
+
+
+@pytest.fixture
+def sigint_raises() -> Iterator[None]:
+    """SIGINT handled by Python (KeyboardInterrupt) for the test.
+
+    A process started in the background by a non-interactive shell (`.ci/run &`, a job runner)
+    inherits SIGINT *ignored*; Python then leaves it ignored, and `_thread.interrupt_main()` and
+    Ctrl-C do nothing, so a test that interrupts the main thread would see no exception however
+    the bindings behave (the cause of a CI failure once taken for a race). The test installs
+    Python's handler, as an interactive session has it, and restores what was there.
+    """
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
+@contextlib.contextmanager
+def interrupt_after(seconds: float) -> Iterator[threading.Event]:
+    """Sends SIGINT to this process (as Ctrl-C does) from a timer thread after `seconds`; the
+    event says whether it was sent. The timer is stopped and joined on exit, so no signal
+    arrives after the block."""
+    sent = threading.Event()
+
+    def send() -> None:
+        sent.set()
+        os.kill(os.getpid(), signal.SIGINT)
+
+    timer = threading.Timer(seconds, send)
+    try:
+        timer.start()
+        yield sent
+    finally:
+        timer.cancel()
+        if timer.ident is not None:
+            timer.join()
+
+
+def interrupted(call: Callable[[], object], after_s: float) -> float:
+    """Runs `call` with a SIGINT sent after `after_s` seconds and returns how long it took to
+    raise KeyboardInterrupt; fails, saying which, if the call returned normally. (A signal that
+    lands before the call starts, in the timer's start-up, is tried again, at most 3 times.)
+    Needs the `sigint_raises` fixture."""
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    for _ in range(3):
+        phase = "starting"
+        start = time.perf_counter()
+        try:
+            with interrupt_after(after_s) as sent:
+                phase = "called"
+                call()
+                phase = "returned"
+                # A call that returned before the signal: let it arrive here, inside the block.
+                sent.wait(after_s + 5.0)
+                time.sleep(0.05)
+        except KeyboardInterrupt:
+            pass
+        elapsed = time.perf_counter() - start
+        if phase != "starting":
+            break
+    assert phase != "starting", "the SIGINT landed before the call three times"
+    assert sent.is_set(), "the SIGINT was never sent"
+    assert phase == "called", f"SIGINT sent after {after_s} s; the call returned normally after {elapsed:.2f} s"
+    return elapsed

@@ -5,12 +5,13 @@ spec's byte layouts, computed here in numpy."""
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
 
 import nereis
-from conftest import viscous
+from conftest import coulomb, interrupted, viscous
 
 G = 9.81
 
@@ -175,6 +176,72 @@ def test_zero_amplitude_stops_the_robot() -> None:
     # Straight, still body on viscous ground: the motion has decayed.
     assert np.linalg.norm(sim.centre_of_mass() - c) < 1e-9
     assert sim.power_w() < 1e-12
+
+
+def scenario_message(gait: dict[str, Any]) -> str:
+    """The message of a scenario whose `[gait]` is `gait` (the scenario file's checks)."""
+    with pytest.raises(ValueError) as e:
+        nereis.Scenario.from_dict(dict(QS, gait=gait))
+    text = str(e.value)
+    assert text.startswith("scenario: ")
+    return text[len("scenario: "):]
+
+
+SETTERS = [
+    # (setter, value, the scenario's gait table with that value)
+    ("set_amplitude", 1e300, {"amplitude_deg": 1e300}),
+    ("set_amplitude", -1.0, {"amplitude_deg": -1.0}),
+    ("set_amplitude", math.nan, {"amplitude_deg": math.nan}),
+    ("set_frequency", 0.0, {"amplitude_deg": 30.0, "frequency_hz": 0.0}),
+    ("set_frequency", math.inf, {"amplitude_deg": 30.0, "frequency_hz": math.inf}),
+    ("set_frequency", 1e3, {"amplitude_deg": 30.0, "frequency_hz": 1e3}),
+    ("set_phase_lag", 100.0, {"amplitude_deg": 30.0, "phase_lag_rad": 100.0}),
+    ("set_phase_lag", math.nan, {"amplitude_deg": 30.0, "phase_lag_rad": math.nan}),
+    ("set_offset", 1e300, {"amplitude_deg": 30.0, "kind": "turning", "offset_deg": 1e300}),
+]
+
+
+@pytest.mark.parametrize("setter, value, gait", SETTERS)
+def test_setters_check_as_the_scenario_file(setter: str, value: float, gait: dict[str, Any]) -> None:
+    sim = nereis.Simulation(nereis.Scenario.from_dict(QS))
+    before = sim.gait()
+    with pytest.raises(ValueError) as e:
+        getattr(sim, setter)(value)
+    assert str(e.value) == "gait command: " + scenario_message(gait)
+    # Nothing was kept: the run goes on with the old gait and finite power.
+    sim.advance(0.5)
+    assert sim.gait() == before
+    assert math.isfinite(sim.power_w())
+
+
+def test_setters_accept_the_scenario_files_range_in_any_order() -> None:
+    sim = nereis.Simulation(nereis.Scenario.from_dict(QS))
+    sim.set_offset(10.0)  # forward + offset: only the combination is refused, when applied
+    sim.set_kind("turning")
+    sim.set_amplitude(180.0)
+    sim.set_frequency(100.0)
+    sim.advance(0.01)
+    g = sim.gait()
+    assert g["kind"] == "turning" and g["amplitude_deg"] == pytest.approx(180.0)
+    assert g["offset_deg"] == pytest.approx(10.0) and g["frequency_hz"] == 100.0
+    with pytest.raises(ValueError, match="paper's gaits"):
+        sim.set_kind("table")
+    even = nereis.Simulation(nereis.Scenario.from_dict(dict(QS, robot={"links": 4})))
+    with pytest.raises(ValueError, match="robot.links"):
+        even.set_kind("rotation")
+
+
+def test_advance_stops_on_ctrl_c(sigint_raises: None) -> None:
+    # 20,000 s of the 11-link robot on Coulomb friction take about half a minute; the
+    # interrupt stops it between two steps, and the simulation stays where it got to.
+    sim = nereis.Simulation(
+        nereis.Scenario.from_dict({"substrate": coulomb(0.3, 0.15), "gait": {"amplitude_deg": 30.0}})
+    )
+    assert interrupted(lambda: sim.advance(20_000.0), 0.3) < 3.0
+    t = sim.time_s
+    assert 0.0 < t < 20_000.0
+    sim.advance(0.5)
+    assert sim.time_s == pytest.approx(t + 0.5, rel=1e-12)
 
 
 def test_simulation_errors() -> None:

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import nereis
-from conftest import FILES, cli_error, cli_json, run_cli, viscous
+from conftest import FILES, cli_error, cli_json, coulomb, interrupted, run_cli, viscous
 
 STUBS = Path(__file__).resolve().parents[1] / "python" / "nereis" / "_nereis.pyi"
 
@@ -209,3 +209,74 @@ def test_an_unsteady_run_says_so() -> None:
     s = nereis.Scenario.from_dict(with_required({"simulation": {"max_cycles": 2, "min_cycles": 1}}))
     r = s.simulate()
     assert not r.steady and r.cycles == 2 and math.isfinite(r.stride_m)
+
+
+# Non-finite numbers: a dict's NaN or infinity is refused with the message the command gives for
+# `nan` or `inf` in a file (they were once read as missing keys: links=nan gave the 11-link
+# default, frequency_hz=nan 1 Hz).
+NON_FINITE = [
+    # (table, key, value)
+    ("gait", "frequency_hz", math.nan),
+    ("gait", "frequency_hz", math.inf),
+    ("gait", "amplitude_deg", -math.inf),
+    ("gait", "offset_deg", math.nan),
+    ("robot", "length_m", math.nan),
+    ("robot", "mass_kg", -math.inf),
+    ("simulation", "cycle_rtol", math.nan),
+    ("simulation", "gravity_m_per_s2", math.inf),
+]
+
+
+def toml_value(v: Any) -> str:
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{k} = {toml_value(x)}" for k, x in v.items()) + " }"
+    if isinstance(v, str):
+        return f'"{v}"'
+    if isinstance(v, float) and not math.isfinite(v):
+        return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf")
+    return repr(v)
+
+
+def toml_of(d: dict[str, dict[str, Any]]) -> str:
+    """A scenario dict of tables as a TOML file (TOML spells NaN and infinity nan, inf)."""
+    return "".join(
+        f"[{table}]\n" + "".join(f"{k} = {toml_value(v)}\n" for k, v in body.items())
+        for table, body in d.items()
+    )
+
+
+@pytest.mark.parametrize("table, key, value", NON_FINITE)
+def test_non_finite_numbers_are_refused_as_by_the_command(
+    tmp_path: Path, table: str, key: str, value: float
+) -> None:
+    d = with_required({table: {**REQUIRED.get(table, {}), key: value}})
+    f = tmp_path / "bad.toml"
+    f.write_text(toml_of(d))
+    expected = cli_error(f)
+    assert expected.startswith(f"{f}: ")
+    with pytest.raises(ValueError) as e:
+        nereis.Scenario.from_dict(d)
+    assert str(e.value) == "scenario: " + expected[len(f"{f}: "):]
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
+def test_non_finite_in_integer_and_list_keys(value: float) -> None:
+    with pytest.raises(ValueError, match="robot.links"):
+        nereis.Scenario.from_dict(with_required({"robot": {"links": value}}))
+    with pytest.raises(ValueError, match=r"start.pose\[2\]"):
+        nereis.Scenario.from_dict(with_required({"start": {"pose": [0.0, 0.0, value]}}))
+    with pytest.raises(ValueError, match="substrate.tangential.c"):
+        nereis.Scenario.from_dict({**REQUIRED, "substrate": viscous(value, 0.2)})
+
+
+def test_ctrl_c_stops_a_single_run(sigint_raises: None) -> None:
+    # 100,000 cycles of the 11-link robot on Coulomb friction (minutes); the run checks for
+    # signals between its steps, so the interrupt raises at once instead of at the end.
+    s = nereis.Scenario.from_dict(
+        {"substrate": coulomb(0.3, 0.15), "gait": {"amplitude_deg": 30.0},
+         "simulation": {"min_cycles": 100_000, "max_cycles": 100_000}}
+    )
+    assert interrupted(s.simulate, 0.3) < 3.0
+    # Still usable afterwards.
+    short = nereis.Scenario.from_dict(with_required({"simulation": {"min_cycles": 1, "max_cycles": 2}}))
+    assert short.simulate().cycles == 2

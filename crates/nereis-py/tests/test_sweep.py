@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import _thread
 import csv
 import threading
 import time
@@ -12,7 +11,7 @@ import numpy as np
 import pytest
 
 import nereis
-from conftest import FILES, coulomb, run_cli, viscous
+from conftest import FILES, coulomb, interrupted, run_cli, viscous
 
 BASE = {
     "robot": {"links": 5},
@@ -186,15 +185,25 @@ def test_the_gil_is_released_while_it_runs() -> None:
     assert counter / elapsed > 1e5
 
 
-def test_ctrl_c_interrupts_between_points() -> None:
+@pytest.mark.parametrize("after_s", [0.02, 0.3])
+def test_ctrl_c_interrupts_between_points(sigint_raises: None, after_s: float) -> None:
+    # The interrupt at two moments: during the first point, later.
+    # (The test once failed in CI with "DID NOT RAISE": started as a background job, the test
+    # process had SIGINT ignored and `_thread.interrupt_main()` did nothing; the fixture
+    # installs Python's handler and `interrupted` says whether the signal was sent.)
     s = nereis.Scenario.from_dict(DYNAMIC)
     axes = {"gait.amplitude_deg": np.linspace(10, 50, 2000)}
-    timer = threading.Timer(0.3, _thread.interrupt_main)
-    start = time.perf_counter()
-    timer.start()
-    with pytest.raises(KeyboardInterrupt):
-        nereis.sweep(s, axes, threads=1)
-    elapsed = time.perf_counter() - start
-    timer.cancel()
     # 2000 points take about a minute; the interrupt lands within a point or two.
-    assert elapsed < 5.0
+    assert interrupted(lambda: nereis.sweep(s, axes, threads=1), after_s) < after_s + 5.0
+
+
+def test_a_huge_thread_count_is_bounded_by_the_machine() -> None:
+    # A million threads asked for two points: bounded by the cores and the points, it runs as
+    # threads=2 does (once it tried to start a million threads and hung).
+    s = nereis.Scenario.from_dict(BASE)
+    axes = {"gait.amplitude_deg": np.array([10.0, 40.0])}
+    start = time.perf_counter()
+    r = nereis.sweep(s, axes, threads=10**6)
+    assert time.perf_counter() - start < 10.0
+    one = nereis.sweep(s, axes, threads=1)
+    assert np.array_equal(r["stride_m"], one["stride_m"]) and list(r["error"]) == [None, None]

@@ -98,13 +98,14 @@ class Scenario:
     @staticmethod
     def from_dict(d: Mapping[str, Any]) -> Scenario: ...
     def to_dict(self) -> dict[str, Any]: ...
-    def simulate(self, trajectory: bool = False) -> SimulationResult: ...
+    def simulate(self, trajectory: bool = False) -> SimulationResult:
+        """Runs to the steady state (GIL released); Ctrl-C raises KeyboardInterrupt within a step."""
 
 def sweep(
     scenario: Scenario,
     axes: Mapping[str, AxisValues],
     *,
-    threads: Optional[int] = None,
+    threads: Optional[int] = None,  # bounded by the cores and the points
     progress: Optional[Callable[[int, int], object]] = None,
     every: int = 1,
 ) -> dict[str, npt.NDArray[Any]]: ...
@@ -152,7 +153,11 @@ class Simulation:
     """A run advanced by the caller; gait commands apply at the next ``advance``."""
 
     def __init__(self, scenario: Scenario) -> None: ...
-    def advance(self, duration_s: float) -> None: ...
+    def advance(self, duration_s: float) -> None:
+        """Advances (GIL released); Ctrl-C raises KeyboardInterrupt between two steps."""
+    # The setters raise ValueError with the scenario file's message for values outside its
+    # `[gait]` ranges (amplitude 0-180 deg, frequency 1e-6-100 Hz, |phase lag| <= 2 pi rad,
+    # |offset| <= 180 deg).
     def set_amplitude(self, amplitude_deg: float) -> None: ...
     def set_frequency(self, frequency_hz: float) -> None: ...
     def set_phase_lag(self, phase_lag_rad: float) -> None: ...
