@@ -3,8 +3,9 @@
 //! `PyErr_CheckSignals`, whose exception (`KeyboardInterrupt`) stops the run and is raised when
 //! the run returns. Python runs signal handlers only on the main thread, so this is meant for
 //! work done on the calling thread inside `Python::detach` (`Scenario.simulate`,
-//! `Simulation.advance`); `nereis.sweep`, whose points run on worker threads, polls from its
-//! calling thread instead.
+//! `Simulation.advance`), and checks only there (a run on another thread never waits for the
+//! GIL); `nereis.sweep`, whose points run on worker threads, polls from its calling thread
+//! instead.
 
 use std::time::{Duration, Instant};
 
@@ -25,14 +26,25 @@ pub const INTERRUPTED: ChainError = ChainError::InvalidOption {
 
 /// The signal checks of one run.
 pub struct Signals {
+    /// Whether the run is on Python's main thread (the only one that runs signal handlers:
+    /// elsewhere a check would only contend for the GIL).
+    enabled: bool,
     last: Option<Instant>,
     raised: Option<PyErr>,
 }
 
 impl Signals {
-    /// No check yet: the first [`poll`](Self::poll) checks.
-    pub fn new() -> Self {
+    /// The checks of a run on the calling thread (none unless it is Python's main thread); the
+    /// first [`poll`](Self::poll) checks.
+    pub fn new(py: Python<'_>) -> Self {
+        let main = || -> PyResult<bool> {
+            let threading = py.import("threading")?;
+            let main = threading.call_method0("main_thread")?.getattr("ident")?;
+            let this = threading.call_method0("get_ident")?;
+            main.eq(this)
+        };
         Self {
+            enabled: main().unwrap_or(true),
             last: None,
             raised: None,
         }
@@ -44,7 +56,7 @@ impl Signals {
         if self.raised.is_some() {
             return Err(INTERRUPTED);
         }
-        if self.last.is_some_and(|t| t.elapsed() < POLL) {
+        if !self.enabled || self.last.is_some_and(|t| t.elapsed() < POLL) {
             return Ok(());
         }
         self.last = Some(Instant::now());

@@ -166,7 +166,7 @@ impl PyScenario {
     #[pyo3(signature = (trajectory = false))]
     fn simulate(&self, py: Python<'_>, trajectory: bool) -> PyResult<SimulationResult> {
         let scenario = &self.inner;
-        let mut signals = Signals::new();
+        let mut signals = Signals::new(py);
         let result = py.detach(|| -> PyResult<_> {
             let failed =
                 |e: MetricsError| PyRuntimeError::new_err(format!("the simulation failed: {e}"));

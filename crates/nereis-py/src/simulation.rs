@@ -205,7 +205,7 @@ impl PySimulation {
         let n = (duration_s / h_max - 1e-9).ceil().max(1.0);
         let h = duration_s / n;
         let model = &mut self.model;
-        let mut signals = Signals::new();
+        let mut signals = Signals::new(py);
         let result = py.detach(|| -> Result<(), ChainError> {
             for _ in 0..n as u64 {
                 signals.poll()?;
