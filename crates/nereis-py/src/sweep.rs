@@ -3,7 +3,7 @@
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::mpsc;
 
-use nereis::metrics::{Axis, AxisValue, Grid, Row, RowMetrics, Sweep};
+use nereis::metrics::{Axis, AxisValue, Grid, Row, RowMetrics, Sweep, sweep_threads};
 use numpy::{PyArray1, PyReadonlyArray1};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyString};
@@ -52,14 +52,6 @@ fn axis(parameter: String, values: &Bound<'_, PyAny>) -> PyResult<Axis> {
     }
     let values: Vec<AxisValue> = from_py(values, &format!("sweep axis {parameter}"))?;
     Ok(Axis::values(parameter, values))
-}
-
-/// `threads` bounded by the machine: at most one per core the process may use
-/// (`std::thread::available_parallelism`, 1 if unknown) and one per point, at least 1 (a
-/// thread more than either only costs its start-up: `threads=10**6` would start a million).
-fn bounded_threads(threads: usize, points: usize) -> usize {
-    let cores = std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get);
-    threads.min(cores).min(points).max(1)
 }
 
 /// Runs the points of `sweep` on `threads` workers (rayon's pool by default); `None` for a
@@ -158,7 +150,7 @@ pub fn sweep<'py>(
             ))
         })?;
     }
-    let threads = threads.map(|n| bounded_threads(n, total));
+    let threads = threads.map(|n| sweep_threads(n, total));
     let cancel = AtomicBool::new(false);
     let done = AtomicUsize::new(0);
     let rows = std::thread::scope(|s| -> PyResult<Vec<Row>> {
