@@ -37,6 +37,8 @@ mod queue;
 mod request;
 #[path = "console/sim.rs"]
 mod sim;
+#[path = "console/start.rs"]
+mod start;
 #[path = "console/streaming.rs"]
 mod streaming;
 

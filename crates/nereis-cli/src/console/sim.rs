@@ -19,23 +19,18 @@ use nereis::se2::Pose;
 use super::AppState;
 use super::http::{ApiError, parse_json};
 use super::queue::{ClientAddr, QueueError};
-use crate::scenario::{self, ScenarioFile};
+use crate::scenario;
 
 pub use super::request::{MAX_CYCLES, MAX_LINKS, MAX_VIEW_CYCLES, SimRequest, ViewOptions};
 use super::request::{RequestError, checked_view};
 
-fn api_error(e: RequestError) -> ApiError {
+/// A refused request as a 400; the scenario's messages one line, its build errors explained.
+pub(super) fn api_error(e: RequestError) -> ApiError {
     ApiError::bad(match e {
         RequestError::Invalid(e) => format!("scenario: {}", scenario::cut_message(&e.to_string())),
         RequestError::Build(e) => format!("scenario: {}", scenario::build_error(&e)),
         e => e.to_string(),
     })
-}
-
-/// Checks a scenario from the page the way `nereis simulate` checks a file, plus the console's
-/// own caps; the message names the dotted key.
-pub fn checked_scenario(file: &ScenarioFile) -> Result<Scenario, ApiError> {
-    super::request::checked_scenario(&file.0).map_err(api_error)
 }
 
 /// Sets the flag when dropped: the page dropped the request (a newer slider value), or the

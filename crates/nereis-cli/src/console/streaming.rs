@@ -15,6 +15,11 @@
 //! * **One state machine**: idle -> starting -> streaming -> stopping -> idle. A start is
 //!   accepted only when idle (409 otherwise, also while the last stream is stopping), so two
 //!   stream threads never run at once.
+//! * **A stop in every state**: while streaming it ends the stream; while starting it is
+//!   recorded, and the start that is opening the target runs its stream already stopped (the
+//!   safe pose, no gait frame; or nothing when the start fails and no target was opened);
+//!   while stopping it waits for that stop. Every stop answers once the stream has ended,
+//!   with the state it led to (`stopped`, `finished`, `failed`, or `idle` when no stream ran).
 //! * **Opens off the lock, with a time-out**: the target is opened on a helper thread while
 //!   the state says "starting"; an open that does not return within [`OPEN_TIMEOUT`] is
 //!   refused (a FIFO or a hung port cannot block other requests).
@@ -29,7 +34,7 @@
 use std::panic::AssertUnwindSafe;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex, MutexGuard};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -37,18 +42,15 @@ use axum::Json;
 use axum::body::Bytes;
 use axum::extract::State;
 use axum::http::{HeaderMap, StatusCode};
-use nereis::gaits::ShapeTrajectory;
 use nereis::metrics::{ControlKind, GaitName, Scenario};
 use nereis::pololu::calibration::{Calibration, LimitPolicy};
-use nereis::pololu::frame::{FrameEncoder, FrameProtocol};
+use nereis::pololu::frame::FrameProtocol;
 use nereis::pololu::stream::{
-    Control, SafePose, StreamConfig, StreamEnd, StreamStats, Streamer, Transport, WriteOnly, run,
+    Control, SafePose, StreamEnd, StreamStats, Streamer, Transport, WriteOnly, run,
 };
-use serde::Deserialize;
 
 use super::AppState;
 use super::http::{ApiError, parse_json};
-use crate::scenario::ScenarioFile;
 use crate::stream::{CancellableClock, Flag};
 
 /// The protocol names (as `nereis stream --protocol`).
@@ -57,84 +59,27 @@ pub const PROTOCOLS: [&str; 4] = FrameProtocol::NAMES;
 /// Longest wait for a capture file or a port to open.
 pub const OPEN_TIMEOUT: Duration = Duration::from_secs(2);
 
-/// Highest frame rate the console streams, Hz.
-pub const MAX_RATE_HZ: f64 = 1000.0;
-/// Lowest frame rate the console streams, Hz.
-pub const MIN_RATE_HZ: f64 = 0.1;
-/// Longest timed stream, s (one day; leave `seconds` out to stream until stopped).
-pub const MAX_SECONDS: f64 = 86_400.0;
+use super::start::{StartError, Target, capture_name};
 
-/// Longest capture file name, characters.
-const MAX_NAME: usize = 128;
-
-/// Where the bytes go.
-#[derive(Clone, Debug, Deserialize)]
-#[serde(rename_all = "lowercase", deny_unknown_fields)]
-pub enum Target {
-    /// A capture file in the capture directory (raw bytes, exactly what a port would carry):
-    /// a plain name (letters, digits, `.`, `_`, `-`; no path separators, not starting with a
-    /// dot).
-    Capture(String),
-    /// A serial port (needs the `serialport` feature).
-    Port(String),
-}
-
-/// The body of `POST /api/stream/start`.
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct StartRequest {
-    /// The scenario whose `[robot] links` and `[gait]` are streamed, or with `control` its
-    /// closed loop (as `nereis stream` sends them).
-    pub scenario: ScenarioFile,
-    /// `{"capture": "NAME"}` or `{"port": "PATH"}`.
-    pub target: Target,
-    /// Replace an existing capture file of that name (default false: refused).
-    #[serde(default)]
-    pub overwrite: bool,
-    /// One of [`PROTOCOLS`] (default maestro-compact).
-    #[serde(default = "default_protocol")]
-    pub protocol: String,
-    /// Device number for maestro-pololu (default 12).
-    #[serde(default = "default_device")]
-    pub device: u8,
-    /// Serial baud rate (default 115200).
-    #[serde(default = "default_baud")]
-    pub baud: u32,
-    /// The calibration, with the keys of the calibration file (default hobby servos).
-    #[serde(default)]
-    pub calibration: CalibrationSpec,
-    /// Frames per second (default 50).
-    #[serde(default = "default_rate")]
-    pub rate_hz: f64,
-    /// Seconds to stream (default: until stopped).
-    #[serde(default)]
-    pub seconds: Option<f64>,
-    /// The pose sent on stop, one angle per joint in degrees (default: every joint at 0).
-    #[serde(default)]
-    pub safe_pose_deg: Option<Vec<f64>>,
-}
-
-fn default_protocol() -> String {
-    "maestro-compact".into()
-}
-fn default_device() -> u8 {
-    12
-}
-fn default_baud() -> u32 {
-    115_200
-}
-fn default_rate() -> f64 {
-    50.0
-}
+/// The body of `POST /api/stream/start` (`console/start.rs`), the calibration with the keys
+/// of `nereis stream`'s calibration file.
+pub type StartRequest = super::start::StartRequest<CalibrationSpec>;
 
 /// The calibration, with the calibration file's keys (shared with `nereis stream`).
 pub type CalibrationSpec = crate::stream::CalibrationFile;
 
-fn calibration(
-    spec: &CalibrationSpec,
-    joints: usize,
-) -> Result<(Calibration, LimitPolicy), String> {
-    spec.build(joints).map_err(|m| format!("calibration.{m}"))
+impl super::start::CalibrationSpec for CalibrationSpec {
+    fn build_for(&self, joints: usize) -> Result<(Calibration, LimitPolicy), String> {
+        self.build(joints)
+    }
+}
+
+/// A refused start as a 400, the scenario's messages as `POST /api/simulate` gives them.
+fn start_error(e: StartError) -> ApiError {
+    match e {
+        StartError::Scenario(e) => super::sim::api_error(e),
+        e => ApiError::bad(e.to_string()),
+    }
 }
 
 /// The four states of the one stream.
@@ -194,15 +139,25 @@ struct Running {
 
 struct Inner {
     phase: Phase,
+    /// A stop arrived while starting: the start runs its stream already stopped.
+    stop_requested: bool,
     next_id: u64,
     /// The running stream, or the last one (for its final status).
     current: Option<Running>,
 }
 
+/// A test's hook, run by a start while its state is "starting" (before the checks).
+#[cfg(test)]
+type StartingHook = Box<dyn FnOnce() + Send>;
+
 /// The server's one stream.
 pub struct StreamOwner {
     inner: Mutex<Inner>,
+    /// Notified whenever the phase leaves "starting" or "stopping" (the stops waiting on them).
+    changed: Condvar,
     capture_dir: PathBuf,
+    #[cfg(test)]
+    starting_hook: Mutex<Option<StartingHook>>,
 }
 
 fn status_json(phase: Phase, r: Option<&Running>) -> serde_json::Value {
@@ -252,7 +207,11 @@ struct StartGuard<'a> {
 impl Drop for StartGuard<'_> {
     fn drop(&mut self) {
         if self.armed {
-            self.owner.lock().phase = Phase::Idle;
+            let mut inner = self.owner.lock();
+            inner.phase = Phase::Idle;
+            // Nothing was opened, nothing to stop: a stop waiting on this start answers idle.
+            inner.stop_requested = false;
+            self.owner.changed.notify_all();
         }
     }
 }
@@ -263,10 +222,14 @@ impl StreamOwner {
         Self {
             inner: Mutex::new(Inner {
                 phase: Phase::Idle,
+                stop_requested: false,
                 next_id: 0,
                 current: None,
             }),
+            changed: Condvar::new(),
             capture_dir,
+            #[cfg(test)]
+            starting_hook: Mutex::new(None),
         }
     }
 
@@ -277,6 +240,11 @@ impl StreamOwner {
 
     fn lock(&self) -> MutexGuard<'_, Inner> {
         self.inner.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Waits for the next change of phase (out of "starting" or "stopping").
+    fn wait<'a>(&self, inner: MutexGuard<'a, Inner>) -> MutexGuard<'a, Inner> {
+        self.changed.wait(inner).unwrap_or_else(|e| e.into_inner())
     }
 
     /// A stream that ended by itself leaves the phase "streaming": back to idle.
@@ -299,27 +267,45 @@ impl StreamOwner {
         status_json(inner.phase, inner.current.as_ref())
     }
 
-    /// Stops the stream (if any), waits for the safe pose and the port to close, and returns
-    /// the final state.
+    /// Stops the stream (in any state), waits for the safe pose and the port to close, and
+    /// returns the final state: while streaming, the stream is stopped; while starting, the
+    /// stop is recorded and the start runs its stream already stopped (or fails, opening
+    /// nothing); while stopping, this waits for that stop to end.
     pub fn stop_and_wait(&self) -> serde_json::Value {
-        let handle = {
-            let mut inner = self.lock();
+        let mut inner = self.lock();
+        loop {
             Self::reap(&mut inner);
-            if inner.phase != Phase::Streaming {
-                return status_json(inner.phase, inner.current.as_ref());
+            match inner.phase {
+                Phase::Idle => return status_json(Phase::Idle, inner.current.as_ref()),
+                Phase::Streaming => break,
+                Phase::Starting => {
+                    inner.stop_requested = true;
+                    inner = self.wait(inner);
+                }
+                Phase::Stopping => inner = self.wait(inner),
             }
-            let Some(r) = inner.current.as_mut() else {
-                inner.phase = Phase::Idle;
-                return status_json(Phase::Idle, None);
-            };
-            r.shared.stop.store(true, Ordering::SeqCst);
-            let handle = r.handle.take();
-            if let Some(h) = &handle {
-                h.thread().unpark();
-            }
-            inner.phase = Phase::Stopping;
-            handle
-        };
+        }
+        let handle = Self::begin_stop(&mut inner);
+        drop(inner);
+        self.finish_stop(handle)
+    }
+
+    /// Raises the running stream's stop flag and enters "stopping"; the stream thread's
+    /// handle, to join off the lock.
+    fn begin_stop(inner: &mut Inner) -> Option<JoinHandle<()>> {
+        inner.phase = Phase::Stopping;
+        let r = inner.current.as_mut()?;
+        r.shared.stop.store(true, Ordering::SeqCst);
+        let handle = r.handle.take();
+        if let Some(h) = &handle {
+            h.thread().unpark();
+        }
+        handle
+    }
+
+    /// Joins the stopped stream thread (safe pose sent, target closed), returns to idle and
+    /// wakes the stops waiting; the final state.
+    fn finish_stop(&self, handle: Option<JoinHandle<()>>) -> serde_json::Value {
         if let Some(h) = handle
             && h.join().is_err()
         {
@@ -333,6 +319,7 @@ impl StreamOwner {
         }
         let mut inner = self.lock();
         inner.phase = Phase::Idle;
+        self.changed.notify_all();
         status_json(Phase::Idle, inner.current.as_ref())
     }
 
@@ -355,18 +342,33 @@ impl StreamOwner {
                 ));
             }
             inner.phase = Phase::Starting;
+            inner.stop_requested = false;
         }
         let mut guard = StartGuard {
             owner: self,
             armed: true,
         };
+        #[cfg(test)]
+        {
+            let hook = self
+                .starting_hook
+                .lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .take();
+            if let Some(hook) = hook {
+                hook();
+            }
+        }
         let prepared = prepare(&req)?;
         let (transport, description) = open_with_timeout(&req, &self.capture_dir, &prepared)?;
         let mut inner = self.lock();
         inner.next_id += 1;
         let id = inner.next_id;
+        // A stop that arrived while starting: the stream sends the safe pose and no frame.
+        let stopped = inner.stop_requested;
+        inner.stop_requested = false;
         let shared = Arc::new(Shared {
-            stop: Arc::new(AtomicBool::new(false)),
+            stop: Arc::new(AtomicBool::new(stopped)),
             progress: Mutex::new(Progress {
                 state: "streaming",
                 started: Some(Instant::now()),
@@ -396,14 +398,33 @@ impl StreamOwner {
             handle: Some(handle),
             info,
         });
-        inner.phase = Phase::Streaming;
         guard.armed = false;
+        if stopped {
+            // Stopped while starting: end it here; the stops waiting wake to its final state.
+            let handle = Self::begin_stop(&mut inner);
+            drop(inner);
+            return Ok(self.finish_stop(handle));
+        }
+        inner.phase = Phase::Streaming;
+        self.changed.notify_all();
         Ok(status_json(inner.phase, inner.current.as_ref()))
     }
 
     #[cfg(test)]
     fn force_phase(&self, phase: Phase) {
         self.lock().phase = phase;
+    }
+
+    /// Runs `hook` in the next start, while its state is "starting".
+    #[cfg(test)]
+    fn on_starting(&self, hook: impl FnOnce() + Send + 'static) {
+        *self.starting_hook.lock().unwrap_or_else(|e| e.into_inner()) = Some(Box::new(hook));
+    }
+
+    /// Whether a stop is waiting for the start in progress.
+    #[cfg(test)]
+    fn stop_pending(&self) -> bool {
+        self.lock().stop_requested
     }
 }
 
@@ -418,116 +439,33 @@ struct Prepared {
     info: serde_json::Value,
 }
 
-/// Validates everything before the target is touched.
+/// Validates everything before the target is touched (`console/start.rs`): the request, then
+/// one cycle of the frames `nereis stream` sends for the scenario against the calibration.
 fn prepare(req: &StartRequest) -> Result<Prepared, ApiError> {
-    let s = super::sim::checked_scenario(&req.scenario)?;
-    let links = s.robot.link_count();
+    let checked = super::start::checked_start(req).map_err(start_error)?;
+    let s = &checked.scenario;
     let scenario_error = |e: String| ApiError::bad(format!("scenario: {e}"));
-    let mut source = crate::control::frame_source(&s).map_err(scenario_error)?;
-    let joints = links - 1;
-    let protocol: FrameProtocol = req
-        .protocol
-        .parse()
-        .map_err(|e| ApiError::bad(format!("protocol: {e}")))?;
-    let protocol = protocol.with_device_number(req.device);
-    let (cal, policy) = calibration(&req.calibration, joints).map_err(ApiError::bad)?;
-    let encoder = FrameEncoder::new(cal, protocol, policy)
-        .map_err(|e| ApiError::bad(format!("protocol = {:?}: {e}", req.protocol)))?;
-    if !(req.rate_hz.is_finite() && (MIN_RATE_HZ..=MAX_RATE_HZ).contains(&req.rate_hz)) {
-        return Err(ApiError::bad(format!(
-            "rate_hz = {}: expected frames per second from {MIN_RATE_HZ} to {MAX_RATE_HZ}",
-            req.rate_hz
-        )));
-    }
-    let config = match req.seconds {
-        Some(sec) if !(sec.is_finite() && sec > 0.0 && sec <= MAX_SECONDS) => {
-            return Err(ApiError::bad(format!(
-                "seconds = {sec}: expected a number above 0 and at most {MAX_SECONDS} (or \
-                 leave it out: until stopped)"
-            )));
-        }
-        Some(sec) => StreamConfig::new(req.rate_hz, sec),
-        None => StreamConfig::until_cancelled(req.rate_hz),
-    }
-    .map_err(|e| ApiError::bad(format!("rate_hz/seconds: {e}")))?;
-    if !(1_200..=2_000_000).contains(&req.baud) {
-        return Err(ApiError::bad(format!(
-            "baud = {}: expected 1200 to 2000000",
-            req.baud
-        )));
-    }
-    let safe: Vec<f64> = match &req.safe_pose_deg {
-        None => vec![0.0; joints],
-        Some(v) if v.len() != joints => {
-            return Err(ApiError::bad(format!(
-                "safe_pose_deg: {} angles for {joints} joints",
-                v.len()
-            )));
-        }
-        Some(v) => {
-            if let Some(x) = v.iter().find(|x| !x.is_finite()) {
-                return Err(ApiError::bad(format!(
-                    "safe_pose_deg: {x} is not a finite angle"
-                )));
-            }
-            v.iter().map(|d| d.to_radians()).collect()
-        }
-    };
-    // One cycle of the gait must encode (joint limits with limit = "reject"); a later frame
-    // that does not still ends the stream at the safe pose. A closed loop adds its offset to the
-    // amplitude: every joint at +-(A + control.max_offset_deg) must encode too.
-    let period = match s.gait.kind {
-        GaitName::Cpg => None,
-        _ => s.gait.trajectory(links).ok().and_then(|g| g.period()),
-    }
-    .unwrap_or(1.0 / s.gait.frequency_hz);
-    let mut angles = vec![0.0; joints];
-    let mut buf = vec![0u8; encoder.frame_len()];
-    let misfit = |t: &str, e: &dyn std::fmt::Display| {
-        ApiError::bad(format!(
-            "the gait does not fit the calibration {t}: {e} (lower the amplitude, widen the \
-             limits or set calibration.limit = \"saturate\")"
-        ))
-    };
-    if let Some(c) = &s.control {
-        let reach = (s.gait.amplitude_deg + c.max_offset_deg).to_radians();
-        for sign in [1.0, -1.0] {
-            angles.fill(sign * reach);
-            encoder.encode_frame(&angles, &mut buf).map_err(|e| {
-                misfit(
-                    &format!(
-                        "at the closed loop's reach, every joint at {:+.1} deg (A = {} deg plus \
-                         control.max_offset_deg = {} deg)",
-                        sign * reach.to_degrees(),
-                        s.gait.amplitude_deg,
-                        c.max_offset_deg
-                    ),
-                    &e,
-                )
-            })?;
-        }
-    }
-    for k in 0..200 {
-        let t = period * k as f64 / 200.0;
-        source(t, &mut angles).map_err(|e| ApiError::bad(format!("gait: {e}")))?;
-        encoder
-            .encode_frame(&angles, &mut buf)
-            .map_err(|e| misfit(&format!("at t = {t:.3} s"), &e))?;
-    }
-    // The stream starts afresh (the checks above ran a source of their own).
-    let source = crate::control::frame_source(&s).map_err(scenario_error)?;
+    let mut source = crate::control::frame_source(s).map_err(scenario_error)?;
+    super::start::checked_cycle(&checked, &mut source).map_err(start_error)?;
+    // The stream starts afresh (the check above ran a source of its own).
+    let source = crate::control::frame_source(s).map_err(scenario_error)?;
     let info = serde_json::json!({
-        "protocol": protocol.to_string(),
+        "protocol": checked.protocol.to_string(),
         "rate_hz": req.rate_hz,
         "seconds": req.seconds,
-        "joints": joints,
-        "frame_bytes": encoder.frame_len(),
-        "safe_pose_deg": safe.iter().map(|a| a.to_degrees()).collect::<Vec<_>>(),
-        "gait": describe(&s),
+        "joints": checked.joints,
+        "frame_bytes": checked.encoder.frame_len(),
+        "safe_pose_deg": checked.safe_rad.iter().map(|a| a.to_degrees()).collect::<Vec<_>>(),
+        "gait": describe(s),
         "closed_loop": s.control.is_some(),
     });
-    let streamer = Streamer::new(source, encoder, config, SafePose::Angles(safe))
-        .map_err(|e| ApiError::bad(format!("safe_pose_deg: {e}")))?;
+    let streamer = Streamer::new(
+        source,
+        checked.encoder,
+        checked.config,
+        SafePose::Angles(checked.safe_rad),
+    )
+    .map_err(|e| ApiError::bad(format!("safe_pose_deg: {e}")))?;
     Ok(Prepared { streamer, info })
 }
 
@@ -560,26 +498,6 @@ fn describe(s: &Scenario) -> String {
                 c.target_heading_deg.unwrap_or(0.0)
             ),
         },
-    }
-}
-
-/// Whether `name` is a plain file name for the capture directory.
-fn capture_name(name: &str) -> Result<&str, ApiError> {
-    let ok = !name.is_empty()
-        && name.len() <= MAX_NAME
-        && !name.starts_with('.')
-        && name
-            .chars()
-            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-'));
-    if ok {
-        Ok(name)
-    } else {
-        let shown: String = name.chars().take(40).collect();
-        Err(ApiError::bad(format!(
-            "target.capture = {shown:?}: expected a file name (1 to {MAX_NAME} letters, digits, \
-             '.', '_' or '-', not starting with '.'; no path separators): captures are written \
-             only into the console's capture directory"
-        )))
     }
 }
 
@@ -651,7 +569,7 @@ fn open_with_timeout(
         .name("nereis-open".into())
         .spawn(move || {
             let opened = match &target {
-                Target::Capture(name) => capture_name(name).and_then(|name| {
+                Target::Capture(name) => capture_name(name).map_err(start_error).and_then(|name| {
                     let file = open_capture(&dir, name, overwrite)?;
                     let link: Link = Box::new(WriteOnly(file));
                     Ok((link, format!("capture file {}", dir.join(name).display())))
@@ -819,7 +737,9 @@ pub async fn start(
         .map(Json)
 }
 
-/// `POST /api/stream/stop`: immediate; answers once the safe pose is sent and the port closed.
+/// `POST /api/stream/stop`: in any state; answers once the safe pose is sent and the port
+/// closed (a stream still starting is stopped before its first frame), with the state the stop
+/// led to.
 pub async fn stop(
     State(state): State<Arc<AppState>>,
     headers: HeaderMap,
@@ -843,6 +763,10 @@ pub async fn stop(
 mod tests {
     use std::io::Write;
 
+    use nereis::pololu::frame::FrameEncoder;
+    use nereis::pololu::stream::StreamConfig;
+
+    use super::super::start::MAX_NAME;
     use super::*;
 
     fn request(name: &str) -> StartRequest {
@@ -884,6 +808,127 @@ mod tests {
         let v = owner.stop_and_wait();
         assert_eq!(v["state"], "stopped", "{v}");
         assert_eq!(v["safe_pose_sent"], true);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// The frames a capture holds, decoded with the request's encoder (10 joints,
+    /// maestro-compact, hobby servos).
+    fn frames_of(path: &Path) -> Vec<Vec<f64>> {
+        let (cal, policy) = CalibrationSpec::default().build(10).unwrap();
+        let protocol: FrameProtocol = "maestro-compact".parse().unwrap();
+        let enc = FrameEncoder::new(cal, protocol.with_device_number(12), policy).unwrap();
+        nereis::pololu::stream::read_capture(path, &enc).unwrap()
+    }
+
+    /// Issue 28, 1: a stop that arrives while the start is in its "starting" window (held
+    /// there by the hook, after the state says "starting" and before the checks and the
+    /// open) used to answer "starting" and leave the stream running. Now the stop waits and
+    /// the stream ends at once: its capture holds the safe pose and no gait frame, both answers
+    /// say "stopped", and the owner is idle. Twenty trials, each with the stop registered
+    /// before the start goes on (or, on the old code, answered).
+    #[test]
+    fn a_stop_while_starting_ends_at_the_safe_pose_before_any_frame() {
+        let dir = scratch("stop-starting");
+        let owner = Arc::new(StreamOwner::new(dir.clone()));
+        for trial in 0..20 {
+            let (entered_tx, entered_rx) = std::sync::mpsc::channel();
+            let (release_tx, release_rx) = std::sync::mpsc::channel::<()>();
+            owner.on_starting(move || {
+                let _ = entered_tx.send(());
+                let _ = release_rx.recv_timeout(Duration::from_secs(10));
+            });
+            let name = format!("trial-{trial}.bin");
+            let starter = {
+                let (o, name) = (owner.clone(), name.clone());
+                std::thread::spawn(move || o.start(request(&name)))
+            };
+            entered_rx.recv_timeout(Duration::from_secs(10)).unwrap();
+            assert_eq!(owner.status()["state"], "starting");
+            let stopper = {
+                let o = owner.clone();
+                std::thread::spawn(move || o.stop_and_wait())
+            };
+            let until = Instant::now() + Duration::from_secs(10);
+            while !owner.stop_pending() && !stopper.is_finished() {
+                assert!(
+                    Instant::now() < until,
+                    "the stop neither waited nor answered"
+                );
+                std::thread::sleep(Duration::from_millis(1));
+            }
+            release_tx.send(()).unwrap();
+            let stopped = stopper.join().unwrap();
+            assert_eq!(stopped["state"], "stopped", "trial {trial}: {stopped}");
+            assert_eq!(stopped["safe_pose_sent"], true, "{stopped}");
+            assert_eq!(stopped["frames"], 0, "{stopped}");
+            let started = starter.join().unwrap().unwrap();
+            assert_eq!(started["state"], "stopped", "{started}");
+            assert_eq!(started["id"], stopped["id"]);
+            assert_eq!(owner.lock().phase, Phase::Idle);
+            let frames = frames_of(&dir.join(&name));
+            assert_eq!(frames.len(), 1, "trial {trial}: the safe pose only");
+            assert!(frames[0].iter().all(|a| a.abs() < 2e-3), "{:?}", frames[0]);
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// A stop while starting whose start then fails (the capture exists, no overwrite):
+    /// nothing was opened, the stop answers idle (not "starting"), the file is untouched.
+    #[test]
+    fn a_stop_while_a_start_fails_answers_idle() {
+        let dir = scratch("stop-failed-start");
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("kept.bin"), b"keep").unwrap();
+        let owner = Arc::new(StreamOwner::new(dir.clone()));
+        let (entered_tx, entered_rx) = std::sync::mpsc::channel();
+        let (release_tx, release_rx) = std::sync::mpsc::channel::<()>();
+        owner.on_starting(move || {
+            let _ = entered_tx.send(());
+            let _ = release_rx.recv_timeout(Duration::from_secs(10));
+        });
+        let starter = {
+            let o = owner.clone();
+            std::thread::spawn(move || o.start(request("kept.bin")))
+        };
+        entered_rx.recv_timeout(Duration::from_secs(10)).unwrap();
+        let stopper = {
+            let o = owner.clone();
+            std::thread::spawn(move || o.stop_and_wait())
+        };
+        let until = Instant::now() + Duration::from_secs(10);
+        while !owner.stop_pending() && !stopper.is_finished() {
+            assert!(Instant::now() < until);
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        release_tx.send(()).unwrap();
+        let e = starter.join().unwrap().unwrap_err();
+        assert_eq!(e.status, StatusCode::CONFLICT, "{}", e.message);
+        let v = stopper.join().unwrap();
+        assert_eq!(v["state"], "idle", "{v}");
+        assert_eq!(std::fs::read(dir.join("kept.bin")).unwrap(), b"keep");
+        // The owner takes the next start.
+        owner.start(request("next.bin")).unwrap();
+        assert_eq!(owner.stop_and_wait()["state"], "stopped");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// A stop while another stop is under way waits for it and answers its final state.
+    #[test]
+    fn a_stop_while_stopping_waits_for_the_end() {
+        let dir = scratch("stop-stopping");
+        let owner = StreamOwner::new(dir.clone());
+        owner.start(request("x.bin")).unwrap();
+        let handle = StreamOwner::begin_stop(&mut owner.lock());
+        std::thread::scope(|s| {
+            let second = s.spawn(|| owner.stop_and_wait());
+            std::thread::sleep(Duration::from_millis(20));
+            assert!(!second.is_finished(), "answered while stopping");
+            let first = owner.finish_stop(handle);
+            assert_eq!(first["state"], "stopped", "{first}");
+            let v = second.join().unwrap();
+            assert_eq!(v["state"], "stopped", "{v}");
+            assert_eq!(v["safe_pose_sent"], true);
+        });
         let _ = std::fs::remove_dir_all(&dir);
     }
 
