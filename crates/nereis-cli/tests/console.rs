@@ -1537,3 +1537,110 @@ fn an_error_controlled_run_gives_the_metrics_nereis_simulate_reports() {
         );
     }
 }
+
+// ---- Issue 28: a Stop that stops, one Host ------------------------------------------------
+
+/// Issue 28, 1, over HTTP: a start and a stop sent together, twenty times (the issue's probe,
+/// which saw `"state":"starting"` and a stream running on in 19 of 20). A stop answers with the
+/// state it led to, never "starting", "streaming" or "stopping"; a stop that answers this
+/// start's id stopped it (the stream not running, its capture ending at the safe pose). (A stop
+/// that lands before the start answers the last stream's end and the start then runs: stopped
+/// again, not counted.) The window itself is
+/// reproduced deterministically by the unit test
+/// `a_stop_while_starting_ends_at_the_safe_pose_before_any_frame` (console/streaming.rs).
+#[test]
+fn a_stop_sent_with_a_start_always_ends_the_stream() {
+    let dir = scratch("stop-with-start");
+    let s = start(&["--capture-dir", dir.to_str().unwrap()]);
+    let mut stopped = 0;
+    for trial in 0..20 {
+        let name = format!("race-{trial}.bin");
+        let (started, answer) = std::thread::scope(|scope| {
+            let starter = scope.spawn(|| post(&s, "/api/stream/start", &start_body(&name)));
+            let stopper = scope.spawn(|| post(&s, "/api/stream/stop", &json!({})));
+            (starter.join().unwrap(), stopper.join().unwrap())
+        });
+        assert_eq!(started.status, 200, "{}", started.body);
+        assert_eq!(answer.status, 200, "{}", answer.body);
+        let v = answer.json();
+        let state = v["state"].as_str().unwrap_or_default().to_owned();
+        assert!(
+            ["stopped", "idle"].contains(&state.as_str()),
+            "trial {trial}: the stop answered {state:?}: {v}"
+        );
+        if v["id"] == started.json()["id"] {
+            // The stop landed on this start (starting or streaming): it ended it.
+            stopped += 1;
+            assert_eq!(state, "stopped", "{v}");
+            assert_eq!(v["safe_pose_sent"], true, "{v}");
+            let now = get(&s, "/api/stream").json();
+            assert_eq!(now["state"], "stopped", "trial {trial}: {now}");
+            let frames =
+                nereis::pololu::stream::read_capture(&dir.join(&name), &encoder()).unwrap();
+            let last = frames.last().expect("the safe pose");
+            assert!(last.iter().all(|a| a.abs() < 2e-3), "{last:?}");
+        } else {
+            // The stop came before the start (it answered the last stream's end): stop again.
+            let v = post(&s, "/api/stream/stop", &json!({})).json();
+            assert_eq!(v["state"], "stopped", "{v}");
+        }
+    }
+    assert!(stopped > 0, "no stop landed on a start");
+}
+
+/// Issue 28, 17: two `Host` headers, an absolute-form target naming another host than the
+/// `Host` header, and a `Host` that is not ASCII text are refused with a 400 saying so (before,
+/// the first `Host` was checked and the rest served); the console's own address in both is
+/// served.
+#[test]
+fn duplicate_hosts_and_absolute_targets_naming_another_host_are_refused() {
+    let s = start(&[]);
+    let addr = s.addr.clone();
+    let two = |a: &str, b: &str| request(&s, "GET", "/api/info", &[("Host", a), ("Host", b)], b"");
+    for r in [
+        two(&addr, "evil.example"),
+        two("evil.example", &addr),
+        two(&addr, &addr),
+    ] {
+        assert_eq!(r.status, 400, "{}", r.body);
+        assert!(
+            r.error().contains("more than one Host header"),
+            "{}",
+            r.error()
+        );
+    }
+    for target in [
+        "http://evil.example/api/info".to_owned(),
+        "http://evil.example:80/api/info".to_owned(),
+        format!("http://user@{addr}/api/info"),
+    ] {
+        let r = request(&s, "GET", &target, &[], b"");
+        assert_eq!(r.status, 400, "{target}: {}", r.body);
+        assert!(
+            r.error().contains("the request target names host") && r.error().contains(&addr),
+            "{}",
+            r.error()
+        );
+    }
+    let r = request(
+        &s,
+        "POST",
+        "http://evil.example/api/stream/stop",
+        &[("Content-Type", "application/json")],
+        b"{}",
+    );
+    assert_eq!(r.status, 400, "{}", r.body);
+    let r = request(
+        &s,
+        "GET",
+        "/api/info",
+        &[("Host", "\u{e9}vil.example")],
+        b"",
+    );
+    assert_eq!(r.status, 400, "{}", r.body);
+    assert!(r.error().contains("not plain ASCII"), "{}", r.error());
+    // The console's own address, in the target and the header, is served.
+    let r = request(&s, "GET", &format!("http://{addr}/api/info"), &[], b"");
+    assert_eq!(r.status, 200, "{}", r.body);
+    assert_eq!(get(&s, "/api/info").status, 200);
+}

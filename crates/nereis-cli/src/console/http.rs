@@ -152,18 +152,51 @@ fn presented(request: &Request) -> (Option<String>, bool) {
     (t, in_query)
 }
 
-/// The request guards, in order: the `Host` header must name an allowed host (against DNS
-/// rebinding); with a token, the request must carry it (a token given in the query is kept
-/// as a cookie for the page's own requests); the body must arrive within the time-out and
-/// be at most [`MAX_BODY`] bytes.
+/// The host a request names, lower case (empty when it names none, as HTTP/1.0 may): its one
+/// `Host` header, which an absolute-form target (`GET http://HOST/...`) must repeat exactly.
+/// Two `Host` headers, or an absolute-form target naming another host than the header (which
+/// a proxy or the server could each read differently), are refused with a 400.
+fn request_host(request: &Request) -> Result<String, ApiError> {
+    let mut headers = request.headers().get_all(header::HOST).iter();
+    let first = headers.next();
+    if headers.next().is_some() {
+        return Err(ApiError::bad(
+            "more than one Host header: send exactly one, naming the console's address",
+        ));
+    }
+    let host = match first {
+        None => String::new(),
+        Some(v) => v
+            .to_str()
+            .map_err(|_| ApiError::bad("the Host header is not plain ASCII text"))?
+            .to_ascii_lowercase(),
+    };
+    let Some(authority) = request.uri().authority() else {
+        return Ok(host);
+    };
+    let named = authority.as_str().to_ascii_lowercase();
+    if !host.is_empty() && named != host {
+        let shown = |t: &str| t.chars().take(64).collect::<String>();
+        return Err(ApiError::bad(format!(
+            "the request target names host {:?} but the Host header says {:?}: send the path \
+             only (GET /api/...), or the same host in both",
+            shown(&named),
+            shown(&host)
+        )));
+    }
+    Ok(named)
+}
+
+/// The request guards, in order: one `Host` header (an absolute-form target must name the
+/// same host), and it must name an allowed host (against DNS rebinding); with a token, the
+/// request must carry it (a token given in the query is kept as a cookie for the page's own
+/// requests); the body must arrive within the time-out and be at most [`MAX_BODY`] bytes.
 pub async fn guard(State(state): State<Arc<AppState>>, request: Request, next: Next) -> Response {
     let access = &state.access;
-    let host = request
-        .headers()
-        .get(header::HOST)
-        .and_then(|v| v.to_str().ok())
-        .unwrap_or_default()
-        .to_ascii_lowercase();
+    let host = match request_host(&request) {
+        Ok(h) => h,
+        Err(e) => return e.into_response(),
+    };
     let name = match host.rsplit_once(':') {
         Some((h, p)) if p.chars().all(|c| c.is_ascii_digit()) && !h.is_empty() => h,
         _ => host.as_str(),
