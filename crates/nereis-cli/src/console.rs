@@ -15,7 +15,8 @@
 //!   (`console/request.rs`).
 //! * `GET /api/stream`, `POST /api/stream/start`, `POST /api/stream/stop`: one servo stream
 //!   at a time, owned by the server (to a capture file in `--capture-dir`, or a serial port
-//!   with the `serialport` feature); every end of a stream sends the safe pose. The frames are
+//!   with the `serialport` feature); every end of a stream sends the safe pose, and a stop
+//!   works in every state (a stream still starting ends before its first frame). The frames are
 //!   the ones `nereis stream` sends for the same scenario: the gait (any kind, tables too), a
 //!   CPG, or with `control` the closed loop.
 //!
@@ -26,8 +27,9 @@
 //!
 //! Remote use (`--allow-remote`) needs the access token on every request (`--token`, or a
 //! random one printed at start): `Authorization: Bearer TOKEN`, the `nereis_token` cookie
-//! that opening `/?token=TOKEN` sets, or `?token=TOKEN`. The `Host` header must always name
-//! a loopback address, the listen address or a name given with `--allow-host`.
+//! that opening `/?token=TOKEN` sets, or `?token=TOKEN`. The `Host` header (exactly one; an
+//! absolute-form target must name the same host) must always name a loopback address, the
+//! listen address or a name given with `--allow-host`.
 
 #[path = "console/http.rs"]
 mod http;
