@@ -295,10 +295,10 @@ pub fn checked_start<C: CalibrationSpec>(
 /// Checks that one cycle of the frames' `source` ([`CYCLE_SAMPLES`] times over
 /// `period_s`) encodes with the calibration (joint limits with `limit = "reject"`); a later
 /// frame that does not still ends the stream at the safe pose.
-pub fn checked_cycle(
-    c: &CheckedStart,
-    source: &mut dyn FnMut(f64, &mut [f64]) -> Result<(), String>,
-) -> Result<(), StartError> {
+pub fn checked_cycle<F>(c: &CheckedStart, source: &mut F) -> Result<(), StartError>
+where
+    F: FnMut(f64, &mut [f64]) -> Result<(), String> + ?Sized,
+{
     let mut angles = vec![0.0; c.joints];
     let mut buf = vec![0u8; c.encoder.frame_len()];
     for k in 0..CYCLE_SAMPLES {
