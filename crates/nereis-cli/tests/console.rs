@@ -1557,7 +1557,11 @@ fn a_stop_sent_with_a_start_always_ends_the_stream() {
         let name = format!("race-{trial}.bin");
         let (started, answer) = std::thread::scope(|scope| {
             let starter = scope.spawn(|| post(&s, "/api/stream/start", &start_body(&name)));
-            let stopper = scope.spawn(|| post(&s, "/api/stream/stop", &json!({})));
+            let stopper = scope.spawn(|| {
+                // From together to a few ms later: on the start, starting or streaming.
+                std::thread::sleep(Duration::from_millis(trial % 4));
+                post(&s, "/api/stream/stop", &json!({}))
+            });
             (starter.join().unwrap(), stopper.join().unwrap())
         });
         assert_eq!(started.status, 200, "{}", started.body);
