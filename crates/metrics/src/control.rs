@@ -83,7 +83,7 @@ pub struct ControlSpec {
     /// Integral gain (1/s, 0 to 100; default 0.1).
     #[serde(default = "default_ki")]
     pub ki: f64,
-    /// Controller rate (Hz, above 0 up to 1000; default 50).
+    /// Controller rate (Hz, from `1 / max_time_s` (one tick in the run) up to 1000; default 50).
     #[serde(default = "default_rate")]
     pub rate_hz: f64,
     /// Target heading (deg, CCW from +x; kind heading only, required there).
@@ -170,6 +170,18 @@ impl ControlSpec {
             90.0,
         )?;
         range("control.max_time_s", self.max_time_s, 0.0, true, 1e5)?;
+        // The controller acts once a tick: a rate below one tick in the whole run never acts.
+        if self.rate_hz * self.max_time_s < 1.0 {
+            return Err(MetricsError::OutOfRange {
+                key: "control.rate_hz".to_owned(),
+                value: format!("{}", self.rate_hz),
+                expected: format!(
+                    "at least one tick in the run: a rate of at least 1 / control.max_time_s = \
+                     {} Hz",
+                    1.0 / self.max_time_s
+                ),
+            });
+        }
         match self.kind {
             ControlKind::Heading => {
                 if !self.waypoints.is_empty() {

@@ -81,6 +81,15 @@ fn bad_control_settings_are_typed_errors_naming_the_key() {
             r#"{"target_heading_deg": 0, "rate_hz": 0}"#,
             "control.rate_hz",
         ),
+        // Below one tick in the whole run (issue 28): 1e-300 Hz, and 0.9 ticks in 90 s.
+        (
+            r#"{"target_heading_deg": 0, "rate_hz": 1e-300}"#,
+            "control.rate_hz",
+        ),
+        (
+            r#"{"target_heading_deg": 0, "rate_hz": 0.01, "max_time_s": 90}"#,
+            "control.rate_hz",
+        ),
         (
             r#"{"target_heading_deg": 0, "max_offset_deg": 120}"#,
             "control.max_offset_deg",
@@ -118,4 +127,19 @@ fn bad_control_settings_are_typed_errors_naming_the_key() {
     ))
     .unwrap_err();
     assert!(e.contains("unknown field `gain`"), "{e}");
+}
+
+#[test]
+fn a_rate_of_one_tick_per_run_is_the_least_allowed() {
+    let at = |rate: f64, time: f64| {
+        parse(&format!(
+            r#"{{ {BASE}, "gait": {{"amplitude_deg": 30}}, "control": {{"target_heading_deg": 0, "rate_hz": {rate}, "max_time_s": {time}}} }}"#
+        ))
+        .unwrap()
+        .validate()
+    };
+    // 0.5 Hz for 2 s: one tick, the boundary; 0.4 Hz: 0.8 of a tick.
+    at(0.5, 2.0).unwrap();
+    let e = at(0.4, 2.0).unwrap_err().to_string();
+    assert!(e.contains("control.rate_hz") && e.contains("0.5 Hz"), "{e}");
 }
