@@ -51,6 +51,13 @@ pub trait JointActuation {
     fn accept(&mut self, ctx: &ActuationContext<'_>) {
         let _ = ctx;
     }
+
+    /// The number of joints this actuation drives, if it is fixed (a torque table, one servo
+    /// per joint): [`ActuatedSimulation::new`] refuses a chain with another number (default:
+    /// `None`, any chain; such an actuation must fill torque buffers of any length).
+    fn joint_count(&self) -> Option<usize> {
+        None
+    }
 }
 
 impl JointActuation for () {
@@ -75,22 +82,26 @@ pub struct TorqueFeed {
 
 impl TorqueFeed {
     /// A feed from sample times (s, strictly increasing, at least one) and one row of `joints`
-    /// torques (N m) per sample, row-major. With `period` (s, > 0) the time is taken modulo the
-    /// period from the first sample on; the samples should then span one period.
+    /// torques (N m; at least one joint) per sample, row-major. With `period` (s, > 0) the time
+    /// is taken modulo the period from the first sample on; the samples should then span one
+    /// period.
     ///
     /// # Errors
-    /// [`ChainError::InvalidOption`] for no samples, times not strictly increasing or not
-    /// finite, a row count that does not match, a non-finite torque or a bad period.
+    /// [`ChainError::TorqueFeedShape`] for no samples, no joints or a torque count other than
+    /// `times.len() * joints`; [`ChainError::InvalidOption`] for times not strictly increasing
+    /// or not finite, a non-finite torque or a bad period.
     pub fn new(
         times: Vec<f64>,
         torques: Vec<f64>,
         joints: usize,
         period: Option<f64>,
     ) -> Result<Self, ChainError> {
-        if times.is_empty() || torques.len() != times.len() * joints {
-            return Err(ChainError::InvalidOption {
-                name: "torque feed samples (allowed: at least one time, one row of joint torques per time)",
-                value: torques.len() as f64,
+        if times.is_empty() || joints == 0 || times.len().checked_mul(joints) != Some(torques.len())
+        {
+            return Err(ChainError::TorqueFeedShape {
+                times: times.len(),
+                torques: torques.len(),
+                joints,
             });
         }
         if let Some(w) = times
@@ -122,8 +133,23 @@ impl TorqueFeed {
         })
     }
 
-    /// The interpolated torques at time `t` (s) into `out` (length: the feed's joints).
-    pub fn sample(&self, t: f64, out: &mut [f64]) {
+    /// The number of joints of every row.
+    pub fn joints(&self) -> usize {
+        self.joints
+    }
+
+    /// The interpolated torques at time `t` (s) into `out` (length: the feed's
+    /// [`joints`](Self::joints)).
+    ///
+    /// # Errors
+    /// [`ChainError::TorqueFeedBuffer`] if `out` has another length.
+    pub fn sample(&self, t: f64, out: &mut [f64]) -> Result<(), ChainError> {
+        if out.len() != self.joints {
+            return Err(ChainError::TorqueFeedBuffer {
+                given: out.len(),
+                joints: self.joints,
+            });
+        }
         let t0 = self.times[0];
         let t = match self.period {
             Some(p) => t0 + (t - t0).rem_euclid(p),
@@ -134,11 +160,11 @@ impl TorqueFeed {
         let row = |s: usize| &self.torques[s * j..(s + 1) * j];
         if n == 1 || t <= t0 {
             out.copy_from_slice(row(0));
-            return;
+            return Ok(());
         }
         if t >= self.times[n - 1] {
             out.copy_from_slice(row(n - 1));
-            return;
+            return Ok(());
         }
         let s = self.times.partition_point(|&x| x <= t).max(1) - 1;
         let (ta, tb) = (self.times[s], self.times[s + 1]);
@@ -146,13 +172,17 @@ impl TorqueFeed {
         for ((o, a), b) in out.iter_mut().zip(row(s)).zip(row(s + 1)) {
             *o = a + (b - a) * w;
         }
+        Ok(())
     }
 }
 
 impl JointActuation for TorqueFeed {
     fn torques(&self, ctx: &ActuationContext<'_>, torques: &mut [f64]) -> Result<(), ChainError> {
-        self.sample(ctx.time, torques);
-        Ok(())
+        self.sample(ctx.time, torques)
+    }
+
+    fn joint_count(&self) -> Option<usize> {
+        Some(self.joints)
     }
 }
 
@@ -776,7 +806,9 @@ impl<A: JointActuation> ActuatedSimulation<A> {
     ///
     /// # Errors
     /// [`ChainError::LawCountMismatch`] if the environment is for another number of links,
-    /// [`ChainError::JointCountMismatch`] for start vectors of the wrong length,
+    /// [`ChainError::ActuationJointCount`] for an actuation of another number of joints
+    /// ([`JointActuation::joint_count`]), [`ChainError::JointCountMismatch`] for start vectors
+    /// of the wrong length,
     /// [`ChainError::NonFinite`] for a non-finite start value, [`ChainError::InvalidOption`] for
     /// bad accuracy settings or period, [`ChainError::Diverged`] if the mass matrix of the start
     /// configuration cannot be factored.
@@ -796,6 +828,12 @@ impl<A: JointActuation> ActuatedSimulation<A> {
             });
         }
         let m = chain.joint_count();
+        if let Some(k) = actuation.joint_count().filter(|&k| k != m) {
+            return Err(ChainError::ActuationJointCount {
+                chain: m,
+                actuation: k,
+            });
+        }
         for s in [&start.joint_angles, &start.joint_rates] {
             if s.len() != m {
                 return Err(ChainError::JointCountMismatch {
@@ -1942,6 +1980,11 @@ impl<A: JointActuation> crate::Locomotor for ActuatedSimulation<A> {
     }
     fn run_stats(&self) -> Option<RunStats> {
         Some(self.stats)
+    }
+    fn relaxation_time(&self) -> Option<f64> {
+        // The step's time scale: the period, else 1 s (as in `new`).
+        let speed = self.chain.body_length() / self.period.unwrap_or(1.0);
+        Some(self.env.momentum_relaxation_time(speed))
     }
     fn time(&self) -> f64 {
         self.time

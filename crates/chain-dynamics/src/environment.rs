@@ -108,6 +108,55 @@ impl Environment {
     pub fn link_count(&self) -> usize {
         self.links.len()
     }
+
+    /// The time (s) in which the environment's resistance relaxes the body's momentum at the
+    /// link speed `speed` (m/s, > 0): `tau = sum_i m_i / sum_i k_i`, with `k_i` link `i`'s
+    /// secant drag `|F(v)| / v` at `|v| = speed`, the weaker of the two signs in each direction,
+    /// averaged over the tangential and normal directions (the drag of a translation averaged
+    /// over the links' orientations). For the viscous law (3) `k = c`, so a uniform isotropic
+    /// chain gets exactly `m / c`, the decay time of its translation; for the Coulomb law (4) `k
+    /// = mu m g / speed`, so `tau = speed / (mu g)`, the time to stop from `speed`.
+    ///
+    /// A transient of the motion from its start (the momentum the shape's motion gives the body
+    /// from rest) decays like `exp(-t / tau)`; when `tau` is long against a gait cycle,
+    /// successive cycles agree while the body coasts. Infinite when no link's force registers
+    /// at that speed (every coefficient zero, or so small that the force underflows): a
+    /// frictionless body conserves its momentum.
+    ///
+    /// # Example
+    /// ```
+    /// use approx::assert_relative_eq;
+    /// use chain_dynamics::{Chain, Environment};
+    /// use resistive_friction::ContactLaw;
+    /// let chain = Chain::prototype_11_link(); // 33 g links
+    /// let env = Environment::uniform(&chain, ContactLaw::viscous(1e-6, 1e-6).unwrap()).unwrap();
+    /// assert_relative_eq!(env.momentum_relaxation_time(0.385), 0.033 / 1e-6, max_relative = 1e-12);
+    /// ```
+    pub fn momentum_relaxation_time(&self, speed: f64) -> f64 {
+        let reg = Regularization::default();
+        let (mut mass, mut drag) = (0.0, 0.0);
+        for link in self.links.iter() {
+            mass += link.mass();
+            let along = |axis: Vector2<f64>| {
+                [1.0, -1.0]
+                    .into_iter()
+                    .map(|s| {
+                        let f = link.force(&(axis * (s * speed)), &reg);
+                        (f.dot(&axis).abs() / speed).max(0.0)
+                    })
+                    .fold(f64::INFINITY, f64::min)
+            };
+            let k = 0.5 * (along(Vector2::x()) + along(Vector2::y()));
+            if k.is_finite() {
+                drag += k;
+            }
+        }
+        if drag > 0.0 {
+            mass / drag
+        } else {
+            f64::INFINITY
+        }
+    }
 }
 
 /// The external wrench `f` (body frame, about the central link's centre) the environment exerts at

@@ -36,6 +36,37 @@ pub enum ChainError {
         /// Laws or forces given.
         laws: usize,
     },
+    /// A joint actuation drives another number of joints than the chain has.
+    #[error(
+        "the joint actuation drives {actuation} joints but the chain has {chain}; allowed: exactly {chain} (one per joint)"
+    )]
+    ActuationJointCount {
+        /// Joints of the chain, `N - 1`.
+        chain: usize,
+        /// Joints the actuation drives ([`JointActuation::joint_count`](crate::JointActuation::joint_count)).
+        actuation: usize,
+    },
+    /// A torque feed's samples do not form a table of one row of joint torques per time.
+    #[error(
+        "torque feed: {times} sample times and {torques} torques for {joints} joints; allowed: at least 1 time, at least 1 joint, and one row of {joints} torques per time ({} torques)",
+        .times.saturating_mul(*.joints)
+    )]
+    TorqueFeedShape {
+        /// Sample times given.
+        times: usize,
+        /// Torques given (all rows).
+        torques: usize,
+        /// Joints per row.
+        joints: usize,
+    },
+    /// A buffer handed to a torque feed is for another number of joints than the feed's.
+    #[error("torque feed: the output buffer has {given} entries but the feed has {joints} joints")]
+    TorqueFeedBuffer {
+        /// Entries of the buffer.
+        given: usize,
+        /// Joints of the feed.
+        joints: usize,
+    },
     /// An accuracy or step setting is out of range.
     #[error("invalid setting {name} = {value}")]
     InvalidOption {

@@ -24,6 +24,14 @@ pub trait Locomotor {
     fn run_stats(&self) -> Option<RunStats> {
         None
     }
+    /// The momentum relaxation time (s) of the body in its environment, if the model has
+    /// inertia: [`Environment::momentum_relaxation_time`](crate::Environment::momentum_relaxation_time)
+    /// at the speed of one body length per time scale (the period). How long the transient from
+    /// the start state takes to die out, for a steady-state search. Default `None` (no inertia,
+    /// as in [`QuasiStatic`], or not known).
+    fn relaxation_time(&self) -> Option<f64> {
+        None
+    }
     /// Current time (s).
     fn time(&self) -> f64;
     /// The nominal step (s).
@@ -108,6 +116,12 @@ forward_locomotor!(
     },
     fn run_stats(&self) -> Option<RunStats> {
         Some(Simulation::run_stats(self))
+    },
+    fn relaxation_time(&self) -> Option<f64> {
+        // The step's time scale (the period, else the gait's time scale or rate estimate).
+        let scale = crate::sim::gait_time_scale(self.gait().time_scale(), Simulation::data(self));
+        let speed = self.chain().body_length() / scale;
+        Some(self.environment().momentum_relaxation_time(speed))
     }
 );
 forward_locomotor!(QuasiStatic);

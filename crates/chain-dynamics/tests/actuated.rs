@@ -63,7 +63,7 @@ struct FeedWithPd {
 
 impl JointActuation for FeedWithPd {
     fn torques(&self, ctx: &ActuationContext<'_>, torques: &mut [f64]) -> Result<(), ChainError> {
-        self.feed.sample(ctx.time, torques);
+        self.feed.sample(ctx.time, torques)?;
         let mut buffers = self.buffers.borrow_mut();
         let (r, rd, rdd) = &mut *buffers;
         self.gait.evaluate(ctx.time, r, rd, rdd)?;

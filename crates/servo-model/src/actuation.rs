@@ -117,6 +117,10 @@ impl<G: ShapeTrajectory> JointActuation for ServoActuation<G> {
         });
     }
 
+    fn joint_count(&self) -> Option<usize> {
+        Some(self.servos.len())
+    }
+
     fn accept(&mut self, ctx: &ActuationContext<'_>) {
         let (mut commands, mut limited) = (
             std::mem::take(&mut self.commands),
