@@ -187,10 +187,12 @@ pub fn servo_model<G: ShapeTrajectory>(
 /// Per-joint servo tracking over the steady cycle of a servo-driven scenario (commanded and
 /// realised amplitude, phase lag, torque-limited fraction; see [`Tracking`]): the scenario's
 /// model run to the steady state of its `[simulation]` settings, then one more cycle measured.
+/// A run that hits the cycle cap is measured all the same, as the metrics of such a run are
+/// the last cycle's: [`Scenario::run`](crate::Scenario::run)'s `steady` says which it was.
 ///
 /// # Errors
 /// [`MetricsError::Conflict`] if the scenario is not servo driven; [`MetricsError::NoPeriod`]
-/// for an aperiodic gait; [`MetricsError::NotSteady`] if the cap was hit; any error of the run.
+/// for an aperiodic gait; any error of the run.
 pub fn servo_tracking(scenario: &crate::Scenario) -> Result<Tracking, MetricsError> {
     if !scenario.actuators.is_servo() {
         return Err(MetricsError::Conflict {
@@ -201,7 +203,8 @@ pub fn servo_tracking(scenario: &crate::Scenario) -> Result<Tracking, MetricsErr
     let mut model = scenario.servo_model()?;
     let period = model.period().ok_or(MetricsError::NoPeriod)?;
     let wave = scenario.gait.wave_direction(scenario.robot.link_count())?;
-    let state = crate::run_to_steady(&mut model, wave, &scenario.simulation.steady())?;
-    state.steady_metrics()?;
+    // Steady or not (the caller reports which, from its own run): hitting the cap is a
+    // warning, not an error.
+    crate::run_to_steady(&mut model, wave, &scenario.simulation.steady())?;
     Ok(nereis_servo::measure_cycle(&mut model, period)?)
 }

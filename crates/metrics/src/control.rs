@@ -90,7 +90,11 @@ pub struct ControlSpec {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub target_heading_deg: Option<f64>,
     /// Waypoints `[[x, y], ...]` (m, world frame; kind waypoints only, 1 to 1000).
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    #[serde(
+        default,
+        skip_serializing_if = "Vec::is_empty",
+        deserialize_with = "crate::fixed::vec_of_arrays"
+    )]
     pub waypoints: Vec<[f64; 2]>,
     /// Arrival radius (m, above 0 up to 100; default 0.05).
     #[serde(default = "default_radius")]

@@ -195,8 +195,9 @@ pub struct SteadyState {
     pub steady: bool,
     /// Cycles simulated (`series.len()`).
     pub cycles: usize,
-    /// The largest change between the last two cycles in units of the tolerance (infinite if
-    /// only one cycle ran).
+    /// The largest change between the last two cycles in units of the tolerance, times the
+    /// transient's [`transient_tail`] (the estimated distance to the steady state; `<= 1`
+    /// agrees; infinite if only one cycle ran).
     pub last_change: f64,
     /// The model ran with a user-set fixed step coarser than the laws' automatic choice
     /// (`chain-dynamics`' `RunStats::coarse_fixed_step`): `steady` may hold while the numbers
@@ -207,6 +208,17 @@ pub struct SteadyState {
     /// [`steady`](Self::steady)).
     #[serde(default)]
     pub joints: Option<JointRequirements>,
+    /// The model's momentum relaxation time `tau` (s; `chain-dynamics`'
+    /// `Locomotor::relaxation_time`), if it has inertia and resistance (`None`: quasi-static,
+    /// frictionless or not known).
+    #[serde(default)]
+    pub relaxation_time_s: Option<f64>,
+    /// The transient from the start cannot die out within the cycle cap:
+    /// `exp(-max_cycles T / tau) > cycle_rtol` (a substrate whose resistance is far below the
+    /// body's inertia at this gait, e.g. viscous `c` of 1e-6 kg/s on 33 g links, `tau` 9 h). The
+    /// run then coasts on its start-up momentum and is reported as not steady; a warning.
+    #[serde(default)]
+    pub slow_relaxation: bool,
 }
 
 impl SteadyState {
@@ -655,8 +667,37 @@ const POWER_FLOOR: f64 = 1e-6;
 /// choosing the direction of motion for `F_h` (then the wave direction is used).
 pub const STILL_FRACTION: f64 = 1e-9;
 
+/// How far the transient still has to go, in units of its last cycle-to-cycle change: a
+/// transient that decays like `exp(-t / tau)` (`tau` the momentum relaxation time, s) shrinks by
+/// `r = exp(-T / tau)` a cycle of period `T` (s), so after a change `d` the rest of its way is
+/// `d r / (1 - r) = d / expm1(T / tau)` (the geometric tail). At least 1: two cycles agree when
+/// what is left is within the tolerance, and for `tau` up to `T / ln 2` (every shipped and paper
+/// case: `tau` 0.1-0.6 s at `T` 1 s) the test is the plain change `<= 1`. `None`, an infinite or a
+/// non-positive `tau` (no inertia, or a frictionless body whose momentum is conserved, not a
+/// transient) give 1.
+///
+/// # Example
+/// ```
+/// use nereis_metrics::transient_tail;
+/// assert_eq!(transient_tail(1.0, Some(0.15)), 1.0);
+/// let tail = transient_tail(1.0, Some(0.033 / 1e-6)); // 33 g on c = 1e-6 kg/s
+/// assert!((tail - 33_000.0).abs() < 1.0);
+/// ```
+pub fn transient_tail(period: f64, relaxation_time: Option<f64>) -> f64 {
+    match relaxation_time {
+        Some(tau) if tau.is_finite() && tau > 0.0 => (1.0 / (period / tau).exp_m1()).max(1.0),
+        _ => 1.0,
+    }
+}
+
 /// Simulates whole cycles of `model` from its current time until the steady state of `options`
 /// is reached or `options.max_cycles` cycles have run.
+///
+/// A change between cycles counts in units of the tolerance times the [`transient_tail`] of the
+/// model's momentum relaxation time (`Locomotor::relaxation_time`): on a substrate that barely
+/// resists the body, cycles agree while it coasts on the momentum of its start, and that is not
+/// a steady state. [`SteadyState::slow_relaxation`] flags a run whose transient cannot die out
+/// within the cap.
 ///
 /// Check [`SteadyState::steady`] or call [`SteadyState::steady_metrics`], which refuses a run
 /// that hit the cap.
@@ -676,10 +717,20 @@ pub fn run_to_steady<L: Locomotor + ?Sized>(
     let mut agreeing = 0;
     let mut last_change = f64::INFINITY;
     let mut steady = false;
+    let relaxation_time_s = model
+        .relaxation_time()
+        .filter(|t| t.is_finite() && *t > 0.0);
+    let period = meter.period;
+    let tail = transient_tail(period, relaxation_time_s);
+    let slow_relaxation = relaxation_time_s.is_some_and(|tau| {
+        (-(options.max_cycles as f64) * period / tau).exp() > options.cycle_rtol
+    });
     for k in 0..options.max_cycles {
         let m = meter.cycle(model, k)?;
         if let Some(prev) = series.last() {
-            last_change = options.change(prev, &m, body_length);
+            let change = options.change(prev, &m, body_length);
+            // No change at all agrees whatever the tail (0 times an infinite tail).
+            last_change = if change == 0.0 { 0.0 } else { change * tail };
             agreeing = if last_change <= 1.0 { agreeing + 1 } else { 0 };
         }
         series.push(m);
@@ -695,6 +746,8 @@ pub fn run_to_steady<L: Locomotor + ?Sized>(
         last_change,
         coarse_fixed_step: model.run_stats().is_some_and(|s| s.coarse_fixed_step),
         joints: Some(meter.joint_requirements()),
+        relaxation_time_s,
+        slow_relaxation,
     })
 }
 

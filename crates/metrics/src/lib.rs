@@ -162,6 +162,7 @@ mod actuators;
 mod control;
 mod cycle;
 mod error;
+mod fixed;
 mod report;
 mod scenario;
 mod sweep;
@@ -175,7 +176,7 @@ pub use control::{
 };
 pub use cycle::{
     AccuracyReport, CycleMeter, CycleMetrics, MetricDifferences, STILL_FRACTION, SteadyOptions,
-    SteadyState, Verification, run_to_steady, verify,
+    SteadyState, Verification, run_to_steady, transient_tail, verify,
 };
 pub use error::{MAX_QUOTED_CHARS, MetricsError};
 pub use report::{

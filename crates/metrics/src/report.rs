@@ -47,7 +47,10 @@ pub fn metrics_json(m: &CycleMetrics) -> Value {
 /// `m` (the steady, or the last, cycle of `o`), then the run's state and settings: `steady`,
 /// `cycles`, `last_change` (in units of the tolerance; `null` after one cycle), `links`, `law`
 /// (the substrate's label), `gait`, `model`, `accuracy` (the integrator's report; `null` for the
-/// quasi-static model) and `coarse_fixed_step`; when the run measured the joints (a steady
+/// quasi-static model), `coarse_fixed_step`, `relaxation_time_s` (the momentum relaxation time,
+/// s; `null` without inertia or resistance) and `slow_relaxation` (the start's transient cannot
+/// die out within the cycle cap: a warning, see [`SteadyState`](crate::SteadyState)); when the
+/// run measured the joints (a steady
 /// state), [`joint_requirements_json`]'s arrays.
 pub fn simulate_json(s: &Scenario, o: &Outcome, m: &CycleMetrics) -> Value {
     let mut value = metrics_json(m);
@@ -65,6 +68,8 @@ pub fn simulate_json(s: &Scenario, o: &Outcome, m: &CycleMetrics) -> Value {
         "model": s.simulation.model.name(),
         "accuracy": o.accuracy,
         "coarse_fixed_step": o.state.coarse_fixed_step,
+        "relaxation_time_s": o.state.relaxation_time_s,
+        "slow_relaxation": o.state.slow_relaxation,
     });
     if let (Some(out), Value::Object(extra)) = (value.as_object_mut(), run) {
         out.extend(extra);

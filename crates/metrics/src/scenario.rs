@@ -1476,7 +1476,7 @@ pub enum StartVelocity {
 pub struct Start {
     /// `[x, y, theta]` (m, m, rad; default `[0, 0, 0]`): the central link's centre and the
     /// angle of `heading`.
-    #[serde(default)]
+    #[serde(default, deserialize_with = "crate::fixed::array")]
     pub pose: [f64; 3],
     /// What the angle sets (default mean-axis).
     #[serde(default)]
@@ -1857,6 +1857,9 @@ impl Scenario {
         let n = self.robot.link_count();
         let mut laws = Vec::with_capacity(n);
         let mut none_resist = true;
+        let masses: Vec<f64> = self.robot.link_specs().iter().map(|l| l.mass_kg).collect();
+        // One body length a cycle: the speed scale of the resistance check.
+        let speed = self.robot.body_length_m() * self.gait.frequency_hz;
         for i in 0..n {
             let (law, allow, key) = match self.robot.link.get(i).and_then(|l| l.substrate.as_ref())
             {
@@ -1870,18 +1873,21 @@ impl Scenario {
                     "substrate".to_owned(),
                 ),
             };
-            // At zero gravity the Coulomb-type parts vanish: only viscous terms resist.
+            // At zero gravity the Coulomb-type parts vanish: only viscous terms resist. And a
+            // coefficient so small that its force underflows at the body's speed (a denormal
+            // c or mu) resists nothing either.
             let resists = if g > 0.0 {
                 contact_resists(&law)
             } else {
                 has_viscous(&law)
-            };
+            } && force_registers(&law, masses.get(i).copied(), speed);
             if !resists && !allow {
                 return Err(conflict(
                     key,
                     format!(
-                        "no resistance in either direction on link {i} (every coefficient is 0{}); \
-                         set allow_frictionless = true to simulate a frictionless body",
+                        "no resistance in either direction on link {i} (every coefficient is 0, \
+                         or too small for a force at one body length a cycle{}); set \
+                         allow_frictionless = true to simulate a frictionless body",
                         if g == 0.0 { ", or gravity is 0" } else { "" }
                     ),
                 ));
@@ -2211,6 +2217,25 @@ impl Scenario {
             reference_accuracy: reference_outcome.accuracy,
         })
     }
+}
+
+/// Whether `law` on a link of `mass` (kg) gives a nonzero force at `speed` (m/s) in some
+/// direction (a coefficient whose force underflows, e.g. a denormal `c` or `mu`, does not; the
+/// body would coast for ever). `true` when it cannot be evaluated (the range checks report it).
+fn force_registers(law: &ContactLaw, mass: Option<f64>, speed: f64) -> bool {
+    let (Some(mass), true) = (mass, speed.is_finite() && speed > 0.0) else {
+        return true;
+    };
+    let Ok(link) = resistive_friction::LinkEnvironment::new(*law, mass) else {
+        return true;
+    };
+    let reg = Regularization::default();
+    [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)]
+        .into_iter()
+        .any(|(x, y)| {
+            let f = link.force(&nalgebra::Vector2::new(x * speed, y * speed), &reg);
+            f.x != 0.0 || f.y != 0.0
+        })
 }
 
 fn has_viscous(law: &ContactLaw) -> bool {

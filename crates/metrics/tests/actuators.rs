@@ -118,3 +118,39 @@ fn servo_runs_against_the_ideal_actuators() {
         ideal.stride_m
     );
 }
+
+/// Issue 28 (#14): a servo-driven run that hits the cycle cap is reported as not steady, with
+/// its tracking measured, as the ideal actuators' run is; not an error.
+#[test]
+fn a_servo_run_that_hits_the_cap_is_not_steady_not_an_error() {
+    let capped = |actuators: &str| {
+        let mut s = scenario(actuators).unwrap();
+        s.simulation.max_cycles = 3;
+        s.simulation.consecutive = 2;
+        // Agreement to 1e-15 and no absolute slack: the cap is hit whatever the transient.
+        s.simulation.cycle_rtol = 1e-15;
+        s.simulation.atol_stride = 0.0;
+        s.simulation.atol_power = 0.0;
+        s.simulation.atol_force = 0.0;
+        s.simulation.atol_heading = 0.0;
+        s
+    };
+    let ideal = capped("").run().unwrap();
+    assert!(!ideal.state.steady);
+    let servo = capped(
+        "[actuators]\nmodel = \"servo\"\nservo = { stall_torque_n_m = 50.0, no_load_speed_rad_per_s = 200.0, kp = 2000.0, deadband_deg = 0.0 }\n",
+    );
+    let run = servo.run().unwrap();
+    assert!(!run.state.steady);
+    assert_eq!(run.state.cycles, 3);
+    let t = servo_tracking(&servo).unwrap();
+    assert_eq!(t.realised_amplitude_deg.len(), 4);
+    // The object `simulate --json` prints, tracking included.
+    let last = run.state.last().unwrap();
+    let v = nereis_metrics::simulate_report(&servo, &run, last).unwrap();
+    assert_eq!(v["steady"], serde_json::json!(false));
+    assert_eq!(
+        v["realised_amplitude_deg"].as_array().map(Vec::len),
+        Some(4)
+    );
+}

@@ -143,3 +143,56 @@ fn a_rate_of_one_tick_per_run_is_the_least_allowed() {
     let e = at(0.4, 2.0).unwrap_err().to_string();
     assert!(e.contains("control.rate_hz") && e.contains("0.5 Hz"), "{e}");
 }
+
+/// Issue 28 (#8): every fixed-size array of the schema refuses another length, from TOML as
+/// from JSON (serde's `[T; N]` leaves the rest of the array to the format, and toml did not
+/// check it), with the length expected.
+#[test]
+fn fixed_size_arrays_refuse_other_lengths_from_toml_and_json() {
+    let toml_of = |body: &str| {
+        toml::from_str::<Scenario>(&format!(
+            "[substrate]\npreset = \"fine-sand-single-blade-transverse\"\n[gait]\namplitude_deg = 30\n{body}"
+        ))
+        .map_err(|e| e.to_string())
+    };
+    let huge = format!(
+        "[{}]",
+        std::iter::repeat_n("0", 100_000)
+            .collect::<Vec<_>>()
+            .join(",")
+    );
+    let waypoints =
+        |points: &str| format!("[control]\nkind = \"waypoints\"\nwaypoints = {points}\n");
+    for (body, expected) in [
+        ("[start]\npose = [0, 0, 0, 99]\n".to_owned(), "exactly 3"),
+        (format!("[start]\npose = {huge}\n"), "exactly 3"),
+        ("[start]\npose = [0, 0]\n".to_owned(), "exactly 3"),
+        (waypoints("[[0.1, 0.2, 0.3]]"), "exactly 2"),
+        (waypoints("[[0.5, 0.0], [0.1]]"), "exactly 2"),
+    ] {
+        let e = toml_of(&body).unwrap_err();
+        assert!(e.contains("invalid length") && e.contains(expected), "{e}");
+    }
+    // The JSON reader refuses them too, with the same words.
+    for (json, expected) in [
+        (r#""start": {"pose": [0, 0, 0, 99]}"#, "exactly 3"),
+        (
+            r#""control": {"kind": "waypoints", "waypoints": [[0.1, 0.2, 0.3]]}"#,
+            "exactly 2",
+        ),
+    ] {
+        let e = parse(&format!(
+            r#"{{ {BASE}, "gait": {{"amplitude_deg": 30}}, {json} }}"#
+        ))
+        .unwrap_err();
+        assert!(e.contains("invalid length") && e.contains(expected), "{e}");
+    }
+    // The right lengths still read.
+    let s = toml_of(&format!(
+        "[start]\npose = [0.1, 0.2, 0.3]\n{}",
+        waypoints("[[0.5, 0.0], [0.5, 0.5]]")
+    ))
+    .unwrap();
+    assert_eq!(s.start.pose, [0.1, 0.2, 0.3]);
+    assert_eq!(s.control.unwrap().waypoints, vec![[0.5, 0.0], [0.5, 0.5]]);
+}

@@ -94,6 +94,18 @@ pub fn run(
             path.display()
         );
     }
+    if outcome.state.slow_relaxation && !outcome.state.steady {
+        eprintln!(
+            "nereis: warning: {}: the substrate barely resists the body: its momentum relaxes in \
+             about {:.3e} s, far longer than simulation.max_cycles = {} cycles of {} s, so the \
+             body coasts on its start-up momentum and the run cannot reach the steady state \
+             (raise the coefficients or gravity, or start with start.velocity = \"zero-momentum\")",
+            path.display(),
+            outcome.state.relaxation_time_s.unwrap_or(f64::INFINITY),
+            scenario.simulation.max_cycles,
+            last.period_s
+        );
+    }
     if !outcome.state.steady {
         eprintln!(
             "nereis: warning: {}: no steady state within simulation.max_cycles = {} \
