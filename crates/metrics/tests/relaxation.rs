@@ -8,10 +8,11 @@ use nereis_metrics::{MetricsError, ModelKind, Robot, Scenario, Substrate, transi
 
 /// The paper's 11-link robot (33 g links), forward gait A = 30 deg, f = 1 Hz.
 fn paper(substrate: Substrate) -> Scenario {
-    let mut s = Scenario::default();
-    s.robot = Robot::uniform(11, 0.035, 0.022, 0.033);
-    s.substrate = substrate;
-    s
+    Scenario {
+        robot: Robot::uniform(11, 0.035, 0.022, 0.033),
+        substrate,
+        ..Scenario::default()
+    }
 }
 
 #[test]
