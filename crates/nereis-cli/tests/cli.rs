@@ -1141,3 +1141,68 @@ fn scenario_files_are_capped_and_long_values_cut() {
     assert!(stderr(&o).len() < 1000, "{} bytes", stderr(&o).len());
     assert!(stderr(&o).contains("long.toml"));
 }
+
+/// Issue 28: a servo scenario that hits the cycle cap exits 0 with `steady: false` and the
+/// warning, as with ideal actuators (#14); fixed-size arrays of other lengths are user errors
+/// naming the key and the length (#8); a body coasting on a barely viscous substrate is not
+/// steady, with the slow-relaxation warning (#7).
+#[test]
+fn capped_servo_runs_wrong_array_lengths_and_coasting_bodies() {
+    let dir = scratch("issue28_lib");
+    let servo = std::fs::read_to_string(scenarios().join("servo-viscous.toml")).unwrap();
+    let capped = servo.replace(
+        "max_cycles = 20",
+        "max_cycles = 3\ncycle_rtol = 1e-15\natol_stride = 0.0\natol_power = 0.0\natol_force = 0.0\natol_heading = 0.0",
+    );
+    for (name, text) in [
+        ("servo.toml", capped.clone()),
+        (
+            "ideal.toml",
+            capped.replace("model = \"servo\"", "model = \"ideal\""),
+        ),
+    ] {
+        let path = dir.join(name);
+        std::fs::write(&path, text).unwrap();
+        let o = ok(nereis(&["simulate", path.to_str().unwrap(), "--json"]));
+        let v: serde_json::Value = serde_json::from_str(stdout(&o).trim()).unwrap();
+        assert_eq!(v["steady"], serde_json::json!(false), "{name}");
+        assert!(
+            stderr(&o).contains("no steady state"),
+            "{name}: {}",
+            stderr(&o)
+        );
+    }
+    for (name, text, needles) in [
+        (
+            "pose4.toml",
+            format!("{servo}\n[start]\npose = [0, 0, 0, 99]\n"),
+            &["start.pose", "invalid length 4", "exactly 3"][..],
+        ),
+        (
+            "waypoint3.toml",
+            servo.replace(
+                "[actuators]\nmodel = \"servo\"\nservo = \"hitec-hs-81\"\nsupply = \"4.8V\"",
+                "",
+            ) + "\n[control]\nkind = \"waypoints\"\nwaypoints = [[0.1, 0.2, 0.3]]\n",
+            &["control.waypoints", "exactly 2"][..],
+        ),
+    ] {
+        let path = dir.join(name);
+        std::fs::write(&path, text).unwrap();
+        user_error(&["simulate", path.to_str().unwrap()], needles);
+    }
+    let coasting = dir.join("coasting.toml");
+    std::fs::write(
+        &coasting,
+        servo
+            .replace("c = 0.44", "c = 1e-6")
+            .replace("c = 0.22", "c = 1e-6")
+            .replace("model = \"servo\"", "model = \"ideal\""),
+    )
+    .unwrap();
+    let o = ok(nereis(&["simulate", coasting.to_str().unwrap(), "--json"]));
+    let v: serde_json::Value = serde_json::from_str(stdout(&o).trim()).unwrap();
+    assert_eq!(v["steady"], serde_json::json!(false));
+    assert_eq!(v["slow_relaxation"], serde_json::json!(true));
+    assert!(stderr(&o).contains("barely resists"), "{}", stderr(&o));
+}
