@@ -43,7 +43,10 @@
 //! model's current time until successive cycles agree in `S_L`, `P`, `F_h`, heading change and
 //! lateral displacement within `atol + cycle_rtol |value|` (defaults `cycle_rtol = 1e-3`, `atol` 1e-6 body
 //! lengths, 1e-9 W, 1e-9 N, 1e-6 rad) for 2 successive comparisons, after at least 3 cycles and
-//! at most 40. A run that hits the cap says so ([`SteadyState::steady`] is `false` and
+//! at most 40. Each change counts times the transient's [`transient_tail`] from the model's
+//! momentum relaxation time (1 for every paper case), so a body coasting on its start-up
+//! momentum over a substrate that barely resists it is not steady
+//! ([`SteadyState::slow_relaxation`]). A run that hits the cap says so ([`SteadyState::steady`] is `false` and
 //! [`SteadyState::steady_metrics`] returns [`MetricsError::NotSteady`]); every cycle's metrics
 //! are kept ([`SteadyState::series`]) so the transient can be inspected.
 //!
