@@ -81,6 +81,15 @@ fn bad_control_settings_are_typed_errors_naming_the_key() {
             r#"{"target_heading_deg": 0, "rate_hz": 0}"#,
             "control.rate_hz",
         ),
+        // Below one tick in the whole run (issue 28): 1e-300 Hz, and 0.9 ticks in 90 s.
+        (
+            r#"{"target_heading_deg": 0, "rate_hz": 1e-300}"#,
+            "control.rate_hz",
+        ),
+        (
+            r#"{"target_heading_deg": 0, "rate_hz": 0.01, "max_time_s": 90}"#,
+            "control.rate_hz",
+        ),
         (
             r#"{"target_heading_deg": 0, "max_offset_deg": 120}"#,
             "control.max_offset_deg",
@@ -118,4 +127,72 @@ fn bad_control_settings_are_typed_errors_naming_the_key() {
     ))
     .unwrap_err();
     assert!(e.contains("unknown field `gain`"), "{e}");
+}
+
+#[test]
+fn a_rate_of_one_tick_per_run_is_the_least_allowed() {
+    let at = |rate: f64, time: f64| {
+        parse(&format!(
+            r#"{{ {BASE}, "gait": {{"amplitude_deg": 30}}, "control": {{"target_heading_deg": 0, "rate_hz": {rate}, "max_time_s": {time}}} }}"#
+        ))
+        .unwrap()
+        .validate()
+    };
+    // 0.5 Hz for 2 s: one tick, the boundary; 0.4 Hz: 0.8 of a tick.
+    at(0.5, 2.0).unwrap();
+    let e = at(0.4, 2.0).unwrap_err().to_string();
+    assert!(e.contains("control.rate_hz") && e.contains("0.5 Hz"), "{e}");
+}
+
+/// Issue 28 (#8): every fixed-size array of the schema refuses another length, from TOML as
+/// from JSON (serde's `[T; N]` leaves the rest of the array to the format, and toml did not
+/// check it), with the length expected.
+#[test]
+fn fixed_size_arrays_refuse_other_lengths_from_toml_and_json() {
+    let toml_of = |body: &str| {
+        toml::from_str::<Scenario>(&format!(
+            "[substrate]\npreset = \"fine-sand-single-blade-transverse\"\n[gait]\namplitude_deg = 30\n{body}"
+        ))
+        .map_err(|e| e.to_string())
+    };
+    let huge = format!(
+        "[{}]",
+        std::iter::repeat_n("0", 100_000)
+            .collect::<Vec<_>>()
+            .join(",")
+    );
+    let waypoints =
+        |points: &str| format!("[control]\nkind = \"waypoints\"\nwaypoints = {points}\n");
+    for (body, expected) in [
+        ("[start]\npose = [0, 0, 0, 99]\n".to_owned(), "exactly 3"),
+        (format!("[start]\npose = {huge}\n"), "exactly 3"),
+        ("[start]\npose = [0, 0]\n".to_owned(), "exactly 3"),
+        (waypoints("[[0.1, 0.2, 0.3]]"), "exactly 2"),
+        (waypoints("[[0.5, 0.0], [0.1]]"), "exactly 2"),
+    ] {
+        let e = toml_of(&body).unwrap_err();
+        assert!(e.contains("invalid length") && e.contains(expected), "{e}");
+    }
+    // The JSON reader refuses them too, with the same words.
+    for (json, expected) in [
+        (r#""start": {"pose": [0, 0, 0, 99]}"#, "exactly 3"),
+        (
+            r#""control": {"kind": "waypoints", "waypoints": [[0.1, 0.2, 0.3]]}"#,
+            "exactly 2",
+        ),
+    ] {
+        let e = parse(&format!(
+            r#"{{ {BASE}, "gait": {{"amplitude_deg": 30}}, {json} }}"#
+        ))
+        .unwrap_err();
+        assert!(e.contains("invalid length") && e.contains(expected), "{e}");
+    }
+    // The right lengths still read.
+    let s = toml_of(&format!(
+        "[start]\npose = [0.1, 0.2, 0.3]\n{}",
+        waypoints("[[0.5, 0.0], [0.5, 0.5]]")
+    ))
+    .unwrap();
+    assert_eq!(s.start.pose, [0.1, 0.2, 0.3]);
+    assert_eq!(s.control.unwrap().waypoints, vec![[0.5, 0.0], [0.5, 0.5]]);
 }
