@@ -1538,6 +1538,61 @@ fn an_error_controlled_run_gives_the_metrics_nereis_simulate_reports() {
     }
 }
 
+/// The console's time-capped model forwards the relaxation time, so a body coasting on a barely
+/// viscous substrate (issue 28, 7) runs the cycles `nereis simulate` runs (to the cap, not
+/// steady) rather than stopping as "steady" after the first cycles agree. Without the
+/// forwarding the console stopped after 3 cycles where the command ran 8.
+#[test]
+fn a_coasting_body_runs_the_cycles_nereis_simulate_runs() {
+    let dir = scratch("coasting");
+    let file = write_file(
+        &dir,
+        "coasting.toml",
+        r#"
+[robot]
+links = 5
+[substrate]
+tangential = { law = "viscous", c = 1e-6 }
+normal     = { law = "viscous", c = 1e-6 }
+[gait]
+amplitude_deg = 30.0
+[simulation]
+max_cycles = 8
+"#,
+    );
+    let out = Command::new(BIN)
+        .args(["simulate", file.to_str().unwrap(), "--json"])
+        .output()
+        .expect("run nereis");
+    let want: Value = serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!(
+            "simulate --json: {e}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        )
+    });
+    assert_eq!(want["slow_relaxation"], json!(true), "{want}");
+    assert_eq!(want["cycles"], json!(8), "{want}");
+
+    let s = start(&[file.to_str().unwrap()]);
+    let scenario = info_scenario(&s);
+    let r = post(
+        &s,
+        "/api/simulate",
+        &json!({ "scenario": scenario, "view": { "cycles": 1, "frames_per_cycle": 4 } }),
+    );
+    assert_eq!(r.status, 200, "{}", r.body);
+    let v = r.json();
+    assert_eq!(v["cycles"], want["cycles"], "{v}");
+    assert_eq!(v["steady"], json!(false), "{v}");
+    // The same run to the last rounding (the stride of a coasting body is 4.6 mm here).
+    let (got, stride) = (v["metrics"]["stride_m"].as_f64(), want["stride_m"].as_f64());
+    let (got, stride) = (got.unwrap(), stride.unwrap());
+    assert!(
+        (got - stride).abs() <= 1e-9 * stride.abs(),
+        "{got} vs {stride}"
+    );
+}
+
 // ---- Issue 28: a Stop that stops, one Host ------------------------------------------------
 
 /// Issue 28, 1, over HTTP: a start and a stop sent together, twenty times (the issue's probe,

@@ -104,6 +104,11 @@ impl<L: Locomotor + ?Sized> Locomotor for Interruptible<'_, L> {
     fn run_stats(&self) -> Option<RunStats> {
         self.inner.run_stats()
     }
+    /// The model's relaxation time (the steady-state test counts the start's transient tail
+    /// with it, as `nereis simulate` does).
+    fn relaxation_time(&self) -> Option<f64> {
+        self.inner.relaxation_time()
+    }
     fn time(&self) -> f64 {
         self.inner.time()
     }

@@ -12,7 +12,7 @@ use axum::{Extension, Json};
 use nereis::control::{ControlError, GaitCommand, Plant};
 use nereis::dynamics::{Chain, ChainData, ChainError, Locomotor, RunStats};
 use nereis::gaits::ShapeTrajectory;
-use nereis::metrics::{CycleMeter, CycleMetrics, MetricsError, Scenario, gait_kind_name};
+use nereis::metrics::{CycleMeter, MetricsError, Scenario, gait_kind_name, run_to_steady};
 use nereis::nalgebra::Vector2;
 use nereis::se2::Pose;
 
@@ -127,6 +127,11 @@ impl<L: Locomotor + ?Sized> Locomotor for Capped<'_, L> {
     /// The model's record (its tolerance turns on the cycle means' quadrature control).
     fn run_stats(&self) -> Option<RunStats> {
         self.inner.run_stats()
+    }
+    /// The model's relaxation time (the steady-state test counts the start's transient tail
+    /// with it, as `nereis simulate` does).
+    fn relaxation_time(&self) -> Option<f64> {
+        self.inner.relaxation_time()
     }
     fn time(&self) -> f64 {
         self.inner.time()
@@ -320,12 +325,17 @@ fn run(
         tripped: None,
         per_step: true,
     };
-    let mut meter = CycleMeter::new(&model, wave).map_err(|e| fail(&e))?;
     let body_length = model.chain().body_length();
-    let options = &s.simulation.steady();
-    let mut last: Option<CycleMetrics> = None;
-    let (mut agreeing, mut cycles, mut steady) = (0, 0, false);
-    let mut last_change = f64::INFINITY;
+    // The library's steady-state search (one place for the test and its transient tail); the
+    // capped model checks the flag and the deadline before every step.
+    let t_start = model.time();
+    let state = run_to_steady(&mut model, wave, &s.simulation.steady()).map_err(|e| {
+        // Whole cycles run before the cap tripped.
+        let period = model.period().unwrap_or(f64::INFINITY);
+        let cycles = ((model.time() - t_start) / period).floor().max(0.0) as usize;
+        model.stop(cycles, &e)
+    })?;
+    let (steady, cycles, last_change) = (state.steady, state.cycles, state.last_change);
     let check = |cycles: usize| {
         if cancel.load(Ordering::Relaxed) {
             Err(Stop::Cancelled)
@@ -335,23 +345,7 @@ fn run(
             Ok(())
         }
     };
-    for k in 0..options.max_cycles {
-        check(cycles)?;
-        let m = meter
-            .cycle(&mut model, k)
-            .map_err(|e| model.stop(cycles, &e))?;
-        cycles += 1;
-        if let Some(prev) = &last {
-            last_change = options.change(prev, &m, body_length);
-            agreeing = if last_change <= 1.0 { agreeing + 1 } else { 0 };
-        }
-        last = Some(m);
-        if agreeing >= options.consecutive && cycles >= options.min_cycles {
-            steady = true;
-            break;
-        }
-    }
-    let Some(m) = last else {
+    let Some(m) = state.series.last().cloned() else {
         return Err(Stop::Failed("no cycle was simulated".into()));
     };
 
