@@ -5,14 +5,16 @@
 //!
 //! The `cycle/error_controlled/*` benches run the full dynamics at
 //! `Accuracy::error_controlled()` (tolerance 5e-7); each prints its work per cycle (accepted and
-//! rejected steps, Newton iterations, whole-chain force evaluations) before timing.
+//! rejected steps, Newton iterations, whole-chain force evaluations) before timing;
+//! `cycle/error_controlled/viscous_radau5` is the viscous case with the opt-in Radau IIA
+//! integrator (`Integrator::Radau5`).
 //!
 //! `cargo bench --bench dynamics -- --measurement-time 5 cycle/error_controlled`
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use nereis::dynamics::{
-    Accuracy, Chain, Environment, InitialVelocity, Locomotor, QuasiStatic, Simulation,
+    Accuracy, Chain, Environment, InitialVelocity, Integrator, Locomotor, QuasiStatic, Simulation,
 };
 use nereis::friction::{ContactLaw, Preset};
 use nereis::gaits::{PaperGait, one_wavelength_phase_lag};
@@ -68,6 +70,14 @@ fn dynamics(c: &mut Criterion) {
             Simulation::new(chain.clone(), env.clone(), gait(), ec, start, rest).expect("sim"),
         );
     }
+    bench_cycle(
+        c,
+        "cycle/error_controlled/viscous_radau5",
+        Simulation::new(chain.clone(), viscous.clone(), gait(), ec, start, rest)
+            .expect("sim")
+            .with_integrator(Integrator::Radau5)
+            .expect("radau"),
+    );
     bench_cycle(
         c,
         "cycle/dynamic/fine_sand",

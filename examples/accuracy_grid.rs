@@ -24,7 +24,9 @@ use std::error::Error;
 use std::fmt::Write as _;
 use std::time::Instant;
 
-use nereis::dynamics::{Accuracy, Chain, Environment, InitialVelocity, Link, RunStats, Simulation};
+use nereis::dynamics::{
+    Accuracy, Chain, Environment, InitialVelocity, Integrator, Link, RunStats, Simulation,
+};
 use nereis::friction::{ContactLaw, Preset};
 use nereis::gaits::{PaperGait, ShapeTrajectory, one_wavelength_phase_lag};
 use nereis::metrics::{CycleMeter, CycleMetrics, MetricDifferences};
@@ -171,15 +173,17 @@ fn grid() -> Result<Vec<Case>, Box<dyn Error>> {
     Ok(out)
 }
 
-/// Cycle 3 of a run from rest, and the wall time per cycle (s).
+/// Cycle 3 of a run from rest, and the wall time per cycle (s) (the default integrator: the
+/// references are always BDF2's).
 fn cycle3(c: &Case, accuracy: Accuracy) -> Result<(CycleMetrics, f64), Box<dyn Error>> {
-    cycle3_work(c, accuracy).map(|(m, t, _)| (m, t))
+    cycle3_work(c, accuracy, Integrator::Bdf2).map(|(m, t, _)| (m, t))
 }
 
 /// Cycle 3 of a run from rest, the wall time per cycle (s), and the run's work (4 cycles).
 fn cycle3_work(
     c: &Case,
     accuracy: Accuracy,
+    integrator: Integrator,
 ) -> Result<(CycleMetrics, f64, RunStats), Box<dyn Error>> {
     let mut sim = Simulation::new(
         c.chain.clone(),
@@ -189,6 +193,9 @@ fn cycle3_work(
         Pose::identity(),
         InitialVelocity::Rest,
     )?;
+    if !accuracy.is_fixed_step() {
+        sim = sim.with_integrator(integrator)?;
+    }
     let mut meter = CycleMeter::new(&sim, c.gait.wave_direction())?;
     let start = Instant::now();
     let mut last = None;
@@ -225,6 +232,14 @@ fn main() -> Result<(), Box<dyn Error>> {
         ),
         None => None,
     };
+    // `--integrator radau5`: the grid with Radau IIA (the references stay BDF2's).
+    let integrator = match value("--integrator").map(String::as_str) {
+        None | Some("bdf2") => Integrator::Bdf2,
+        Some("radau5") => Integrator::Radau5,
+        Some(other) => return Err(format!("--integrator {other}: give bdf2 or radau5").into()),
+    };
+    // `--only NAME`: the cases whose name contains NAME.
+    let only = value("--only");
     let dir = std::path::Path::new("out/accuracy_grid");
     std::fs::create_dir_all(dir)?;
 
@@ -237,10 +252,12 @@ fn main() -> Result<(), Box<dyn Error>> {
     let mut worst: f64 = 0.0;
     for (i, c) in cases.iter().enumerate().step_by(step) {
         let acc = tolerance.map_or_else(Accuracy::error_controlled, Accuracy::with_tolerance);
-        if part.is_some_and(|(k, n)| i % n != k) {
+        if part.is_some_and(|(k, n)| i % n != k)
+            || only.is_some_and(|f| !c.name.contains(f.as_str()))
+        {
             continue;
         }
-        let (m, time, work) = cycle3_work(c, acc)?;
+        let (m, time, work) = cycle3_work(c, acc, integrator)?;
         let (r, _) = cycle3(c, acc.tightened(100.0))?;
         let d = MetricDifferences::between(&m, &r);
         let l = c.chain.body_length();

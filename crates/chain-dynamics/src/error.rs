@@ -130,6 +130,13 @@ pub enum ChainError {
         /// Why, and what is allowed.
         reason: &'static str,
     },
+    /// The chosen integrator ([`Integrator`](crate::Integrator)) cannot be used with these
+    /// settings.
+    #[error("this integrator is not available here: {reason}")]
+    IntegratorUnsupported {
+        /// Why, and what is allowed.
+        reason: &'static str,
+    },
     /// The shape trajectory reported an error.
     #[error(transparent)]
     Gait(#[from] gaits::GaitError),

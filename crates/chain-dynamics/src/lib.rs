@@ -134,6 +134,40 @@
 //! least 240 events: 5.8 M instructions (0.58 ms) at 24 000 each, step included. So a fixed time
 //! target is further away there.
 //!
+//! ## Radau IIA (opt-in; smooth laws)
+//! [`Simulation::with_integrator`]`(`[`Integrator::Radau5`]`)` integrates under error control
+//! with the three-stage Radau IIA method (order 5, stiffly accurate, L-stable; Hairer and
+//! Wanner, *Solving ODEs II*, §IV.8) on the model's six-state form (centre of mass, heading,
+//! world linear momentum, angular momentum about the centre of mass), with its embedded order-3
+//! error estimate, simplified Newton on the 18 stage unknowns with the analytic Jacobian, and
+//! the step's collocation polynomial as dense output ([`Simulation::within_last_step`]), which
+//! `nereis-metrics`' `CycleMeter` uses to integrate the cycle means by Simpson's rule on every
+//! step's midpoint. Written here, not taken from an ODE crate, for control (the simulation
+//! drives it a step at a time, caps steps at period boundaries and reads the dense output) and
+//! allocation (fixed-size stack matrices; `tests/no_alloc.rs`). Tests: `tests/radau.rs` (against
+//! BDF2 at a 2000x tighter tolerance, momentum conserved to rounding with no forces, the dense
+//! output against a run that stops there), the method's order and error weights against the
+//! book's closed forms (unit tests), and `nereis-metrics`' `accuracy_grid` test (three viscous
+//! grid cases at the default tolerance).
+//!
+//! Measured on viscous laws (`cargo run --release -p chain-dynamics --example integrator_work
+//! -- 1e-3 1e-4 1e-5 1e-6 5e-7 1e-7 1e-8`; 11-link robot, A 30 deg, f 1 Hz, four cycles from
+//! rest, c 0.5/1 and 0.44/0.22 kg/s; error of the centre of mass after four cycles against BDF2
+//! at 1e-10, itself within about 1e-8 L): at 5e-7, 69-71 steps a cycle (145-150 Newton
+//! iterations, 574-592 force evaluations) against BDF2's 647-674 steps (1303-1356), and an error
+//! of 6e-9 to 2e-8 L against 1.6e-6 to 4.9e-6 L; at 1e-4, 19 steps a cycle and 4e-7 to 8e-7 L,
+//! more accurate than BDF2 at 5e-7 with 1/35 of its steps. Steps grow as `tol^(-1/4)`, as the
+//! order-3 estimate says (1e-3: 11-12, 1e-8: 180-191). Through `CycleMeter` at 5e-7 on the
+//! grid's four viscous cases (c_n 0.01 to 10): 47-72 steps a cycle, every metric within 0.04 of
+//! its allowance against BDF2 at 5e-9 (`cargo run --release --example accuracy_grid -- --only
+//! viscous --integrator radau5`).
+//!
+//! Not for set-valued laws yet: with the Coulomb-type laws' regularisation band of `1e-2 tol L /
+//! T` and no location of the switches, a step that crosses a band edge fails Newton or the
+//! error test until it is tiny (Coulomb 0.44/0.22 at 5e-7: 406 372 accepted and 611 240
+//! rejected steps a cycle; fine sand 3.3 million). Locating the switches on the dense output
+//! is the next step (model page §9).
+//!
 //! ## The actuated model
 //! [`ActuatedSimulation`] makes the joint angles state (`N + 2` degrees of freedom) under joint
 //! torques from a [`JointActuation`] (a servo model, an ideal [`TorqueFeed`], a user's model), in
@@ -192,7 +226,9 @@ mod error;
 mod exact;
 mod kinematics;
 mod locomotor;
+mod momentum_ode;
 mod quasi_static;
+mod radau;
 mod sim;
 
 pub use actuated::{
@@ -208,4 +244,4 @@ pub use error::ChainError;
 pub use kinematics::ChainData;
 pub use locomotor::Locomotor;
 pub use quasi_static::QuasiStatic;
-pub use sim::{Accuracy, InitialVelocity, RunStats, Sample, Simulation, StickSlip};
+pub use sim::{Accuracy, InitialVelocity, Integrator, RunStats, Sample, Simulation, StickSlip};

@@ -32,6 +32,20 @@ pub trait Locomotor {
     fn relaxation_time(&self) -> Option<f64> {
         None
     }
+    /// Calls `f` with the model as it was at time `t` inside its last step (`t` strictly
+    /// between the step's start and [`time`](Self::time)), from the integrator's dense output,
+    /// and returns `Ok(true)`; `Ok(false)`, without calling `f`, if the model has no dense
+    /// output there. Callers that integrate along the run (cycle means) use it to integrate at
+    /// the integrator's order instead of by the trapezoidal rule. Default: `Ok(false)`;
+    /// [`Simulation`] has dense output under [`Integrator::Radau5`](crate::Integrator::Radau5).
+    fn within_last_step(
+        &mut self,
+        t: f64,
+        f: &mut dyn FnMut(&dyn Locomotor),
+    ) -> Result<bool, ChainError> {
+        let _ = (t, f);
+        Ok(false)
+    }
     /// Current time (s).
     fn time(&self) -> f64;
     /// The nominal step (s).
@@ -116,6 +130,13 @@ forward_locomotor!(
     },
     fn run_stats(&self) -> Option<RunStats> {
         Some(Simulation::run_stats(self))
+    },
+    fn within_last_step(
+        &mut self,
+        t: f64,
+        f: &mut dyn FnMut(&dyn Locomotor),
+    ) -> Result<bool, ChainError> {
+        Simulation::within_last_step(self, t, |s| f(s)).map(|r| r.is_some())
     },
     fn relaxation_time(&self) -> Option<f64> {
         // The step's time scale (the period, else the gait's time scale or rate estimate).

@@ -14,6 +14,8 @@ use crate::environment::{
 };
 use crate::exact::{Component, ExactSolver};
 use crate::kinematics::ChainData;
+use crate::momentum_ode::{self, ChainSystem, StageShapes};
+use crate::radau::{OdeSystem, Radau5, State6};
 use crate::{Chain, ChainError, Environment};
 
 /// The accuracy knobs of [`Simulation`], in one place.
@@ -317,6 +319,39 @@ pub enum StickSlip {
     Exact,
 }
 
+/// The one-step method of error-controlled integration ([`Simulation::with_integrator`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum Integrator {
+    /// The variable-step BDF2 momentum step of [`Simulation`]'s scheme, with the trapezoidal
+    /// pose, its switch cuts and its two passes for stiction (second order). The default.
+    #[default]
+    Bdf2,
+    /// Opt-in: the three-stage Radau IIA method (order 5, stiffly accurate, L-stable) on the
+    /// six-state form of the model (centre of mass, heading, world linear momentum, angular
+    /// momentum about the centre of mass; the pose at the method's order), with its embedded
+    /// order-3 error estimate and simplified Newton on the 18 stage unknowns (Hairer and
+    /// Wanner, *Solving ODEs II*, §IV.8). The laws are evaluated fully implicitly (the Stribeck
+    /// level too) with the regularised sign; no switch cuts: a switch is handled by the error
+    /// control alone. Error-controlled mode and [`StickSlip::Regularized`] only. The crate
+    /// page has what was measured with it.
+    Radau5,
+}
+
+/// The Radau IIA integrator's state (see [`Integrator::Radau5`]).
+#[derive(Clone, Debug)]
+struct RadauRun {
+    core: Radau5,
+    stages: StageShapes,
+    /// The six states at the current time, and their rate.
+    y: State6,
+    rate: State6,
+    /// The shape and the link forces at a time inside the last step
+    /// ([`Simulation::within_last_step`]).
+    probe: ChainData,
+    probe_forces: Vec<Vector2<f64>>,
+}
+
 /// A simulation of the full dynamics (model page §2) of a chain in an environment under a shape
 /// trajectory.
 ///
@@ -431,6 +466,8 @@ pub struct Simulation<G> {
     /// Error control: the length (s) of a step that may contain a switch (see
     /// [`SWITCH_RESOLUTION`]).
     switch_resolution: f64,
+    /// The Radau IIA integrator, if chosen ([`Integrator::Radau5`]).
+    radau: Option<Box<RadauRun>>,
     state: State,
     stats: RunStats,
 }
@@ -711,6 +748,7 @@ impl<G: ShapeTrajectory> Simulation<G> {
             stick_slip: StickSlip::Regularized,
             exact: ExactSolver::default(),
             switch_resolution: SWITCH_RESOLUTION * tolerance * time_scale,
+            radau: None,
             state: State {
                 time: 0.0,
                 pose: initial_pose,
@@ -774,6 +812,148 @@ impl<G: ShapeTrajectory> Simulation<G> {
         Ok(self)
     }
 
+    /// The same simulation integrated by `integrator` under error control (see
+    /// [`Integrator`]; the default is [`Integrator::Bdf2`]). Call it before the first step.
+    ///
+    /// # Errors
+    /// [`ChainError::IntegratorUnsupported`] for [`Integrator::Radau5`] in fixed-step mode,
+    /// with [`StickSlip::Exact`], or after the first step.
+    pub fn with_integrator(mut self, integrator: Integrator) -> Result<Self, ChainError> {
+        match integrator {
+            Integrator::Bdf2 => self.radau = None,
+            Integrator::Radau5 => {
+                if self.fixed_step.is_some() {
+                    return Err(ChainError::IntegratorUnsupported {
+                        reason: "Radau IIA runs under error control: set Accuracy::tolerance \
+                                 and leave steps_per_cycle and time_step unset",
+                    });
+                }
+                if self.stick_slip != StickSlip::Regularized {
+                    return Err(ChainError::IntegratorUnsupported {
+                        reason: "Radau IIA takes the regularised law (StickSlip::Regularized)",
+                    });
+                }
+                if self.state.steps > 0 {
+                    return Err(ChainError::IntegratorUnsupported {
+                        reason: "choose the integrator before the first step",
+                    });
+                }
+                let tol = self
+                    .accuracy
+                    .tolerance
+                    .unwrap_or(Accuracy::DEFAULT_TOLERANCE);
+                let l = self.chain.body_length();
+                let m = self.chain.total_mass();
+                let v = self.velocity_floor;
+                let spin = self.data.inertia[(2, 2)];
+                // Relative on the momenta, absolute on the position and heading (which grow
+                // with the distance travelled): the floors are the velocity floor's
+                // `tol L / T` as momentum and `tol L` and `tol` rad per step.
+                let rtol = State6::new(0.0, 0.0, 0.0, tol, tol, tol);
+                let atol = State6::new(tol * l, tol * l, tol, m * v, m * v, spin * v / l);
+                let y = momentum_ode::state_of(
+                    &self.data,
+                    &self.state.pose,
+                    self.state.heading,
+                    &self.state.xi,
+                );
+                let mut stages = StageShapes::new(&self.chain);
+                let mut sys = ChainSystem {
+                    chain: &self.chain,
+                    env: &self.env,
+                    gait: &self.gait,
+                    reg: &self.regularization,
+                    current: &self.data,
+                    current_time: self.state.time,
+                    stages: &mut stages,
+                    forces: &mut self.scratch_forces,
+                    evaluations: 0,
+                };
+                let rate = sys.rhs(self.state.time, &y)?;
+                self.radau = Some(Box::new(RadauRun {
+                    core: Radau5::new(tol, rtol, atol, self.next_step, self.min_step),
+                    stages,
+                    y,
+                    rate,
+                    probe: ChainData::new(&self.chain),
+                    probe_forces: vec![Vector2::zeros(); self.chain.link_count()],
+                }));
+            }
+        }
+        Ok(self)
+    }
+
+    /// Calls `f` with the simulation as it was at time `t` inside its last step, from the
+    /// integrator's dense output (the state from the step's collocation polynomial, order 3
+    /// between the nodes; the shape, the link forces and every observable evaluated there),
+    /// and returns its result; `None`, without calling `f`, unless the integrator is
+    /// [`Integrator::Radau5`] and `t` lies strictly inside the last accepted step, which ends
+    /// at [`time`](Self::time). The simulation is unchanged afterwards. Allocates nothing.
+    ///
+    /// # Errors
+    /// Any error of the gait at `t`.
+    pub fn within_last_step<R>(
+        &mut self,
+        t: f64,
+        f: impl FnOnce(&Self) -> R,
+    ) -> Result<Option<R>, ChainError> {
+        let Some(run) = self.radau.as_deref_mut() else {
+            return Ok(None);
+        };
+        let Some(last) = run.core.last else {
+            return Ok(None);
+        };
+        let end = last.t0 + last.h;
+        let ends_now = (end - self.state.time).abs() <= 1e-12 * last.h.max(end.abs());
+        if !(ends_now && t > last.t0 && t < end) {
+            return Ok(None);
+        }
+        let y = last.at_fraction((t - last.t0) / last.h, run.core.nodes());
+        {
+            let (r, rd, rdd) = run.probe.shape_buffers();
+            self.gait.evaluate(t, r, rd, rdd)?;
+        }
+        run.probe.check_finite(t)?;
+        run.probe.update(&self.chain);
+        let (xi, _) = momentum_ode::body_velocity(&run.probe, &y);
+        let f_w = crate::environment::wrench(
+            &self.env,
+            &self.regularization,
+            &run.probe,
+            &xi,
+            &mut run.probe_forces,
+        );
+        std::mem::swap(&mut self.data, &mut run.probe);
+        std::mem::swap(&mut self.forces, &mut run.probe_forces);
+        let saved = self.state;
+        let pose = momentum_ode::pose_of(&self.data, &y);
+        let p = self.data.inertia * xi + self.data.shape_momentum;
+        let s = &mut self.state;
+        s.time = t;
+        s.pose = pose;
+        s.heading = y[2];
+        s.com = Vector2::new(y[0], y[1]);
+        s.xi = xi;
+        s.wrench = f_w;
+        s.momentum_world = wrench_vec(&pose.transform_wrench(&vec_wrench(&p)));
+        let out = f(self);
+        self.state = saved;
+        if let Some(run) = self.radau.as_deref_mut() {
+            std::mem::swap(&mut self.data, &mut run.probe);
+            std::mem::swap(&mut self.forces, &mut run.probe_forces);
+        }
+        Ok(Some(out))
+    }
+
+    /// The integrator of error-controlled mode (see [`with_integrator`](Self::with_integrator)).
+    pub fn integrator(&self) -> Integrator {
+        if self.radau.is_some() {
+            Integrator::Radau5
+        } else {
+            Integrator::Bdf2
+        }
+    }
+
     /// The treatment of the set-valued friction (see [`with_stick_slip`](Self::with_stick_slip)).
     pub fn stick_slip(&self) -> StickSlip {
         self.stick_slip
@@ -800,7 +980,7 @@ impl<G: ShapeTrajectory> Simulation<G> {
             Some(h) => self.step_by(h),
             None => {
                 let h = self.proposal();
-                self.adaptive_step(h).map(|_| ())
+                self.adaptive(h).map(|_| ())
             }
         }
     }
@@ -819,7 +999,7 @@ impl<G: ShapeTrajectory> Simulation<G> {
                     self.step_with_retries(step, 0)?;
                     step
                 }
-                None => self.adaptive_step(step)?,
+                None => self.adaptive(step)?,
             };
             // The error control may have shortened the step: land on `t_end` (removing the
             // rounding of the sum of steps) only if the step taken was the last one.
@@ -909,6 +1089,111 @@ impl<G: ShapeTrajectory> Simulation<G> {
         self.schedule
             .proposal(self.state.time, self.next_step)
             .unwrap_or(self.next_step)
+    }
+
+    /// One accepted step of error-controlled integration by the chosen integrator, no longer
+    /// than `h`; returns the step taken (s).
+    fn adaptive(&mut self, h: f64) -> Result<f64, ChainError> {
+        if self.radau.is_some() {
+            self.radau_step(h)
+        } else {
+            self.adaptive_step(h)
+        }
+    }
+
+    /// One accepted Radau IIA step no longer than `h` (see [`Integrator::Radau5`]).
+    fn radau_step(&mut self, h: f64) -> Result<f64, ChainError> {
+        let Some(run) = self.radau.as_deref_mut() else {
+            return self.adaptive_step(h);
+        };
+        let t0 = self.state.time;
+        if self.shape_time != t0 {
+            // The gait was changed at this time (`gait_mut`): the shape, and the stages'.
+            self.shape_time = f64::NAN;
+            {
+                let (r, rd, rdd) = self.data.shape_buffers();
+                self.gait.evaluate(t0, r, rd, rdd)?;
+            }
+            self.data.check_finite(t0)?;
+            self.data.update(&self.chain);
+            self.shape_time = t0;
+            run.stages.clear();
+        }
+        let before = run.core.work;
+        let mut sys = ChainSystem {
+            chain: &self.chain,
+            env: &self.env,
+            gait: &self.gait,
+            reg: &self.regularization,
+            current: &self.data,
+            current_time: t0,
+            stages: &mut run.stages,
+            forces: &mut self.scratch_forces,
+            evaluations: 0,
+        };
+        run.core.h = h;
+        let outcome = run.core.step(&mut sys, t0, &run.y, &run.rate, h);
+        let mut evaluations = sys.evaluations;
+        let work = run.core.work;
+        self.stats.steps_accepted += work.accepted - before.accepted;
+        self.stats.steps_rejected += work.rejected - before.rejected;
+        self.stats.newton_iterations += work.newton_iterations - before.newton_iterations;
+        let accepted = match outcome {
+            Ok(a) => a,
+            Err(e) => {
+                self.stats.force_evaluations += evaluations;
+                return Err(e);
+            }
+        };
+        let t1 = t0 + accepted.h;
+        // The end's shape: the last stage's (c_3 = 1), made the current one.
+        match run.stages.find(t1) {
+            Some(k) => run.stages.swap_into(k, &mut self.data),
+            None => {
+                let (r, rd, rdd) = self.data.shape_buffers();
+                self.gait.evaluate(t1, r, rd, rdd)?;
+                self.data.check_finite(t1)?;
+                self.data.update(&self.chain);
+            }
+        }
+        self.shape_time = t1;
+        let y1 = accepted.y1;
+        let mut sys = ChainSystem {
+            chain: &self.chain,
+            env: &self.env,
+            gait: &self.gait,
+            reg: &self.regularization,
+            current: &self.data,
+            current_time: t1,
+            stages: &mut run.stages,
+            forces: &mut self.forces,
+            evaluations: 0,
+        };
+        let (rate, xi, f) = sys.evaluate(t1, &y1)?;
+        evaluations += sys.evaluations;
+        self.stats.force_evaluations += evaluations;
+        run.y = y1;
+        run.rate = rate;
+        self.next_step = run.core.h;
+        let pose = momentum_ode::pose_of(&self.data, &y1);
+        let p = self.data.inertia * xi + self.data.shape_momentum;
+        let s = &mut self.state;
+        s.xi_prev2 = s.xi_prev;
+        s.xi_prev = s.xi;
+        s.xi = xi;
+        s.step_prev2 = s.step_prev;
+        s.step_prev = accepted.h;
+        s.pose = pose;
+        s.heading = y1[2];
+        s.com = Vector2::new(y1[0], y1[1]);
+        s.momentum_world_prev = s.momentum_world;
+        s.momentum_world = wrench_vec(&pose.transform_wrench(&vec_wrench(&p)));
+        s.wrench = f;
+        s.time = t1;
+        s.steps += 1;
+        local_velocities(&self.data, &xi, &mut self.lag);
+        self.schedule.accepted(t0, t1, accepted.err);
+        Ok(accepted.h)
     }
 
     /// One accepted step of error-controlled integration, trying `h` first; returns the step
@@ -1428,6 +1713,9 @@ impl<G: ShapeTrajectory> Simulation<G> {
     /// the integrator does not re-start.
     pub fn gait_mut(&mut self) -> &mut G {
         self.shape_time = f64::NAN;
+        if let Some(run) = self.radau.as_deref_mut() {
+            run.stages.clear();
+        }
         &mut self.gait
     }
 

@@ -64,6 +64,20 @@ fn stepping_does_not_allocate() {
     )
     .unwrap();
     adaptive.step().unwrap();
+    // Radau IIA on a viscous law, across two period boundaries.
+    let viscous = Environment::uniform(&chain, ContactLaw::viscous(0.5, 1.0).unwrap()).unwrap();
+    let mut radau = Simulation::new(
+        chain.clone(),
+        viscous,
+        gait.clone(),
+        Accuracy::error_controlled(),
+        Pose::identity(),
+        InitialVelocity::Rest,
+    )
+    .unwrap()
+    .with_integrator(Integrator::Radau5)
+    .unwrap();
+    radau.step().unwrap();
     let mut qs =
         QuasiStatic::new(chain, coulomb, gait, Accuracy::default(), Pose::identity()).unwrap();
     let mut torques = [0.0; 10];
@@ -79,6 +93,7 @@ fn stepping_does_not_allocate() {
     }
     sim.advance_to(1.2345).unwrap();
     adaptive.advance_to(2.5).unwrap();
+    radau.advance_to(2.5).unwrap();
     let after = ALLOCATIONS.load(Ordering::SeqCst);
     COUNTING.with(|c| c.set(false));
     assert_eq!(

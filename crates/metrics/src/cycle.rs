@@ -289,6 +289,47 @@ fn crossings(a: &LinkState, b: &LinkState, band: f64) -> [Option<f64>; 2] {
     ]
 }
 
+/// The integrands of the cycle means at `model`'s current time, with its joint torques written
+/// into `torques`; `link_states`: whether the head and tail links' states are recorded (for the
+/// switch location of error-controlled runs; zeros otherwise, where they are not used).
+fn integrands<L: Locomotor + ?Sized>(
+    model: &L,
+    torques: &mut [f64],
+    link_states: bool,
+) -> Result<Sample, MetricsError> {
+    model.joint_torques(torques)?;
+    let power = torques
+        .iter()
+        .zip(model.data().joint_rates())
+        .map(|(tau, rate)| (tau * rate).abs())
+        .sum();
+    let n = model.chain().link_count();
+    let missing = || MetricsError::InvalidOption {
+        name: "link index",
+        value: n as f64,
+    };
+    let state = |i: usize| {
+        if link_states {
+            LinkState::of(model, i)
+        } else {
+            Some(LinkState {
+                tangent: Vector2::zeros(),
+                velocity: Vector2::zeros(),
+            })
+        }
+    };
+    let tail = model.link_pose(0).ok_or_else(missing)?.translation();
+    let head = model.link_pose(n - 1).ok_or_else(missing)?.translation();
+    Ok(Sample {
+        power,
+        tail_force: model.link_force(0).ok_or_else(missing)?,
+        head_force: model.link_force(n - 1).ok_or_else(missing)?,
+        axis: head - tail,
+        tail_link: state(0).ok_or_else(missing)?,
+        head_link: state(n - 1).ok_or_else(missing)?,
+    })
+}
+
 /// The correction to the trapezoid `h (f_a + f_b) / 2` of a link's force over an interval in
 /// which a local velocity component changes sign at fraction `theta` (the force component jumps
 /// there): the jump `J` is the change not explained by the previous interval's rate, and the
@@ -381,6 +422,9 @@ struct History {
 pub struct CycleMeter {
     wave: Option<WaveDirection>,
     torques: Vec<f64>,
+    /// The joint torques and rates at a step's midpoint (dense output).
+    mid_torques: Vec<f64>,
+    mid_rates: Vec<f64>,
     /// Per-joint accumulators of the cycle being measured.
     joints: JointAccumulators,
     period: f64,
@@ -415,6 +459,8 @@ impl CycleMeter {
         Ok(Self {
             wave,
             torques: vec![0.0; chain.joint_count()],
+            mid_torques: vec![0.0; chain.joint_count()],
+            mid_rates: vec![0.0; chain.joint_count()],
             joints: JointAccumulators::new(chain.joint_count()),
             period,
             steps,
@@ -447,50 +493,50 @@ impl CycleMeter {
         self.quadrature_cuts
     }
 
-    /// Link `i`'s state for the switch location (error-controlled runs only; zeros otherwise,
-    /// where it is not used).
-    fn link_state<L: Locomotor + ?Sized>(&self, model: &L, i: usize) -> Option<LinkState> {
-        if self.error_controlled {
-            LinkState::of(model, i)
-        } else {
-            Some(LinkState {
-                tangent: Vector2::zeros(),
-                velocity: Vector2::zeros(),
-            })
-        }
-    }
-
     /// The integrands at the model's current time; `step`: the step (s) since the previous
-    /// sample, for the joint accumulators' trapezoids (`None` at a cycle's first sample).
+    /// sample, for the joint accumulators' trapezoids (`None` at a cycle's first sample), or
+    /// with `midpoint` their Simpson's rule on the midpoint sample in `mid_torques` and
+    /// `mid_rates`.
     fn sample<L: Locomotor + ?Sized>(
         &mut self,
         model: &L,
         step: Option<f64>,
+        midpoint: bool,
     ) -> Result<Sample, MetricsError> {
-        model.joint_torques(&mut self.torques)?;
-        self.joints
-            .sample(&self.torques, model.data().joint_rates(), step);
-        let power = self
-            .torques
-            .iter()
-            .zip(model.data().joint_rates())
-            .map(|(tau, rate)| (tau * rate).abs())
-            .sum();
-        let n = model.chain().link_count();
-        let missing = || MetricsError::InvalidOption {
-            name: "link index",
-            value: n as f64,
-        };
-        let tail = model.link_pose(0).ok_or_else(missing)?.translation();
-        let head = model.link_pose(n - 1).ok_or_else(missing)?.translation();
-        Ok(Sample {
-            power,
-            tail_force: model.link_force(0).ok_or_else(missing)?,
-            head_force: model.link_force(n - 1).ok_or_else(missing)?,
-            axis: head - tail,
-            tail_link: self.link_state(model, 0).ok_or_else(missing)?,
-            head_link: self.link_state(model, n - 1).ok_or_else(missing)?,
-        })
+        let s = integrands(model, &mut self.torques, self.error_controlled)?;
+        let rates = model.data().joint_rates();
+        match step {
+            Some(h) if midpoint => self.joints.sample_simpson(
+                &self.mid_torques,
+                &self.mid_rates,
+                &self.torques,
+                rates,
+                h,
+            ),
+            _ => self.joints.sample(&self.torques, rates, step),
+        }
+        Ok(s)
+    }
+
+    /// The integrands at time `t` inside the model's last step, from its dense output, with
+    /// the joint torques and rates there in `mid_torques` and `mid_rates`; `None` if the model
+    /// has no dense output.
+    fn midpoint<L: Locomotor + ?Sized>(
+        &mut self,
+        model: &mut L,
+        t: f64,
+    ) -> Result<Option<Sample>, MetricsError> {
+        let mut out = None;
+        let (torques, rates) = (&mut self.mid_torques, &mut self.mid_rates);
+        let flag = self.error_controlled;
+        let dense = model.within_last_step(t, &mut |m: &dyn Locomotor| {
+            out = Some(integrands(m, torques, flag));
+            rates.copy_from_slice(m.data().joint_rates());
+        })?;
+        if !dense {
+            return Ok(None);
+        }
+        out.transpose()
     }
 
     /// Simulates one whole cycle from the model's current time and returns its metrics,
@@ -510,7 +556,7 @@ impl CycleMeter {
             Some((t, s)) if t == t0 => s,
             _ => {
                 self.history = None;
-                self.sample(model, None)?
+                self.sample(model, None, false)?
             }
         };
         self.joints.restart();
@@ -533,6 +579,7 @@ impl CycleMeter {
         let mut steps = 0;
         let mut cuts = 0;
         let mut limit = f64::INFINITY;
+        let mut dense = true;
         while model.time() < t_end {
             let target = if t_prev + limit < t_end {
                 t_prev + limit
@@ -554,12 +601,29 @@ impl CycleMeter {
                 cuts += 1;
             }
             let h = t - t_prev;
-            let s = self.sample(model, Some(h))?;
-            power += 0.5 * h * (prev.power + s.power);
-            tail += (0.5 * h) * (prev.tail_force + s.tail_force);
-            head += (0.5 * h) * (prev.head_force + s.head_force);
-            axis += (0.5 * h) * (prev.axis + s.axis);
-            if let Some(q) = quadrature_tol {
+            // The model's dense output, where it has one: Simpson's rule on the step's
+            // midpoint, and no quadrature control (the integrator's steps resolve the
+            // integrands at its order).
+            let mid = if dense {
+                self.midpoint(model, t_prev + 0.5 * h)?
+            } else {
+                None
+            };
+            dense = mid.is_some();
+            let s = self.sample(model, Some(h), dense)?;
+            if let Some(m) = mid {
+                let w = h / 6.0;
+                power += w * (prev.power + 4.0 * m.power + s.power);
+                tail += w * (prev.tail_force + 4.0 * m.tail_force + s.tail_force);
+                head += w * (prev.head_force + 4.0 * m.head_force + s.head_force);
+                axis += w * (prev.axis + 4.0 * m.axis + s.axis);
+            } else {
+                power += 0.5 * h * (prev.power + s.power);
+                tail += (0.5 * h) * (prev.tail_force + s.tail_force);
+                head += (0.5 * h) * (prev.head_force + s.head_force);
+                axis += (0.5 * h) * (prev.axis + s.axis);
+            }
+            if let Some(q) = quadrature_tol.filter(|_| !dense) {
                 // A head or tail link switch inside the step: the jump where it is.
                 let before = self.history.as_ref().map(|hist| (&hist.before, hist.step));
                 head +=

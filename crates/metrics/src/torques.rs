@@ -91,6 +91,34 @@ impl JointAccumulators {
         }
     }
 
+    /// Records a sample at the end of a step of `h` seconds with Simpson's rule on the step's
+    /// midpoint sample (`mid_torques`, `mid_rates`): the extremes include the midpoint's.
+    pub(crate) fn sample_simpson(
+        &mut self,
+        mid_torques: &[f64],
+        mid_rates: &[f64],
+        torques: &[f64],
+        rates: &[f64],
+        h: f64,
+    ) {
+        let w = h / 6.0;
+        for (j, (((&tau_m, &w_m), &tau), &rate)) in self
+            .joints
+            .iter_mut()
+            .zip(mid_torques.iter().zip(mid_rates).zip(torques).zip(rates))
+        {
+            for (t, r) in [(tau_m, w_m), (tau, rate)] {
+                j.peak_torque = j.peak_torque.max(t.abs());
+                j.peak_speed = j.peak_speed.max(r.abs());
+                j.peak_power = j.peak_power.max((t * r).abs());
+            }
+            j.torque_sq += w * (j.torque * j.torque + 4.0 * tau_m * tau_m + tau * tau);
+            j.work += w * (j.torque * j.rate + 4.0 * tau_m * w_m + tau * rate);
+            j.torque = tau;
+            j.rate = rate;
+        }
+    }
+
     /// Starts a cycle at the newest sample: the extremes and integrals restart from it.
     pub(crate) fn restart(&mut self) {
         for j in &mut self.joints {

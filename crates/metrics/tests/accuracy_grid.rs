@@ -7,7 +7,7 @@
 //!
 //! Cheap enough for the debug test profile (about 5 s on a loaded 2-core machine).
 
-use chain_dynamics::{Accuracy, Chain, Environment, InitialVelocity, Link, Simulation};
+use chain_dynamics::{Accuracy, Chain, Environment, InitialVelocity, Integrator, Link, Simulation};
 use gaits::{PaperGait, WaveDirection, one_wavelength_phase_lag};
 use lie_se2::Pose;
 use nereis_metrics::{CycleMeter, CycleMetrics, MetricDifferences};
@@ -40,6 +40,11 @@ fn case(name: &'static str, chain: Chain, laws: Vec<ContactLaw>, gait: PaperGait
 
 /// Cycle 3 of a run from rest.
 fn cycle3(c: &Case, accuracy: Accuracy) -> CycleMetrics {
+    cycle3_with(c, accuracy, Integrator::Bdf2)
+}
+
+/// Cycle 3 of a run from rest with `integrator` (error control).
+fn cycle3_with(c: &Case, accuracy: Accuracy, integrator: Integrator) -> CycleMetrics {
     let mut sim = Simulation::new(
         c.chain.clone(),
         c.env.clone(),
@@ -48,6 +53,8 @@ fn cycle3(c: &Case, accuracy: Accuracy) -> CycleMetrics {
         Pose::identity(),
         InitialVelocity::Rest,
     )
+    .unwrap()
+    .with_integrator(integrator)
     .unwrap();
     let wave: Option<WaveDirection> = c.gait.wave_direction();
     let mut meter = CycleMeter::new(&sim, wave).unwrap();
@@ -159,6 +166,53 @@ fn default_tolerance_holds_on_the_sampled_grid() {
             "{:<70} err {:.2e}  stride {:.4e} power {:.4e} head {:.4e} heading {:.4e} lateral {:.4e}",
             c.name, err, r.stride_m, r.power_w, r.head_force_n, r.heading_change_rad, r.lateral_m
         );
+        if err.is_nan() || err > 1.0 {
+            failures.push(format!("{}: {err:.2e} ({d:?})", c.name));
+        }
+    }
+    assert!(
+        failures.is_empty(),
+        "over 0.3 % and the floor: {failures:#?}"
+    );
+}
+
+/// Radau IIA ([`Integrator::Radau5`], opt-in, smooth laws) at the default tolerance against
+/// BDF2 at a 100x tighter one (an independent formulation of the same model), on viscous
+/// cases of the grid: the paper's robot at c_n 1 and 10 kg/s and the 41-link snake of 1 g
+/// links. The cycle means are integrated by Simpson's rule on the step's dense output (with
+/// the trapezoidal rule over Radau's long steps the head-link force was 0.5 % off at c_n 10,
+/// 1.8x the allowance).
+#[test]
+fn radau_holds_the_viscous_cases_at_the_default_tolerance() {
+    let paper = Chain::prototype_11_link();
+    let cases = [
+        case(
+            "viscous c_n 1",
+            paper.clone(),
+            vec![ContactLaw::viscous(0.5, 1.0).unwrap()],
+            PaperGait::forward_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11)).unwrap(),
+        ),
+        case(
+            "viscous c_n 10",
+            paper,
+            vec![ContactLaw::viscous(5.0, 10.0).unwrap()],
+            PaperGait::forward_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11)).unwrap(),
+        ),
+        case(
+            "N 41, viscous c 0.01, 1 g links, A 15, f 2",
+            chain(41, 0.01, 1e-3),
+            vec![ContactLaw::viscous(0.01, 0.02).unwrap()],
+            PaperGait::forward_deg(41, 15.0, 2.0, one_wavelength_phase_lag(41)).unwrap(),
+        ),
+    ];
+    let mut failures = Vec::new();
+    for c in &cases {
+        let default = Accuracy::error_controlled();
+        let m = cycle3_with(c, default, Integrator::Radau5);
+        let r = cycle3(c, default.tightened(100.0));
+        let d = MetricDifferences::between(&m, &r);
+        let err = d.worst_ratio(&r, c.chain.body_length(), 3e-3);
+        println!("{:<50} Radau err {err:.2e}", c.name);
         if err.is_nan() || err > 1.0 {
             failures.push(format!("{}: {err:.2e} ({d:?})", c.name));
         }
