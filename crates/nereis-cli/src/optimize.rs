@@ -2,7 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-use nereis_optimize::{Constraint, Objective, Parameter, SearchOptions, optimize};
+use nereis_optimize::{Constraint, Direction, Objective, Parameter, SearchOptions, optimize};
 
 use crate::CliError;
 use crate::keypath::{scenario_at, valid_key};
@@ -13,10 +13,19 @@ use crate::scenario::checked;
 pub struct OptimizeArgs {
     /// The base scenario file (TOML).
     pub scenario: PathBuf,
-    /// speed (maximise |f S_L|), efficiency (maximise k |S_L| / P) or cost-of-transport
-    /// (minimise P / (M g |v|)).
+    /// speed (maximise the velocity f S_L along --direction), efficiency (maximise k S_L / P
+    /// along it) or cost-of-transport (minimise P / (M g |v|) of gaits moving along it).
     #[arg(long)]
     pub objective: String,
+    /// with-wave (polychaete-like, S_L > 0; the default) or against-wave (eel-like, S_L < 0):
+    /// the way the robot should travel relative to its body wave. A gait moving the other way
+    /// counts as negative speed and efficiency, and has no cost of transport.
+    #[arg(
+        long,
+        value_name = "with-wave|against-wave",
+        default_value = "with-wave"
+    )]
+    pub direction: String,
     /// KEY=MIN:MAX, a numeric key of the file and its bounds (repeat for more keys).
     #[arg(long = "vary", value_name = "KEY=MIN:MAX", required = true)]
     pub vary: Vec<String>,
@@ -71,6 +80,8 @@ pub fn run(args: &OptimizeArgs) -> Result<(), CliError> {
     let path: &Path = &args.scenario;
     let objective = Objective::from_name(&args.objective)
         .map_err(|e| CliError::user(format!("--objective: {e}")))?;
+    let direction = Direction::from_name(&args.direction)
+        .map_err(|e| CliError::user(format!("--direction: {e}")))?;
     let params = args
         .vary
         .iter()
@@ -94,6 +105,7 @@ pub fn run(args: &OptimizeArgs) -> Result<(), CliError> {
         .map_err(|m| CliError::user(format!("{}: --vary: {m}", path.display())))?;
     let options = SearchOptions {
         seed: args.seed,
+        direction,
         max_evaluations: args.evaluations,
         history: args.history.clone(),
         resume: args.resume,
@@ -123,6 +135,7 @@ pub fn run(args: &OptimizeArgs) -> Result<(), CliError> {
                 "best": best,
                 "objective": result.objective,
                 "objective_name": objective.name(),
+                "direction": direction.name(),
                 "metrics": result.metrics.to_json_steady(result.steady),
                 "evaluations": result.evaluations,
             })
@@ -130,8 +143,9 @@ pub fn run(args: &OptimizeArgs) -> Result<(), CliError> {
     } else {
         outln!("{}", path.display())?;
         outln!(
-            "  {} over {} after {} evaluations: {}",
+            "  {} ({}) over {} after {} evaluations: {}",
             objective.name(),
+            direction.name(),
             keys.join(", "),
             result.evaluations,
             result.objective

@@ -93,6 +93,71 @@ fn optimize_json_reports_the_grid_optimum() {
     assert!(v["metrics"]["power_w"].as_f64().unwrap() > 0.0);
 }
 
+/// Varying the tangential coefficient over [0.11, 0.44] kg/s (c_N = 0.22) crosses from
+/// eel-like (backward, `S_L < 0`, below 0.22) to polychaete-like travel; at A = 30 deg the
+/// eel-like end is the faster either way (model page §6 item 2). The speed objective is the
+/// velocity along `--direction`: by default (with the wave) the search returns a forward
+/// gait at the top of the box, with `--direction against-wave` a backward one at the bottom;
+/// in both the objective is the velocity along the asked direction, as the library measures
+/// it at the returned point.
+#[test]
+fn optimize_speed_follows_the_direction() {
+    let s = scenario();
+    let search = |extra: &[&str]| {
+        let mut a = vec![
+            "optimize",
+            s.to_str().unwrap(),
+            "--objective",
+            "speed",
+            "--vary",
+            "substrate.tangential.c=0.11:0.44",
+            "--evaluations",
+            "20",
+            "--json",
+        ];
+        a.extend(extra);
+        json(&nereis(&a))
+    };
+    let velocity = |c_t: f64| {
+        let mut sc = library_scenario(30.0);
+        sc.substrate = Law::Viscous { c_t, c_n: 0.22 }.into();
+        sc.run()
+            .unwrap()
+            .steady_metrics()
+            .unwrap()
+            .velocity_m_per_s()
+    };
+    // The box: the fastest travel either way is backwards.
+    assert!(-velocity(0.11) > velocity(0.44) && velocity(0.44) > 0.0);
+    for (extra, sign, end) in [
+        (&[][..], 1.0, 0.44),
+        (&["--direction", "with-wave"][..], 1.0, 0.44),
+        (&["--direction", "against-wave"][..], -1.0, 0.11),
+    ] {
+        let v = search(extra);
+        let c_t = v["best"]["substrate.tangential.c"].as_f64().unwrap();
+        let objective = v["objective"].as_f64().unwrap();
+        let name = if sign > 0.0 {
+            "with-wave"
+        } else {
+            "against-wave"
+        };
+        assert_eq!(v["direction"], name, "{extra:?}");
+        let at = velocity(c_t);
+        assert!(sign * at > 0.0, "{extra:?}: {at} m/s at c_T = {c_t}");
+        approx::assert_relative_eq!(objective, sign * at, max_relative = 1e-9);
+        approx::assert_relative_eq!(
+            v["metrics"]["velocity_m_per_s"].as_f64().unwrap(),
+            at,
+            max_relative = 1e-9
+        );
+        assert!(
+            (c_t - end).abs() < 0.01,
+            "{extra:?}: c_T = {c_t}, expected near {end}"
+        );
+    }
+}
+
 #[test]
 fn optimize_history_resumes_to_the_same_answer() {
     let dir = scratch("resume");
@@ -169,6 +234,17 @@ fn optimize_rejects_bad_arguments_with_status_2() {
         (
             vec!["--objective", "speed", "--vary", "gait.kind=1:2"],
             "gait.kind",
+        ),
+        (
+            vec![
+                "--objective",
+                "speed",
+                "--vary",
+                "gait.amplitude_deg=10:50",
+                "--direction",
+                "backwards",
+            ],
+            "against-wave",
         ),
     ] {
         let mut a = vec!["optimize", s];

@@ -32,6 +32,15 @@ pub enum OptimizeError {
         /// The valid names, comma-separated.
         known: String,
     },
+    /// A travel direction name that [`crate::Direction::from_name`] does not know.
+    #[error(
+        "unknown direction `{name}`; the directions are: with-wave (polychaete-like, the \
+         default), against-wave (eel-like)"
+    )]
+    UnknownDirection {
+        /// The name given.
+        name: String,
+    },
     /// A constraint that does not parse.
     #[error("constraint `{text}`: expected METRIC<=VALUE or METRIC>=VALUE with a finite VALUE")]
     InvalidConstraint {

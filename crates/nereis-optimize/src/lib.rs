@@ -6,8 +6,10 @@
 //! * **Which gait is best** on this substrate, within these limits? [`optimize`] searches a
 //!   box of named [`Parameter`]s; a closure builds each candidate's
 //!   [`nereis::metrics::Scenario`], which is run to the steady state; the [`Objective`]
-//!   (speed, efficiency, cost of transport `P / (M g |v|)`, the model page §8) and the
-//!   [`Constraint`]s read its [`MetricSet`] (the metrics `nereis simulate --json` reports).
+//!   (speed, efficiency, cost of transport `P / (M g |v|)`, the model page §8), measured
+//!   along the [`Direction`] the robot should travel relative to its wave (with it,
+//!   polychaete-like, by default: [`SearchOptions::direction`]), and the [`Constraint`]s read
+//!   its [`MetricSet`] (the metrics `nereis simulate --json` reports).
 //!   Particle swarm (candidates simulated in parallel) then Nelder-Mead, both from `argmin`;
 //!   seeded, logged to CSV, resumable.
 //! * **Which substrate** made the robot move as it did? [`fit_substrate`] fits named
@@ -72,7 +74,7 @@ pub use kinematics::{
     KinematicMetrics, MarkerTracks, cycle_kinematics, measure_cycles, sample_tracks,
     simulate_tracks,
 };
-pub use objective::{Bound, Constraint, MetricSet, Objective, cost_of_transport};
+pub use objective::{Bound, Constraint, Direction, MetricSet, Objective, cost_of_transport};
 pub use search::{
     Evaluation, Parameter, SearchOptions, SearchResult, Stage, history_header, optimize,
     read_history,

@@ -21,7 +21,8 @@ pub struct MetricSet {
     pub velocity_m_per_s: f64,
     /// The same in m/h.
     pub velocity_m_per_h: f64,
-    /// Speed `|f S_L|` (m/s).
+    /// Speed `|f S_L|` (m/s, unsigned; the [`Objective::Speed`] of a search is signed instead,
+    /// along its [`Direction`]).
     pub speed_m_per_s: f64,
     /// Average mechanical power `P` (W).
     pub power_w: f64,
@@ -228,15 +229,70 @@ pub fn cost_of_transport(power_w: f64, total_mass_kg: f64, velocity_m_per_s: f64
     }
 }
 
-/// What a gait search optimises.
+/// Which way a gait search wants the robot to travel, relative to its body wave (model page
+/// §5: `S_L > 0` along the direction the wave travels).
+///
+/// The objectives are measured along it ([`Objective::value`]): a gait that moves the other
+/// way has a negative speed and efficiency and no cost of transport, so the search never
+/// returns it as the best.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Direction {
+    /// With the wave (`S_L > 0`): polychaete-like, the way the paper's forward gait moves on
+    /// fine sand (model page §6 item 4). The default.
+    #[default]
+    WithWave,
+    /// Against the wave (`S_L < 0`): eel-like.
+    AgainstWave,
+}
+
+impl Direction {
+    /// `with-wave` or `against-wave`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Direction::WithWave => "with-wave",
+            Direction::AgainstWave => "against-wave",
+        }
+    }
+
+    /// The direction called `name` (`with-wave` or `against-wave`).
+    ///
+    /// # Errors
+    /// [`OptimizeError::UnknownDirection`] listing the two names.
+    pub fn from_name(name: &str) -> Result<Self, OptimizeError> {
+        match name {
+            "with-wave" => Ok(Direction::WithWave),
+            "against-wave" => Ok(Direction::AgainstWave),
+            _ => Err(OptimizeError::UnknownDirection {
+                name: name.to_owned(),
+            }),
+        }
+    }
+
+    /// `+1` with the wave, `-1` against it: the velocity along this direction is
+    /// `sign() * f S_L`.
+    pub fn sign(&self) -> f64 {
+        match self {
+            Direction::WithWave => 1.0,
+            Direction::AgainstWave => -1.0,
+        }
+    }
+}
+
+/// What a gait search optimises, measured along the search's [`Direction`]
+/// ([`SearchOptions::direction`](crate::SearchOptions::direction)).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Objective {
-    /// Maximise the speed `|f S_L|` (m/s).
+    /// Maximise the velocity along the direction, `s f S_L` (m/s; `s = +1` with the wave,
+    /// `-1` against it): signed, so a gait going the other way counts as negative, never as
+    /// fast.
     Speed,
-    /// Maximise the efficiency's magnitude `k |S_L| / P` (dimensionless).
+    /// Maximise the efficiency along the direction, `s k S_L / P` (dimensionless, signed like
+    /// the speed).
     Efficiency,
-    /// Minimise the cost of transport `P / (M g |v|)` (dimensionless).
+    /// Minimise the cost of transport `P / (M g |v|)` (dimensionless) of a gait that moves
+    /// along the direction (`s f S_L > 0`); infinite (so infeasible) for one that does not.
     CostOfTransport,
 }
 
@@ -266,12 +322,21 @@ impl Objective {
         }
     }
 
-    /// The objective's value at `m`: speed (m/s), `|eta|`, or the cost of transport.
-    pub fn value(&self, m: &MetricSet) -> f64 {
+    /// The objective's value at `m` along `direction`: the velocity `s f S_L` (m/s), the
+    /// efficiency `s eta`, or the cost of transport (infinite unless `s f S_L > 0`), with
+    /// `s` = [`Direction::sign`].
+    pub fn value(&self, m: &MetricSet, direction: Direction) -> f64 {
+        let s = direction.sign();
         match self {
-            Objective::Speed => m.speed_m_per_s,
-            Objective::Efficiency => m.efficiency.abs(),
-            Objective::CostOfTransport => m.cost_of_transport,
+            Objective::Speed => s * m.velocity_m_per_s,
+            Objective::Efficiency => s * m.efficiency,
+            Objective::CostOfTransport => {
+                if s * m.velocity_m_per_s > 0.0 {
+                    m.cost_of_transport
+                } else {
+                    f64::INFINITY
+                }
+            }
         }
     }
 
@@ -281,8 +346,8 @@ impl Objective {
     }
 
     /// The value the minimiser sees: `-value` when maximising, `value` when minimising.
-    pub fn cost(&self, m: &MetricSet) -> f64 {
-        let v = self.value(m);
+    pub fn cost(&self, m: &MetricSet, direction: Direction) -> f64 {
+        let v = self.value(m, direction);
         if self.maximise() { -v } else { v }
     }
 }

@@ -16,7 +16,7 @@ use rand_xoshiro::Xoshiro256PlusPlus;
 use rand_xoshiro::rand_core::SeedableRng;
 use serde::{Deserialize, Serialize};
 
-use crate::{Constraint, MetricSet, Objective, OptimizeError};
+use crate::{Constraint, Direction, MetricSet, Objective, OptimizeError};
 
 /// One searched quantity: a name (for the history and the report; the CLI uses the dotted
 /// scenario key) and its box bounds `min < max`, in the quantity's unit.
@@ -73,6 +73,10 @@ impl Parameter {
 pub struct SearchOptions {
     /// Seed of the swarm's generator (default 0): equal seeds give equal searches.
     pub seed: u64,
+    /// Which way the robot should travel, relative to its wave (default
+    /// [`Direction::WithWave`], polychaete-like): the objective is measured along it
+    /// ([`Objective::value`]), so a gait moving the other way is never the best.
+    pub direction: Direction,
     /// Most simulations (distinct candidates) to run (default 160; at least 10).
     pub max_evaluations: usize,
     /// Swarm size (default `None`: `max(8, 5 d)` for `d` parameters).
@@ -90,9 +94,9 @@ pub struct SearchOptions {
     /// swarm left (a start that converges early leaves its rest to the next): the first
     /// from the best point so far, each next one from the best point at least 0.25 (in the
     /// unit box) from the earlier starts, so that a second basin the swarm visited is
-    /// polished too. (On fine sand the speed has a broad plateau of reversed travel at
-    /// A >= 45 deg, 0.062 m/s, which a 10-particle swarm tends to collapse onto, and its
-    /// maximum 0.0877 m/s on a narrow ridge at f = 1.5 Hz, A = 30 deg.)
+    /// polished too. (On fine sand the speed along the wave has its maximum, 0.0877 m/s, on
+    /// a narrow ridge at f = 1.5 Hz, A = 30 deg; against the wave, a broad plateau of
+    /// 0.062 m/s at A >= 45 deg, onto which a 10-particle swarm tends to collapse.)
     pub polish_starts: usize,
     /// Append every evaluation to this CSV file as it finishes (default none).
     pub history: Option<PathBuf>,
@@ -118,6 +122,7 @@ impl Default for SearchOptions {
     fn default() -> Self {
         Self {
             seed: 0,
+            direction: Direction::WithWave,
             max_evaluations: 160,
             particles: None,
             swarm_fraction: 0.4,
@@ -190,6 +195,8 @@ pub struct SearchResult {
     pub parameters: Vec<Parameter>,
     /// The objective.
     pub objective_kind: Objective,
+    /// The direction the objective was measured along.
+    pub direction: Direction,
     /// The best feasible point.
     pub best: Vec<f64>,
     /// Its objective value.
@@ -214,6 +221,7 @@ struct Evaluator<'a> {
     parameters: &'a [Parameter],
     build: &'a Builder<'a>,
     objective: Objective,
+    direction: Direction,
     constraints: &'a [Constraint],
     settle_cycles: usize,
     settle_rtol: f64,
@@ -256,10 +264,13 @@ impl Evaluator<'_> {
             format!("{not_steady}; fewer than the {k} cycles the settled mean needs")
         })?;
         let last = &cycles[cycles.len() - k..];
-        let values: Vec<f64> = last.iter().map(|m| self.objective.value(m)).collect();
+        let values: Vec<f64> = last
+            .iter()
+            .map(|m| self.objective.value(m, self.direction))
+            .collect();
         let spread = values.iter().copied().fold(f64::NEG_INFINITY, f64::max)
             - values.iter().copied().fold(f64::INFINITY, f64::min);
-        let relative = spread / self.objective.value(&mean).abs();
+        let relative = spread / self.objective.value(&mean, self.direction).abs();
         if relative.is_nan() || relative > self.settle_rtol {
             return Err(format!(
                 "{not_steady}; the objective spreads by {relative:.2e} of its mean over the last \
@@ -285,8 +296,17 @@ impl Evaluator<'_> {
             Ok((m, checked, note)) => (Some(m), checked, note),
             Err(e) => (None, Vec::new(), e),
         };
-        let objective = metrics.map_or(f64::NAN, |m| self.objective.value(&m));
+        let objective = metrics.map_or(f64::NAN, |m| self.objective.value(&m, self.direction));
         let mut feasible = metrics.is_some() && objective.is_finite();
+        if let Some(m) = metrics.filter(|_| !objective.is_finite()) {
+            note = format!(
+                "{} is {objective} along the search's direction ({}): the velocity along the \
+                 wave is {} m/s",
+                self.objective.name(),
+                self.direction.name(),
+                m.velocity_m_per_s
+            );
+        }
         for m in &checked {
             for c in self.constraints {
                 if c.violation(m).map_or(true, |v| v > 0.0) {
@@ -347,7 +367,7 @@ impl Evaluator<'_> {
 
     fn minimised(&self, e: &Evaluation) -> f64 {
         match (&e.metrics, e.feasible) {
-            (Some(m), true) => self.objective.cost(m),
+            (Some(m), true) => self.objective.cost(m, self.direction),
             (Some(m), false) => {
                 let v: f64 = self
                     .constraints
@@ -484,7 +504,10 @@ pub fn read_history(
 /// `constraints`.
 ///
 /// `build` makes the scenario of a candidate (its values in the order of `parameters`); each
-/// candidate is run to the steady state ([`Scenario::run`]) and judged on its [`MetricSet`].
+/// candidate is run to the steady state ([`Scenario::run`]) and judged on its [`MetricSet`],
+/// the objective measured along [`SearchOptions::direction`] (by default with the wave,
+/// polychaete-like: a gait that travels the other way has a negative speed and is never the
+/// fastest; see [`Objective`]).
 /// A candidate whose scenario or simulation fails is infeasible (noted in its
 /// [`Evaluation`]), as is one that breaks a constraint; one that hits the cycle cap is judged
 /// on the mean of its last cycles if its objective has settled
@@ -500,7 +523,8 @@ pub fn read_history(
 /// Points outside the box are clamped onto it (and penalised by their distance, so the
 /// simplex returns inside). Every distinct point is simulated once: revisits are read from
 /// a cache, and with [`SearchOptions::resume`] from the history file, so a resumed search
-/// retraces the killed one without simulating again and ends where an uninterrupted one does.
+/// retraces the killed one without simulating again and ends where an uninterrupted one does
+/// (resume with the same objective, direction and constraints: the file does not record them).
 ///
 /// # Errors
 /// [`OptimizeError::InvalidParameter`] / [`OptimizeError::InvalidOption`] for bad inputs,
@@ -628,6 +652,7 @@ where
         parameters,
         build: &build_dyn,
         objective,
+        direction: options.direction,
         constraints,
         settle_cycles: options.settle_cycles,
         settle_rtol: options.settle_rtol,
@@ -667,7 +692,7 @@ where
                 .map(|(p, x)| (x - p.min) / (p.max - p.min))
                 .collect()
         };
-        let Some(start) = best_away_from(&evaluator, objective, &starts, &unit) else {
+        let Some(start) = best_away_from(&evaluator, &starts, &unit) else {
             break;
         };
         let u0 = unit(&start.point);
@@ -682,7 +707,9 @@ where
             };
             simplex.push(u);
         }
-        let best_value = start.metrics.map_or(0.0, |m| evaluator.objective.value(&m));
+        let best_value = start
+            .metrics
+            .map_or(0.0, |m| evaluator.objective.value(&m, options.direction));
         let tol = options.tolerance * best_value.abs().max(f64::MIN_POSITIVE);
         let nm = NelderMead::new(simplex)
             .with_sd_tolerance(tol)
@@ -726,11 +753,12 @@ where
         .into_values()
         .collect();
     history.sort_by_key(|e| e.index);
-    let best = pick_best(&history, objective).cloned();
+    let best = pick_best(&history, objective, options.direction).cloned();
     match best {
         Some(e) => Ok(SearchResult {
             parameters: parameters.to_vec(),
             objective_kind: objective,
+            direction: options.direction,
             best: e.point.clone(),
             objective: e.objective,
             steady: !e.settled(),
@@ -756,7 +784,6 @@ fn evaluated(ev: &Evaluator<'_>) -> usize {
 /// every point of `starts` (unit cube).
 fn best_away_from(
     ev: &Evaluator<'_>,
-    objective: Objective,
     starts: &[Vec<f64>],
     unit: &dyn Fn(&[f64]) -> Vec<f64>,
 ) -> Option<Evaluation> {
@@ -777,20 +804,25 @@ fn best_away_from(
         .cloned()
         .collect();
     all.sort_by_key(|e| e.index);
-    pick_best(&all, objective).cloned()
+    pick_best(&all, ev.objective, ev.direction).cloned()
 }
 
 /// Least unit-cube distance of a polish start from the earlier ones.
 const START_SEPARATION: f64 = 0.25;
 
 /// The best feasible evaluation (ties: the earliest).
-fn pick_best(history: &[Evaluation], objective: Objective) -> Option<&Evaluation> {
+fn pick_best(
+    history: &[Evaluation],
+    objective: Objective,
+    direction: Direction,
+) -> Option<&Evaluation> {
     history
         .iter()
         .filter(|e| e.feasible)
         .fold(None, |best: Option<&Evaluation>, e| match best {
             Some(b)
-                if objective.cost(b.metrics.as_ref()?) <= objective.cost(e.metrics.as_ref()?) =>
+                if objective.cost(b.metrics.as_ref()?, direction)
+                    <= objective.cost(e.metrics.as_ref()?, direction) =>
             {
                 Some(b)
             }

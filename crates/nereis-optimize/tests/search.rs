@@ -4,7 +4,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use nereis::metrics::{GaitSpec, Law, ModelKind, Scenario};
 use nereis_optimize::{
-    Constraint, MetricSet, Objective, OptimizeError, Parameter, SearchOptions, optimize,
+    Constraint, Direction, MetricSet, Objective, OptimizeError, Parameter, SearchOptions, optimize,
     read_history,
 };
 use rayon::prelude::*;
@@ -27,7 +27,7 @@ fn grid_best(base: &Scenario, points: &[Vec<f64>], objective: Objective) -> f64 
             let o = s.run().unwrap();
             MetricSet::from_outcome(&s, &o)
                 .ok()
-                .map(|m| objective.value(&m))
+                .map(|m| objective.value(&m, Direction::WithWave))
         })
         .collect::<Vec<_>>()
         .into_iter()
@@ -95,8 +95,8 @@ fn stored_grid() -> Vec<GridPoint> {
 
 /// The issue's validation: the fine-sand preset, speed over A in [10, 50] deg and f in
 /// [0.5, 1.5] Hz. The search, with at most 168 evaluations (1/10 of the 41 x 41 grid), is
-/// within 0.5 % of the best steady speed of the stored grid (the sweep engine's, not the
-/// optimiser's), and not above the grid's best by more than 0.5 % either.
+/// within 0.5 % of the best steady speed along the wave of the stored grid (the sweep
+/// engine's, not the optimiser's), and not above the grid's best by more than 0.5 % either.
 ///
 /// ```text
 /// cargo test --release -p nereis-optimize --test search -- --ignored fine_sand
@@ -109,13 +109,10 @@ fn fine_sand_speed_matches_the_41_by_41_grid_with_a_tenth_of_the_evaluations() {
     let best = grid
         .iter()
         .filter(|p| p.steady)
-        .max_by(|p, q| {
-            p.velocity_m_per_s
-                .abs()
-                .total_cmp(&q.velocity_m_per_s.abs())
-        })
+        .max_by(|p, q| p.velocity_m_per_s.total_cmp(&q.velocity_m_per_s))
         .unwrap();
-    let grid_best = best.velocity_m_per_s.abs();
+    let grid_best = best.velocity_m_per_s;
+    assert!(grid_best > 0.0);
     let base = sand_file();
     let params = [
         Parameter::new("gait.amplitude_deg", 10.0, 50.0),
@@ -183,6 +180,135 @@ fn viscous_efficiency_over_amplitude_matches_a_grid() {
         result.objective,
         result.best,
         grid
+    );
+}
+
+/// The fine-sand file's gait at `A` (deg), f = 1 Hz: its steady velocity along the wave (m/s).
+fn sand_velocity(base: &Scenario, amplitude_deg: f64) -> f64 {
+    let s = gait(base, &[amplitude_deg]);
+    s.run()
+        .unwrap()
+        .steady_metrics()
+        .unwrap()
+        .velocity_m_per_s()
+}
+
+/// The small search of the two tests below: 12 evaluations, 4 particles, seed 3.
+fn small_search() -> SearchOptions {
+    SearchOptions {
+        seed: 3,
+        max_evaluations: 12,
+        particles: Some(4),
+        ..SearchOptions::default()
+    }
+}
+
+/// A small-budget speed search (12 evaluations) of the fine-sand file over A in [30, 50] deg
+/// at f = 1 Hz, where the fastest travel either way is backwards (eel-like, about -0.060 m/s
+/// at A = 50 deg) and the fastest forward one (polychaete-like, with the wave, about
+/// 0.053 m/s) at A = 30 deg: by default the search returns a forward gait (velocity along the
+/// wave > 0, the objective that velocity), at least 90 % as fast as the best forward point of
+/// a 5-point grid and faster than every other gait of the grid (A >= 35 deg). The old
+/// objective, `|f S_L|`, returned the backward gait at A = 50 deg (-216 m/h).
+#[test]
+fn a_small_speed_search_on_fine_sand_returns_a_forward_gait() {
+    let base = sand_file();
+    let grid: Vec<(f64, f64)> = linspace(30.0, 50.0, 5)
+        .into_par_iter()
+        .map(|a| (a, sand_velocity(&base, a)))
+        .collect();
+    let forward = grid.iter().map(|g| g.1).fold(f64::NEG_INFINITY, f64::max);
+    let backward = grid.iter().map(|g| g.1).fold(f64::INFINITY, f64::min);
+    // The box this test is about: the fastest gait either way goes backwards.
+    assert!(forward > 0.0 && -backward > forward, "{grid:?}");
+    let result = optimize(
+        &[Parameter::new("gait.amplitude_deg", 30.0, 50.0)],
+        |x: &[f64]| Ok::<_, String>(gait(&base, x)),
+        Objective::Speed,
+        &[],
+        &small_search(),
+    )
+    .unwrap();
+    let v = result.metrics.velocity_m_per_s;
+    assert_eq!(result.direction, Direction::WithWave);
+    assert!(v > 0.0, "backwards: {v} m/s at A = {:?} deg", result.best);
+    assert_eq!(result.objective, v);
+    assert!(v >= 0.9 * forward, "{v} m/s vs the grid's {forward} m/s");
+    for (a, g) in grid.iter().filter(|g| g.0 >= 35.0) {
+        assert!(v > *g, "{v} m/s at {:?} vs {g} m/s at A = {a}", result.best);
+    }
+}
+
+/// The same search asked for travel against the wave returns the backward gait: velocity
+/// along the wave < 0, the objective its magnitude, at least 90 % of the grid's fastest
+/// backward point (A = 50 deg, the box's edge), at an amplitude above every forward gait of
+/// the grid (A >= 45 deg).
+#[test]
+fn a_speed_search_against_the_wave_returns_a_backward_gait() {
+    let base = sand_file();
+    let backward = sand_velocity(&base, 50.0);
+    assert!(backward < 0.0, "{backward}");
+    let result = optimize(
+        &[Parameter::new("gait.amplitude_deg", 30.0, 50.0)],
+        |x: &[f64]| Ok::<_, String>(gait(&base, x)),
+        Objective::Speed,
+        &[],
+        &SearchOptions {
+            direction: Direction::AgainstWave,
+            ..small_search()
+        },
+    )
+    .unwrap();
+    let v = result.metrics.velocity_m_per_s;
+    assert_eq!(result.direction, Direction::AgainstWave);
+    assert!(v < 0.0, "forwards: {v} m/s at A = {:?} deg", result.best);
+    assert_eq!(result.objective, -v);
+    assert!(
+        v <= 0.9 * backward,
+        "{v} m/s vs {backward} m/s at A = 50 deg"
+    );
+    assert!(result.best[0] >= 45.0, "{:?}", result.best);
+}
+
+/// The cost of transport is only defined along the asked direction: a gait that goes the
+/// other way is infeasible (noted), so minimising it never returns a backward gait, and the
+/// efficiency is signed like the velocity.
+#[test]
+fn the_objectives_are_measured_along_the_direction() {
+    let forward = MetricSet::from_values({
+        let mut v = [0.0; 13];
+        v[2] = 0.05; // velocity_m_per_s
+        v[4] = 0.05; // speed
+        v[6] = 2.0; // efficiency
+        v[10] = 3.0; // cost of transport
+        v
+    });
+    let mut backward = forward;
+    backward.velocity_m_per_s = -0.05;
+    backward.efficiency = -2.0;
+    let (with, against) = (Direction::WithWave, Direction::AgainstWave);
+    assert_eq!(Objective::Speed.value(&forward, with), 0.05);
+    assert_eq!(Objective::Speed.value(&backward, with), -0.05);
+    assert_eq!(Objective::Speed.value(&backward, against), 0.05);
+    assert_eq!(Objective::Efficiency.value(&backward, with), -2.0);
+    assert_eq!(Objective::Efficiency.value(&backward, against), 2.0);
+    assert_eq!(Objective::CostOfTransport.value(&forward, with), 3.0);
+    assert!(
+        Objective::CostOfTransport
+            .value(&backward, with)
+            .is_infinite()
+    );
+    assert_eq!(Objective::CostOfTransport.value(&backward, against), 3.0);
+    assert_eq!(Direction::default(), with);
+    for d in [with, against] {
+        assert_eq!(Direction::from_name(d.name()).unwrap(), d);
+    }
+    let e = Direction::from_name("forwards").unwrap_err();
+    assert!(
+        matches!(e, OptimizeError::UnknownDirection { .. })
+            && e.to_string().contains("with-wave")
+            && e.to_string().contains("against-wave"),
+        "{e}"
     );
 }
 
@@ -358,7 +484,7 @@ fn a_capped_run_with_a_settled_objective_is_judged_on_its_last_cycles() {
     let reference = MetricSet::from_outcome(&s, &s.run().unwrap()).unwrap();
     approx::assert_relative_eq!(
         result.objective,
-        reference.speed_m_per_s,
+        reference.velocity_m_per_s,
         max_relative = 1e-3
     );
     approx::assert_relative_eq!(
