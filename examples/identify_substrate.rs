@@ -19,7 +19,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use nereis::metrics::{DirectionLaw, GaitSpec, Scenario, Substrate};
-use nereis_optimize::{
+use nereis::optimize::{
     FitOptions, FitParameter, MeasuredRun, add_marker_noise, fit_substrate, sample_tracks,
 };
 use nereis_paper::plot::{self, LineSpec, Series};

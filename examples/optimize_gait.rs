@@ -16,7 +16,7 @@ use std::path::Path;
 
 use nereis::friction::Preset;
 use nereis::metrics::{Axis, GaitSpec, Grid, Law, RunOptions, Scenario, Sweep};
-use nereis_optimize::{Objective, Parameter, SearchOptions, SearchResult, optimize};
+use nereis::optimize::{Objective, Parameter, SearchOptions, SearchResult, optimize};
 use nereis_paper::plot::{self, HeatmapSpec, LineSpec, Series};
 
 fn base(preset: Preset) -> Scenario {

@@ -23,11 +23,43 @@
 //! | [`pololu`] | `protocol-pololu` | the servo controllers' serial protocols |
 //! | [`servo`] | `nereis-servo` | hobby servo models and presets, the actuated model's joint input |
 //! | [`nalgebra`] | `nalgebra` | the small fixed-size vectors and matrices of every API (`Vector2`, ...) |
+//! | `optimize` | `nereis-optimize` | gait search (particle swarm, Nelder-Mead) and substrate identification (Levenberg-Marquardt); feature `optimize`, on by default |
 //!
-//! This is a library only: its dependencies are the seven crates and what they need. The
-//! applications built on it live in their own packages: the `nereis` command and its console
-//! (`crates/nereis-cli`), and the paper's studies and SVG figures (`crates/nereis-paper`, driven
-//! by `examples/`).
+//! This is a library only: its dependencies are the eight crates and what they need (the
+//! optimiser brings argmin, with its `rand`, and rmpfit; `default-features = false` leaves
+//! it out). The applications built on it live in their own packages: the `nereis` command and
+//! its console (`crates/nereis-cli`), and the paper's studies and SVG figures
+//! (`crates/nereis-paper`, driven by `examples/`).
+//!
+//! # Example: the fastest forward gait within a box
+//!
+//! `nereis::optimize` searches named parameters of a scenario for the best objective
+//! along a direction relative to the body wave (by default with it, polychaete-like):
+//!
+//! ```
+//! use nereis::metrics::{Law, ModelKind, Scenario};
+//! use nereis::optimize::{Direction, Objective, Parameter, SearchOptions, optimize};
+//!
+//! // 5 links, viscous drag with c_T = 2 c_N: every gait travels with its wave.
+//! let mut base = Scenario { substrate: Law::Viscous { c_t: 0.44, c_n: 0.22 }.into(), ..Scenario::default() };
+//! base.robot.links = 5;
+//! base.simulation.model = ModelKind::QuasiStatic;
+//! let result = optimize(
+//!     &[Parameter::new("amplitude_deg", 10.0, 50.0)],
+//!     |x: &[f64]| -> Result<Scenario, String> {
+//!         let mut s = base.clone();
+//!         s.gait.amplitude_deg = x[0];
+//!         Ok(s)
+//!     },
+//!     Objective::Speed,
+//!     &[],
+//!     &SearchOptions { max_evaluations: 20, ..SearchOptions::default() },
+//! )?;
+//! assert_eq!(result.direction, Direction::WithWave);
+//! assert!(result.metrics.velocity_m_per_s > 0.0);
+//! assert_eq!(result.objective, result.metrics.velocity_m_per_s);
+//! # Ok::<(), nereis::optimize::OptimizeError>(())
+//! ```
 //!
 //! # Example: the stride of the 11-link robot, polychaete-like against eel-like
 //!
@@ -63,6 +95,8 @@ pub use lie_se2 as se2;
 pub use nalgebra;
 pub use nereis_control as control;
 pub use nereis_metrics as metrics;
+#[cfg(feature = "optimize")]
+pub use nereis_optimize as optimize;
 pub use nereis_servo as servo;
 pub use protocol_pololu as pololu;
 pub use resistive_friction as friction;

@@ -103,14 +103,14 @@ pub enum OptimizeError {
     },
 }
 
-impl From<nereis::metrics::MetricsError> for OptimizeError {
-    fn from(e: nereis::metrics::MetricsError) -> Self {
+impl From<nereis_metrics::MetricsError> for OptimizeError {
+    fn from(e: nereis_metrics::MetricsError) -> Self {
         OptimizeError::Simulation(e.to_string())
     }
 }
 
-impl From<nereis::dynamics::ChainError> for OptimizeError {
-    fn from(e: nereis::dynamics::ChainError) -> Self {
+impl From<chain_dynamics::ChainError> for OptimizeError {
+    fn from(e: chain_dynamics::ChainError) -> Self {
         OptimizeError::Simulation(e.to_string())
     }
 }

@@ -4,14 +4,14 @@ use std::fmt::Display;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 
-use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt};
-use nalgebra_lm::{DMatrix, DVector, Dyn, Owned};
-use nereis::dynamics::RunStats;
-use nereis::gaits::WaveDirection;
-use nereis::metrics::Scenario;
+use chain_dynamics::RunStats;
+use gaits::WaveDirection;
+use nalgebra::{DMatrix, DVector};
+use nereis_metrics::Scenario;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use rand_xoshiro::rand_core::{RngCore, SeedableRng};
 use rayon::prelude::*;
+use rmpfit::{MPConfig, MPError, MPFitter, MPMaxFev, MPPar, MPResult, MPSide, MPSuccess};
 use serde::{Deserialize, Serialize};
 
 use crate::kinematics::sample_tracks_counted;
@@ -411,8 +411,11 @@ struct Problem<'a> {
     metrics: &'a [FitMetric],
     tolerance: Option<f64>,
     measured: Vec<f64>,
-    x: DVector<f64>,
-    residuals: Option<DVector<f64>>,
+    /// The last residuals computed (the point's bits, the residuals): MPFIT asks for the
+    /// residuals at the point whose Jacobian it wants, which it has just evaluated.
+    last: Option<(Vec<u64>, Vec<f64>)>,
+    config: MPConfig,
+    pars: Vec<MPPar>,
     step: f64,
     simulations: AtomicUsize,
     steps: AtomicU64,
@@ -541,27 +544,50 @@ impl Problem<'_> {
     }
 }
 
-impl LeastSquaresProblem<f64, Dyn, Dyn> for Problem<'_> {
-    type ResidualStorage = Owned<f64, Dyn>;
-    type JacobianStorage = Owned<f64, Dyn, Dyn>;
-    type ParameterStorage = Owned<f64, Dyn>;
+impl Problem<'_> {
+    /// The residuals at `x`, from [`Problem::last`] when `x` is its point.
+    fn residuals_cached(&mut self, x: &[f64]) -> MPResult<&[f64]> {
+        let key: Vec<u64> = x.iter().map(|v| v.to_bits()).collect();
+        if self.last.as_ref().is_none_or(|(k, _)| *k != key) {
+            let r = self.residuals_at(x).ok_or(MPError::Eval)?;
+            self.last = Some((key, r.iter().copied().collect()));
+        }
+        Ok(self.last.as_ref().map_or(&[][..], |(_, r)| r.as_slice()))
+    }
+}
 
-    fn set_params(&mut self, x: &DVector<f64>) {
-        self.x.copy_from(x);
-        self.residuals = self.residuals_at(x.as_slice());
+impl MPFitter for Problem<'_> {
+    fn eval(&mut self, params: &[f64], deviates: &mut [f64]) -> MPResult<()> {
+        deviates.copy_from_slice(self.residuals_cached(params)?);
+        Ok(())
     }
 
-    fn params(&self) -> DVector<f64> {
-        self.x.clone()
+    fn number_of_points(&self) -> usize {
+        self.measured.len()
     }
 
-    fn residuals(&self) -> Option<DVector<f64>> {
-        self.residuals.clone()
+    fn config(&self) -> &MPConfig {
+        &self.config
     }
 
-    fn jacobian(&self) -> Option<DMatrix<f64>> {
-        self.residuals.as_ref()?;
-        self.jacobian_at(self.x.as_slice())
+    fn parameters(&self) -> &[MPPar] {
+        &self.pars
+    }
+
+    fn jacobian(
+        &mut self,
+        params: &[f64],
+        deviates: &mut [f64],
+        derivs: &mut [Option<Vec<f64>>],
+    ) -> MPResult<()> {
+        deviates.copy_from_slice(self.residuals_cached(params)?);
+        let j = self.jacobian_at(params).ok_or(MPError::Eval)?;
+        for (i, column) in derivs.iter_mut().enumerate() {
+            if let Some(column) = column {
+                column.copy_from_slice(j.column(i).as_slice());
+            }
+        }
+        Ok(())
     }
 }
 
@@ -595,8 +621,9 @@ impl LeastSquaresProblem<f64, Dyn, Dyn> for Problem<'_> {
 /// step ends just past a stick-slip switch and the positions follow the parameters to about
 /// the tolerance, well below the Jacobian's step.
 ///
-/// The minimiser is the `levenberg-marquardt` crate (a MINPACK-style Levenberg-Marquardt,
-/// `ftol = xtol = sqrt(eps)`) with a central-difference Jacobian.
+/// The minimiser is MINPACK's Levenberg-Marquardt as the `rmpfit` crate (a port of C. B.
+/// Markwardt's CMPFIT) has it, `ftol = xtol = sqrt(eps)`, the orthogonality test off, at most
+/// `100 (p + 1)` residual evaluations, with a central-difference Jacobian.
 ///
 /// # Confidence intervals
 /// With `J` the Jacobian at the estimate, `s^2 = RSS / dof`, covariance `s^2 (J^T J)^-1`,
@@ -757,34 +784,59 @@ where
         metrics: &options.metrics,
         tolerance: options.tolerance,
         measured,
-        x: DVector::from_vec(x0.clone()),
-        residuals: None,
+        last: None,
+        // MINPACK's recommended ftol = xtol = sqrt(eps) (tighter asks for more than
+        // simulations under error control can give and wastes iterations on their noise); no
+        // orthogonality test (gtol, which MPFIT wants positive); the evaluations MINPACK's
+        // lmder allows, 100 (p + 1).
+        config: MPConfig {
+            ftol: f64::EPSILON.sqrt(),
+            xtol: f64::EPSILON.sqrt(),
+            gtol: f64::MIN_POSITIVE,
+            max_fev: MPMaxFev::Limited(100 * (p + 1)),
+            ..MPConfig::default()
+        },
+        pars: (0..p)
+            .map(|_| MPPar {
+                side: MPSide::User,
+                ..MPPar::default()
+            })
+            .collect(),
         step: options.relative_step,
         simulations: AtomicUsize::new(0),
         steps: AtomicU64::new(0),
         newton_iterations: AtomicU64::new(0),
         last_error: Mutex::new(None),
     };
-    problem.set_params(&DVector::from_vec(x0));
-    if problem.residuals.is_none() {
+    if problem.residuals_cached(&x0).is_err() {
         return Err(OptimizeError::Fit(format!(
             "the model fails at the initial values: {}",
             problem.error_text()
         )));
     }
-    // MINPACK's recommended ftol = xtol = sqrt(eps) (the crate's default, 30 eps, asks for
-    // more than simulations under error control can give and wastes iterations on their noise).
-    let (problem, report) = LevenbergMarquardt::new()
-        .with_tol(f64::EPSILON.sqrt())
-        .minimize(problem);
-    if !report.termination.was_successful() {
+    let mut x_fit = x0.clone();
+    let status = problem.mpfit(&mut x_fit).map_err(|e| {
+        OptimizeError::Fit(format!(
+            "Levenberg-Marquardt stopped: {e} {}",
+            problem.error_text()
+        ))
+    })?;
+    let stopped = match status.success {
+        MPSuccess::Chi | MPSuccess::Par | MPSuccess::Both | MPSuccess::Dir => None,
+        MPSuccess::MaxIter => Some("the iteration limit was reached before convergence"),
+        MPSuccess::Ftol | MPSuccess::Xtol | MPSuccess::Gtol => {
+            Some("no further improvement is possible at the tolerances")
+        }
+        MPSuccess::NotDone => Some("the fit did not finish"),
+    };
+    if let Some(why) = stopped {
         return Err(OptimizeError::Fit(format!(
-            "Levenberg-Marquardt stopped: {:?} {}",
-            report.termination,
+            "Levenberg-Marquardt stopped: {why} after {} residual evaluations {}",
+            status.n_fev,
             problem.error_text()
         )));
     }
-    let x = problem.x.clone();
+    let x = DVector::from_vec(x_fit);
     let (model, frames) = problem
         .model(x.as_slice())
         .map_err(|e| OptimizeError::Fit(format!("no residuals at the estimate: {e}")))?;

@@ -1,9 +1,9 @@
 //! Per-cycle metrics from tracked marker positions: the one function that measures a
 //! simulation and a robot run alike.
 
-use nereis::dynamics::{Locomotor, RunStats};
-use nereis::gaits::WaveDirection;
-use nereis::metrics::{CycleMeter, Scenario};
+use chain_dynamics::{Locomotor, RunStats};
+use gaits::WaveDirection;
+use nereis_metrics::{CycleMeter, Scenario};
 use serde::{Deserialize, Serialize};
 
 use crate::OptimizeError;

@@ -5,7 +5,7 @@
 //!
 //! * **Which gait is best** on this substrate, within these limits? [`optimize`] searches a
 //!   box of named [`Parameter`]s; a closure builds each candidate's
-//!   [`nereis::metrics::Scenario`], which is run to the steady state; the [`Objective`]
+//!   [`nereis::metrics::Scenario`](nereis_metrics::Scenario), which is run to the steady state; the [`Objective`]
 //!   (speed, efficiency, cost of transport `P / (M g |v|)`, the model page §8), measured
 //!   along the [`Direction`] the robot should travel relative to its wave (with it,
 //!   polychaete-like, by default: [`SearchOptions::direction`]), and the [`Constraint`]s read
@@ -50,6 +50,9 @@
 //! println!("best A = {} deg, f = {} Hz: {} m/s", result.best[0], result.best[1], result.objective);
 //! # Ok::<(), nereis_optimize::OptimizeError>(())
 //! ```
+//!
+//! The crate is also the facade's `nereis::optimize` module (feature `optimize`, on by
+//! default): with the `nereis` dependency alone, `use nereis::optimize::{optimize, ...}`.
 //!
 //! ## The model page
 //! "Model page §N" refers to the workspace's page of conventions, equations and definitions:

@@ -1,7 +1,7 @@
 //! The steady-state metrics a search reads, the objectives and the constraints.
 
-use nereis::friction::STANDARD_GRAVITY;
-use nereis::metrics::{CycleMetrics, Outcome, Scenario};
+use nereis_metrics::{CycleMetrics, Outcome, Scenario};
+use resistive_friction::STANDARD_GRAVITY;
 use serde::{Deserialize, Serialize};
 
 use crate::OptimizeError;
