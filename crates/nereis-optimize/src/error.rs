@@ -50,7 +50,8 @@ pub enum OptimizeError {
     /// No candidate met the constraints and ran to a steady state.
     #[error(
         "no feasible point among {evaluations} evaluations (every candidate failed, hit the \
-         cycle cap or broke a constraint); last problem: {last}"
+         cycle cap, broke a constraint or did not move along the search's direction); last \
+         problem: {last}"
     )]
     NoFeasiblePoint {
         /// Evaluations made.

@@ -300,11 +300,10 @@ impl Evaluator<'_> {
         let mut feasible = metrics.is_some() && objective.is_finite();
         if let Some(m) = metrics.filter(|_| !objective.is_finite()) {
             note = format!(
-                "{} is {objective} along the search's direction ({}): the velocity along the \
-                 wave is {} m/s",
-                self.objective.name(),
+                "does not move {} (velocity along the wave {} m/s): {} is {objective}",
                 self.direction.name(),
-                m.velocity_m_per_s
+                m.velocity_m_per_s,
+                self.objective.name()
             );
         }
         for m in &checked {

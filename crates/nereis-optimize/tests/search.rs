@@ -325,6 +325,35 @@ fn quick() -> Scenario {
     s
 }
 
+/// On the viscous law with `c_T = 2 c_N` every gait travels with its wave, so asking for the
+/// cheapest gait against it finds none: each candidate is infeasible, and the error says why.
+#[test]
+fn no_gait_moving_the_asked_way_is_a_typed_error_that_says_so() {
+    let base = quick();
+    let err = optimize(
+        &[Parameter::new("a", 10.0, 50.0)],
+        |x: &[f64]| Ok::<_, String>(gait(&base, x)),
+        Objective::CostOfTransport,
+        &[],
+        &SearchOptions {
+            direction: Direction::AgainstWave,
+            max_evaluations: 10,
+            particles: Some(4),
+            ..SearchOptions::default()
+        },
+    )
+    .unwrap_err();
+    match &err {
+        OptimizeError::NoFeasiblePoint { last, .. } => {
+            assert!(
+                last.contains("cost-of-transport") && last.contains("against-wave"),
+                "{err}"
+            );
+        }
+        other => panic!("{other}"),
+    }
+}
+
 #[test]
 fn equal_seeds_give_equal_searches_and_a_resumed_search_ends_where_a_whole_one_does() {
     let base = quick();
