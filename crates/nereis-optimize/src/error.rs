@@ -32,6 +32,15 @@ pub enum OptimizeError {
         /// The valid names, comma-separated.
         known: String,
     },
+    /// A travel direction name that [`crate::Direction::from_name`] does not know.
+    #[error(
+        "unknown direction `{name}`; the directions are: with-wave (polychaete-like, the \
+         default), against-wave (eel-like)"
+    )]
+    UnknownDirection {
+        /// The name given.
+        name: String,
+    },
     /// A constraint that does not parse.
     #[error("constraint `{text}`: expected METRIC<=VALUE or METRIC>=VALUE with a finite VALUE")]
     InvalidConstraint {
@@ -41,7 +50,8 @@ pub enum OptimizeError {
     /// No candidate met the constraints and ran to a steady state.
     #[error(
         "no feasible point among {evaluations} evaluations (every candidate failed, hit the \
-         cycle cap or broke a constraint); last problem: {last}"
+         cycle cap, broke a constraint or did not move along the search's direction); last \
+         problem: {last}"
     )]
     NoFeasiblePoint {
         /// Evaluations made.
@@ -94,14 +104,14 @@ pub enum OptimizeError {
     },
 }
 
-impl From<nereis::metrics::MetricsError> for OptimizeError {
-    fn from(e: nereis::metrics::MetricsError) -> Self {
+impl From<nereis_metrics::MetricsError> for OptimizeError {
+    fn from(e: nereis_metrics::MetricsError) -> Self {
         OptimizeError::Simulation(e.to_string())
     }
 }
 
-impl From<nereis::dynamics::ChainError> for OptimizeError {
-    fn from(e: nereis::dynamics::ChainError) -> Self {
+impl From<chain_dynamics::ChainError> for OptimizeError {
+    fn from(e: chain_dynamics::ChainError) -> Self {
         OptimizeError::Simulation(e.to_string())
     }
 }

@@ -5,9 +5,11 @@
 //!
 //! * **Which gait is best** on this substrate, within these limits? [`optimize`] searches a
 //!   box of named [`Parameter`]s; a closure builds each candidate's
-//!   [`nereis::metrics::Scenario`], which is run to the steady state; the [`Objective`]
-//!   (speed, efficiency, cost of transport `P / (M g |v|)`, the model page §8) and the
-//!   [`Constraint`]s read its [`MetricSet`] (the metrics `nereis simulate --json` reports).
+//!   [`nereis::metrics::Scenario`](nereis_metrics::Scenario), which is run to the steady state; the [`Objective`]
+//!   (speed, efficiency, cost of transport `P / (M g |v|)`, the model page §8), measured
+//!   along the [`Direction`] the robot should travel relative to its wave (with it,
+//!   polychaete-like, by default: [`SearchOptions::direction`]), and the [`Constraint`]s read
+//!   its [`MetricSet`] (the metrics `nereis simulate --json` reports).
 //!   Particle swarm (candidates simulated in parallel) then Nelder-Mead, both from `argmin`;
 //!   seeded, logged to CSV, resumable.
 //! * **Which substrate** made the robot move as it did? [`fit_substrate`] fits named
@@ -49,6 +51,9 @@
 //! # Ok::<(), nereis_optimize::OptimizeError>(())
 //! ```
 //!
+//! The crate is also the facade's `nereis::optimize` module (feature `optimize`, on by
+//! default): with the `nereis` dependency alone, `use nereis::optimize::{optimize, ...}`.
+//!
 //! ## The model page
 //! "Model page §N" refers to the workspace's page of conventions, equations and definitions:
 //! [`nereis::model`](https://docs.rs/nereis/latest/nereis/model/index.html) on docs.rs,
@@ -72,7 +77,7 @@ pub use kinematics::{
     KinematicMetrics, MarkerTracks, cycle_kinematics, measure_cycles, sample_tracks,
     simulate_tracks,
 };
-pub use objective::{Bound, Constraint, MetricSet, Objective, cost_of_transport};
+pub use objective::{Bound, Constraint, Direction, MetricSet, Objective, cost_of_transport};
 pub use search::{
     Evaluation, Parameter, SearchOptions, SearchResult, Stage, history_header, optimize,
     read_history,
