@@ -68,6 +68,11 @@ impl CycleMetrics {
     }
 }
 
+/// The steady-state test's absolute tolerances on stride, lateral displacement and heading
+/// change are at least this times the integration tolerance under error control (see
+/// [`SteadyOptions::consistent_with_tolerance`]).
+pub const STEADY_NOISE: f64 = 100.0;
+
 /// When successive cycles count as the same (the steady state), and how long to look.
 ///
 /// Two cycles agree when each of `S_L`, `P`, `F_h`, heading change and lateral displacement
@@ -150,6 +155,27 @@ impl SteadyOptions {
             }
         }
         Ok(())
+    }
+
+    /// These options with the absolute tolerances on `S_L`, the lateral displacement (body
+    /// lengths) and the heading change (rad) raised to at least [`STEADY_NOISE`] times the
+    /// integration tolerance `tolerance` (`None`, fixed steps: unchanged). Under error control
+    /// consecutive cycles of a periodic steady state differ by noise of the size of the
+    /// integration error, since the steps differ from cycle to cycle: measured 2.5 to 5.6
+    /// `tol` (rad and body lengths) on a 20-link tapered snake on fine sand (serpenoid, A 15 and
+    /// 25 deg, f 1 Hz, tolerances 1e-4 to 5e-7) and 20 `tol` in issue 27's report, against the
+    /// defaults 1e-6 that a tolerance of 1e-5 already exceeds (that snake never became steady
+    /// in 40 cycles at 1e-5 or 1e-4). [`run_to_steady`] applies it.
+    pub fn consistent_with_tolerance(&self, tolerance: Option<f64>) -> Self {
+        let Some(tol) = tolerance.filter(|t| t.is_finite() && *t > 0.0) else {
+            return *self;
+        };
+        let floor = STEADY_NOISE * tol;
+        Self {
+            atol_stride: self.atol_stride.max(floor),
+            atol_heading: self.atol_heading.max(floor),
+            ..*self
+        }
     }
 
     /// The largest change between cycles `a` and `b` over the compared metrics, in units of its
@@ -757,6 +783,9 @@ pub fn transient_tail(period: f64, relaxation_time: Option<f64>) -> f64 {
 /// Simulates whole cycles of `model` from its current time until the steady state of `options`
 /// is reached or `options.max_cycles` cycles have run.
 ///
+/// Under error control the absolute tolerances follow the integration tolerance
+/// ([`SteadyOptions::consistent_with_tolerance`]).
+///
 /// A change between cycles counts in units of the tolerance times the [`transient_tail`] of the
 /// model's momentum relaxation time (`Locomotor::relaxation_time`): on a substrate that barely
 /// resists the body, cycles agree while it coasts on the momentum of its start, and that is not
@@ -775,6 +804,11 @@ pub fn run_to_steady<L: Locomotor + ?Sized>(
     options: &SteadyOptions,
 ) -> Result<SteadyState, MetricsError> {
     options.validate()?;
+    let tolerance = model
+        .run_stats()
+        .filter(|s| s.fixed_step.is_none())
+        .and_then(|s| s.tolerance);
+    let options = &options.consistent_with_tolerance(tolerance);
     let mut meter = CycleMeter::new(model, wave)?;
     let body_length = model.chain().body_length();
     let mut series: Vec<CycleMetrics> = Vec::with_capacity(options.max_cycles.min(64));

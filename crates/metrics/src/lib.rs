@@ -185,8 +185,8 @@ pub use control::{
     ControlKind, ControlSpec, CpgSpec, MAX_WAYPOINT_M, MAX_WAYPOINTS, TurnSenseName,
 };
 pub use cycle::{
-    AccuracyReport, CycleMeter, CycleMetrics, MetricDifferences, STILL_FRACTION, SteadyOptions,
-    SteadyState, Verification, run_to_steady, transient_tail, verify,
+    AccuracyReport, CycleMeter, CycleMetrics, MetricDifferences, STEADY_NOISE, STILL_FRACTION,
+    SteadyOptions, SteadyState, Verification, run_to_steady, transient_tail, verify,
 };
 pub use error::{MAX_QUOTED_CHARS, MetricsError};
 pub use report::{
