@@ -12,7 +12,9 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use nereis::control::{Controller, HeadingController, HeadingGains, Plant, Sensor, TurnSense};
+use nereis::control::{
+    Controller, HeadingController, HeadingGains, Plant, Sensor, TurnMap, TurnSense,
+};
 use nereis::dynamics::{Accuracy, Chain, Environment, InitialVelocity, Simulation};
 use nereis::friction::Preset;
 use nereis::gaits::{CommandedGait, GaitKind, GaitParams, one_wavelength_phase_lag};
@@ -53,7 +55,12 @@ fn bench_tick(c: &mut Criterion, name: &str, accuracy: Accuracy) {
     .expect("sim");
     let mut ctl = HeadingController::new(
         HeadingGains::default(),
-        TurnSense::PositivePsiTurnsClockwise,
+        TurnMap::linear(
+            TurnSense::PositivePsiTurnsClockwise,
+            26f64.to_radians(),
+            15f64.to_radians(),
+        )
+        .expect("map"),
         base,
         30f64.to_radians(),
     )

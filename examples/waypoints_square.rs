@@ -1,8 +1,9 @@
 //! Closed-loop waypoint following on fine sand (issue 16): the paper's 11-link robot (forward
 //! gait A 30 deg, f 1 Hz, one wavelength, single-blade transverse fine-sand preset, dynamic
 //! model at the default accuracy) steered by `nereis::control`'s waypoint follower around a
-//! square of four waypoints 0.5 m apart (arrival radius 5 cm; PI heading control on the turning
-//! gait's offset psi at 50 Hz, |psi| <= 15 deg; +psi turns clockwise here, as measured).
+//! square of four waypoints 0.5 m apart (arrival radius 5 cm; PI heading control at 50 Hz
+//! through the turning gait's offset psi, |psi| <= 15 deg, inverting the turn map measured by
+//! `TurnMap::probe`: the turn reverses on fine sand).
 //!
 //! ```text
 //! cargo run --release --example waypoints_square
@@ -16,7 +17,7 @@ use std::io::Write;
 use std::path::Path;
 
 use nereis::control::{
-    HeadingController, HeadingGains, RunLimits, Sensor, TurnSense, WaypointFollower, run,
+    HeadingController, HeadingGains, RunLimits, Sensor, TurnMap, TurnProbe, WaypointFollower, run,
 };
 use nereis::dynamics::{Accuracy, Chain, Environment, InitialVelocity, Simulation};
 use nereis::friction::Preset;
@@ -39,7 +40,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let gait = CommandedGait::paper(GaitKind::Forward, 11, base)?;
     let mut sim = Simulation::new(
         chain.clone(),
-        env,
+        env.clone(),
         gait,
         Accuracy::default(),
         Pose::identity(),
@@ -51,12 +52,24 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         Vector2::new(0.0, 0.5),
         Vector2::new(0.0, 0.0),
     ];
-    let heading = HeadingController::new(
-        HeadingGains::default(),
-        TurnSense::PositivePsiTurnsClockwise,
+    // The turn map of this robot, substrate and gait: a short open-loop probe (the turn reverses
+    // on fine sand; the controller inverts the measured map).
+    let map = TurnMap::probe(
+        |command| -> Result<_, Box<dyn std::error::Error>> {
+            let gait = CommandedGait::paper(command.kind, 11, command.params)?;
+            Ok(Box::new(Simulation::new(
+                chain.clone(),
+                env.clone(),
+                gait,
+                Accuracy::default(),
+                Pose::identity(),
+                InitialVelocity::Rest,
+            )?))
+        },
         base,
-        0.0,
+        &TurnProbe::default(),
     )?;
+    let heading = HeadingController::new(HeadingGains::default(), map, base, 0.0)?;
     let mut follower = WaypointFollower::new(heading, waypoints.clone(), 0.05)?;
     let mut sensor = Sensor::new(11, 0.02, 2.0)?;
     let mut rows = Vec::new();

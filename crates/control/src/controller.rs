@@ -5,7 +5,8 @@ use nalgebra::Vector2;
 
 use crate::error::check;
 use crate::sensing::wrap;
-use crate::{ControlError, Sensed};
+use crate::turn_map::Branch;
+use crate::{ControlError, Sensed, TurnMap};
 
 /// A gait command: one of the paper's gaits with its parameters (amplitude, frequency, phase
 /// lag, offset psi), applied to the online source with its C2 blend.
@@ -38,48 +39,26 @@ pub trait Controller {
     fn update(&mut self, sensed: &Sensed) -> Decision;
 }
 
-/// Which way a positive offset psi turns the body (the sign of `d heading / d psi`).
-///
-/// Measured (this crate's test `which_way_positive_psi_turns`: 11-link robot, A 30 deg, f 1 Hz,
-/// one wavelength, psi +10 deg, heading change of the mean axis per cycle over cycles 1-3):
-///
-/// | gait, environment, model | per cycle | sense |
-/// |---|---|---|
-/// | turning (6), fine sand (single-blade transverse), dynamic | -7.39 deg | clockwise |
-/// | in-place rotation (7), fine sand, dynamic | +7.36 deg | counter-clockwise |
-/// | turning (6), viscous `c_T / c_N = 4` (0.88 / 0.22), quasi-static | +14.6 deg | counter-clockwise |
-/// | turning (6), viscous `c_T / c_N = 1/2` (0.22 / 0.44), quasi-static | -39.7 deg | clockwise |
-///
-/// Under viscous friction at `c_T / c_N = 2` the turn is not monotonic in psi (-0.16, +0.46 and
-/// -11.9 deg per cycle at psi 5, 10 and 20 deg, measured the same way): a heading controller
-/// acting on psi needs a monotonic plant, so check the sense for the environment at hand.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
-pub enum TurnSense {
-    /// `+psi` decreases the heading (the polychaete-like case; the default).
-    #[default]
-    PositivePsiTurnsClockwise,
-    /// `+psi` increases the heading.
-    PositivePsiTurnsCounterClockwise,
-}
-
-impl TurnSense {
-    fn sign(self) -> f64 {
-        match self {
-            TurnSense::PositivePsiTurnsClockwise => -1.0,
-            TurnSense::PositivePsiTurnsCounterClockwise => 1.0,
-        }
-    }
-}
-
 /// Settings of a [`HeadingController`].
+///
+/// The PI law acts on the heading rate: `kp` and `ki` say how fast the heading error is taken
+/// out (with an exact map the error decays as `e' = -kp e - ki int e`), independently of the
+/// substrate; the [`TurnMap`] translates the rate into an offset psi.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct HeadingGains {
-    /// Proportional gain (rad of psi per rad of heading error, >= 0; default 1).
+    /// Proportional gain (rad/s of commanded heading rate per rad of heading error, 1/s, >= 0;
+    /// default 1).
     pub kp: f64,
-    /// Integral gain (rad of psi per rad s of error, >= 0; default 0.1 1/s).
+    /// Integral gain (rad/s of heading rate per rad s of error, 1/s^2, >= 0; default 0.2,
+    /// below the critical `kp^2 / 4`, so the nominal loop does not oscillate: its poles are at
+    /// -0.28 and -0.72 1/s): takes out the map's error, such as its linear interpolation
+    /// across the reversal.
+    ///
+    /// The defaults were chosen on fine sand (11 links, A 30 deg, f 1 Hz, the test
+    /// `the_heading_is_held_on_fine_sand_from_start_errors_of_5_45_and_120_deg`): from start
+    /// errors of 5, 45 and 120 deg the heading is within 0.25 deg of the target 11 s after the
+    /// start; kp 0.5 with ki 0.05 was still up to 2.5 deg off 19 s after it.
     pub ki: f64,
-    /// Output clamp `|psi| <= max_offset_rad` (rad, in (0, pi/2]; default 15 deg).
-    pub max_offset_rad: f64,
     /// Call rate (Hz, > 0; default 50).
     pub rate_hz: f64,
 }
@@ -88,8 +67,7 @@ impl Default for HeadingGains {
     fn default() -> Self {
         Self {
             kp: 1.0,
-            ki: 0.1,
-            max_offset_rad: 15f64.to_radians(),
+            ki: 0.2,
             rate_hz: 50.0,
         }
     }
@@ -97,14 +75,8 @@ impl Default for HeadingGains {
 
 impl HeadingGains {
     fn validate(&self) -> Result<(), ControlError> {
-        check("kp", self.kp, self.kp >= 0.0, "finite, >= 0")?;
-        check("ki", self.ki, self.ki >= 0.0, "finite, >= 0")?;
-        check(
-            "max_offset_rad",
-            self.max_offset_rad,
-            self.max_offset_rad > 0.0 && self.max_offset_rad <= core::f64::consts::FRAC_PI_2,
-            "in (0, pi/2] rad",
-        )?;
+        check("kp", self.kp, self.kp >= 0.0, "finite, >= 0 1/s")?;
+        check("ki", self.ki, self.ki >= 0.0, "finite, >= 0 1/s^2")?;
         check(
             "rate_hz",
             self.rate_hz,
@@ -116,50 +88,78 @@ impl HeadingGains {
 }
 
 /// PI control of the filtered body-axis heading ([`Sensed::heading_rad`]) through the offset psi
-/// of the turning gait (6):
+/// of the turning gait (6), by inverting the measured [`TurnMap`] of the plant:
 ///
 /// ```text
-/// e   = wrap(target - heading)                       (rad, in (-pi, pi])
-/// u   = kp e + ki I,    psi = clamp(s u, -max, max)   (s = sign of d heading / d psi)
-/// I  += e dt  only while psi is not clamped, or when e drives u back inside (anti-windup by
+/// e   = wrap(target - heading)                           (rad, in (-pi, pi])
+/// w   = clamp(kp e + ki I, f r_min, f r_max)              (commanded heading rate, rad/s)
+/// I  += e dt  only while w is not clamped, or when e drives it back inside (anti-windup by
 ///             conditional integration)
+/// psi = map^-1(w / f)  on an outer branch of the map     (rad)
 /// ```
+///
+/// `f` is the base gait's frequency and `[r_min, r_max]` the turns per cycle the map reaches
+/// ([`TurnMap::turn_range`]). **Across a reversal** (fine sand: small offsets turn the body
+/// weakly one way, large ones strongly the other; see [`TurnMap`]) the map has no single
+/// inverse. The controller inverts it on one of its two *branches* (the monotonic runs of
+/// samples that end at the most clockwise and the most counter-clockwise turn), which together
+/// reach every rate in `[r_min, r_max]` and overlap around zero: it keeps the branch it is on
+/// while that branch reaches the commanded rate, and changes to the other only when it does not
+/// (hysteresis over the overlap, so holding a heading does not chatter between the branches).
+/// So it commands the offsets of largest authority for the needed sign: a heading error is
+/// taken out at the rate the gains ask for, where the former sign-only controller crept along
+/// the zero crossing at psi 6.8 deg on fine sand (where the turn vanishes and its authority is
+/// smallest). Holding a heading, it sits at the zero crossing of its branch (on fine sand near
+/// psi +-6.8 deg, where the turn changes sign steeply), not at psi 0 (where the small offsets'
+/// turn has the other sign). A monotonic map is one branch: plain inversion.
 ///
 /// The command is the turning gait with the base amplitude, frequency and phase lag and
 /// `offset = psi`.
 #[derive(Clone, Debug)]
 pub struct HeadingController {
     gains: HeadingGains,
-    sense: TurnSense,
+    map: TurnMap,
     base: GaitParams,
     target_rad: f64,
     integral: f64,
     last_time: Option<f64>,
     psi: f64,
+    rate: f64,
+    branch: Option<Branch>,
 }
 
 impl HeadingController {
     /// A controller holding `target_rad` (world frame, CCW from +x) with the gait `base`
-    /// (its offset is ignored).
+    /// (its offset is ignored) on a plant whose turn map is `map` (measured for this robot,
+    /// environment and base gait by [`TurnMap::probe`]).
     ///
     /// # Errors
-    /// [`ControlError::InvalidOption`] for bad gains or a non-finite target.
+    /// [`ControlError::InvalidOption`] for bad gains, a non-finite target or a base frequency
+    /// that is not finite and > 0.
     pub fn new(
         gains: HeadingGains,
-        sense: TurnSense,
+        map: TurnMap,
         base: GaitParams,
         target_rad: f64,
     ) -> Result<Self, ControlError> {
         gains.validate()?;
         check("target_heading_rad", target_rad, true, "finite")?;
+        check(
+            "frequency_hz",
+            base.frequency_hz,
+            base.frequency_hz > 0.0,
+            "finite, > 0 Hz",
+        )?;
         Ok(Self {
             gains,
-            sense,
+            map,
             base,
             target_rad,
             integral: 0.0,
             last_time: None,
             psi: 0.0,
+            rate: 0.0,
+            branch: None,
         })
     }
 
@@ -180,6 +180,16 @@ impl HeadingController {
         self.psi
     }
 
+    /// The last heading rate commanded (rad/s, after the clamp).
+    pub fn rate_rad_per_s(&self) -> f64 {
+        self.rate
+    }
+
+    /// The turn map the controller inverts.
+    pub fn map(&self) -> &TurnMap {
+        &self.map
+    }
+
     /// The integral state (rad s).
     pub fn integral(&self) -> f64 {
         self.integral
@@ -195,18 +205,25 @@ impl HeadingController {
         let e = wrap(self.target_rad - heading_rad);
         let dt = self.last_time.map_or(0.0, |t| (time_s - t).max(0.0));
         self.last_time = Some(time_s);
-        let max = self.gains.max_offset_rad;
-        let s = self.sense.sign();
+        let f = self.base.frequency_hz;
+        let (lo, hi) = self.map.turn_range();
+        let (lo, hi) = (lo * f, hi * f);
         let trial = self.integral + e * dt;
-        let u_trial = self.gains.kp * e + self.gains.ki * trial;
-        let psi_trial = s * u_trial;
-        // Conditional integration: keep the new integral unless it is what pushes psi past the
-        // clamp.
-        if psi_trial.abs() <= max || (e * self.integral < 0.0) {
+        let w_trial = self.gains.kp * e + self.gains.ki * trial;
+        // Conditional integration: keep the new integral unless it is what pushes the rate past
+        // the clamp.
+        if (lo..=hi).contains(&w_trial) || (e * self.integral < 0.0) {
             self.integral = trial;
         }
-        let u = self.gains.kp * e + self.gains.ki * self.integral;
-        self.psi = (s * u).clamp(-max, max);
+        let w = (self.gains.kp * e + self.gains.ki * self.integral).clamp(lo, hi);
+        self.rate = w;
+        let r = w / f;
+        let branch = match self.branch {
+            Some(b) if self.map.reaches(b, r) => b,
+            _ => self.map.branch_for(r),
+        };
+        self.branch = Some(branch);
+        self.psi = self.map.invert(branch, r);
         self.psi
     }
 
@@ -240,7 +257,7 @@ impl Controller for HeadingController {
 /// centre of mass comes within `arrival_radius_m` of it, and the run is done after the last.
 ///
 /// **Orbits.** A waypoint inside the robot's smallest turning circle (at the controller's
-/// `max_offset_rad`) cannot be reached by steering at it: the robot would circle it for ever.
+/// largest offset) cannot be reached by steering at it: the robot would circle it for ever.
 /// The follower counts how far the bearing from the centre of mass to the waypoint has turned
 /// since it began the approach; after a full revolution (2 pi) without arrival it **breaks
 /// off**: it holds the heading it has (target = the current heading, integral cleared) and goes

@@ -23,6 +23,12 @@ pub enum ControlError {
         /// What is wrong.
         reason: &'static str,
     },
+    /// A turn map cannot steer (see `TurnMap::from_table`).
+    #[error("turn map: {reason}")]
+    InvalidTurnMap {
+        /// What is wrong.
+        reason: &'static str,
+    },
     /// The model failed.
     #[error(transparent)]
     Chain(#[from] ChainError),

@@ -37,6 +37,54 @@ fn gait(kind: GaitKind, p: GaitParams) -> CommandedGait {
     CommandedGait::paper(kind, 11, p).unwrap()
 }
 
+/// The measured turn map of the 11-link robot at A 30 deg, f 1 Hz on fine sand (dynamic model,
+/// default accuracy), probed once.
+fn sand_map() -> TurnMap {
+    static MAP: std::sync::OnceLock<TurnMap> = std::sync::OnceLock::new();
+    MAP.get_or_init(|| {
+        TurnMap::probe(
+            |c| -> Result<_, ControlError> {
+                let chain = Chain::prototype_11_link();
+                let env = sand(&chain);
+                let gait = CommandedGait::paper(c.kind, 11, c.params)?;
+                Ok(Box::new(Simulation::new(
+                    chain,
+                    env,
+                    gait,
+                    Accuracy::default(),
+                    Pose::identity(),
+                    InitialVelocity::Rest,
+                )?))
+            },
+            base(30.0),
+            &TurnProbe::default(),
+        )
+        .unwrap()
+    })
+    .clone()
+}
+
+/// The same under viscous friction with `c_T / c_N = 4` (quasi-static model).
+fn viscous_map() -> TurnMap {
+    TurnMap::probe(
+        |c| -> Result<_, ControlError> {
+            let chain = Chain::prototype_11_link();
+            let env = viscous(&chain, 0.88, 0.22);
+            let gait = CommandedGait::paper(c.kind, 11, c.params)?;
+            Ok(Box::new(QuasiStatic::new(
+                chain,
+                env,
+                gait,
+                Accuracy::default(),
+                Pose::identity(),
+            )?))
+        },
+        base(30.0),
+        &TurnProbe::default(),
+    )
+    .unwrap()
+}
+
 /// Heading change over cycles 1..3 (rad) of gait `kind` at psi = +10 deg.
 fn turn_over_two_cycles<P: Plant>(plant: &mut P, sensor: &mut Sensor) -> f64 {
     let mut at = |t: f64, plant: &mut P| {
@@ -193,14 +241,13 @@ fn the_sensed_state_matches_independent_readings() {
 
 fn hold_heading<P: Plant>(
     plant: &mut P,
-    sense: TurnSense,
+    map: TurnMap,
     target_deg: f64,
     settle_s: f64,
     end_s: f64,
 ) -> f64 {
     let target = target_deg.to_radians();
-    let mut ctl =
-        HeadingController::new(HeadingGains::default(), sense, base(30.0), target).unwrap();
+    let mut ctl = HeadingController::new(HeadingGains::default(), map, base(30.0), target).unwrap();
     let mut sensor = Sensor::new(11, 0.02, 2.0).unwrap();
     let mut worst = 0.0f64;
     run(
@@ -230,13 +277,7 @@ fn the_heading_controller_holds_a_heading_under_viscous_friction() {
             Pose::identity(),
         )
         .unwrap();
-        let worst = hold_heading(
-            &mut qs,
-            TurnSense::PositivePsiTurnsCounterClockwise,
-            target,
-            20.0,
-            40.0,
-        );
+        let worst = hold_heading(&mut qs, viscous_map(), target, 20.0, 40.0);
         eprintln!("viscous, target {target} deg: worst error after 20 s {worst} deg");
         assert!(worst < 2.0, "target {target}: {worst} deg");
     }
@@ -256,13 +297,7 @@ fn the_heading_controller_holds_a_heading_on_fine_sand() {
         InitialVelocity::Rest,
     )
     .unwrap();
-    let worst = hold_heading(
-        &mut sim,
-        TurnSense::PositivePsiTurnsClockwise,
-        40.0,
-        20.0,
-        40.0,
-    );
+    let worst = hold_heading(&mut sim, sand_map(), 40.0, 20.0, 40.0);
     eprintln!("fine sand: worst error after 20 s {worst} deg");
     assert!(worst < 2.0, "{worst} deg");
 }
@@ -278,10 +313,10 @@ fn square() -> Vec<Vector2<f64>> {
 
 fn follow<P: Plant>(
     plant: &mut P,
-    sense: TurnSense,
+    map: TurnMap,
     max_time_s: f64,
 ) -> (RunSummary, WaypointFollower) {
-    let heading = HeadingController::new(HeadingGains::default(), sense, base(30.0), 0.0).unwrap();
+    let heading = HeadingController::new(HeadingGains::default(), map, base(30.0), 0.0).unwrap();
     let mut wp = WaypointFollower::new(heading, square(), 0.05).unwrap();
     let mut sensor = Sensor::new(11, 0.02, 2.0).unwrap();
     let out = run(
@@ -307,7 +342,7 @@ fn the_waypoint_follower_goes_round_a_square_under_viscous_friction() {
         Pose::identity(),
     )
     .unwrap();
-    let (out, wp) = follow(&mut qs, TurnSense::PositivePsiTurnsCounterClockwise, 200.0);
+    let (out, wp) = follow(&mut qs, viscous_map(), 200.0);
     eprintln!("viscous square: {out:?}, reached at {:?}", wp.reached_at());
     assert!(out.reached, "{out:?}");
     assert_eq!(wp.reached_at().len(), 4);
@@ -334,7 +369,7 @@ fn the_waypoint_follower_goes_round_a_square_on_fine_sand() {
         InitialVelocity::Rest,
     )
     .unwrap();
-    let (out, wp) = follow(&mut sim, TurnSense::PositivePsiTurnsClockwise, 400.0);
+    let (out, wp) = follow(&mut sim, sand_map(), 400.0);
     eprintln!(
         "fine sand square: {out:?}, reached at {:?}",
         wp.reached_at()
@@ -346,18 +381,35 @@ fn the_waypoint_follower_goes_round_a_square_on_fine_sand() {
 #[test]
 fn bad_settings_are_typed_errors() {
     let bad = HeadingGains {
-        max_offset_rad: PI,
+        kp: -1.0,
         ..HeadingGains::default()
     };
-    let e = HeadingController::new(bad, TurnSense::default(), base(30.0), 0.0).unwrap_err();
+    let map = TurnMap::linear(TurnSense::default(), 0.1, 15f64.to_radians()).unwrap();
+    let e = HeadingController::new(bad, map.clone(), base(30.0), 0.0).unwrap_err();
+    assert!(e.to_string().contains("kp"), "{e}");
+    let e = TurnMap::linear(TurnSense::default(), 0.1, PI).unwrap_err();
     assert!(e.to_string().contains("max_offset_rad"), "{e}");
-    let h = HeadingController::new(
-        HeadingGains::default(),
-        TurnSense::default(),
+    let probe = TurnProbe {
+        samples_per_side: 0,
+        ..TurnProbe::default()
+    };
+    let e = TurnMap::probe(
+        |_| -> Result<Box<QuasiStatic<CommandedGait>>, ControlError> { unreachable!() },
         base(30.0),
-        0.0,
+        &probe,
     )
-    .unwrap();
+    .unwrap_err();
+    assert!(e.to_string().contains("samples_per_side"), "{e}");
+    // A map that turns one way only cannot steer.
+    assert!(matches!(
+        TurnMap::from_table(vec![-0.1, 0.1], vec![0.01, 0.02]),
+        Err(ControlError::InvalidTurnMap { .. })
+    ));
+    assert!(matches!(
+        TurnMap::from_table(vec![0.1, -0.1], vec![0.01, -0.02]),
+        Err(ControlError::InvalidTurnMap { .. })
+    ));
+    let h = HeadingController::new(HeadingGains::default(), map, base(30.0), 0.0).unwrap();
     assert!(matches!(
         WaypointFollower::new(h.clone(), vec![], 0.05),
         Err(ControlError::InvalidWaypoints { .. })
@@ -372,21 +424,64 @@ fn the_pi_output_is_clamped_and_does_not_wind_up() {
     let gains = HeadingGains {
         kp: 1.0,
         ki: 0.5,
-        max_offset_rad: max,
         rate_hz: 50.0,
     };
-    let mut c =
-        HeadingController::new(gains, TurnSense::PositivePsiTurnsClockwise, base(30.0), 1.0)
-            .unwrap();
-    // A large error for 100 s: psi is clamped (clockwise sense: psi = -u), the integral stays
-    // bounded by what the clamp allows.
+    // A clockwise map reaching 0.2 rad per cycle at |psi| = 15 deg (f = 1 Hz: 0.2 rad/s).
+    let map = TurnMap::linear(TurnSense::PositivePsiTurnsClockwise, 0.2, max).unwrap();
+    let mut c = HeadingController::new(gains, map, base(30.0), 1.0).unwrap();
+    // A large error for 100 s: the rate is clamped at the map's 0.2 rad/s, psi at -15 deg
+    // (clockwise sense: a counter-clockwise turn needs -psi), the integral stays bounded by
+    // what the clamp allows.
     for k in 0..5000 {
         let psi = c.step(k as f64 * 0.02, 0.0);
         assert!(psi.abs() <= max + 1e-15);
     }
-    assert_relative_eq!(c.psi_rad(), -max);
-    assert!(c.integral().abs() <= 0.02 + (max / 0.5), "{}", c.integral());
+    assert_relative_eq!(c.psi_rad(), -max, epsilon = 1e-15);
+    assert_relative_eq!(c.rate_rad_per_s(), 0.2, epsilon = 1e-15);
+    assert!(c.integral().abs() <= 0.02 + (0.2 / 0.5), "{}", c.integral());
     // The error changes sign: psi leaves the clamp at once (no wound-up integral to unwind).
     let psi = c.step(100.02, 1.2);
     assert!(psi > -max, "{psi}");
+}
+
+/// The controller inverts a reversing map on its outer branches, with hysteresis: a table shaped
+/// like fine sand's (weakly counter-clockwise for small +psi, strongly clockwise beyond).
+#[test]
+fn a_reversing_map_is_inverted_on_its_outer_branches() {
+    let d = |x: f64| x.to_radians();
+    let psi: Vec<f64> = [-15.0, -10.0, -5.0, 0.0, 5.0, 10.0, 15.0].map(d).to_vec();
+    let turn: Vec<f64> = [26.0, 7.0, -1.0, 0.0, 1.0, -7.0, -26.0].map(d).to_vec();
+    let map = TurnMap::from_table(psi, turn).unwrap();
+    assert!(map.reverses());
+    assert_eq!(map.sense(), TurnSense::PositivePsiTurnsClockwise);
+    let gains = HeadingGains {
+        kp: 1.0,
+        ki: 0.0,
+        rate_hz: 50.0,
+    };
+    let mut c = HeadingController::new(gains, map.clone(), base(30.0), 0.0).unwrap();
+    // Heading 0.1 rad below the target: a counter-clockwise rate of 0.1 rad/s (5.73 deg per
+    // cycle), found on the branch from -15 deg (never on the weak one near 0).
+    let psi = c.step(0.0, -0.1);
+    assert!(psi < d(-5.0), "{}", psi.to_degrees());
+    assert_relative_eq!(map.turn_at(psi), 0.1, epsilon = 1e-12);
+    // A small clockwise need (0.5 deg per cycle) stays on that branch, which reaches it.
+    let psi = c.step(0.02, d(0.5));
+    assert!(psi < d(-5.0) && psi > d(-10.0), "{}", psi.to_degrees());
+    assert_relative_eq!(map.turn_at(psi), d(-0.5), epsilon = 1e-12);
+    // A larger clockwise need leaves it for the branch from +15 deg.
+    let psi = c.step(0.04, d(3.0));
+    assert!(psi > d(5.0), "{}", psi.to_degrees());
+    assert_relative_eq!(map.turn_at(psi), d(-3.0), epsilon = 1e-12);
+    // A map that folds back towards its ends (a 5-link robot under viscous friction turns most
+    // at 7.5 deg): the branches stop at the extremes, and the rate is clamped to them.
+    let psi: Vec<f64> = [-10.0, -7.5, 0.0, 7.5, 10.0].map(d).to_vec();
+    let turn: Vec<f64> = [0.53, 0.64, 0.0, -0.64, -0.53].map(d).to_vec();
+    let map = TurnMap::from_table(psi, turn).unwrap();
+    assert_eq!(map.branch_offsets(false), (d(-7.5), d(7.5)));
+    assert_eq!(map.branch_offsets(true), (d(-7.5), d(7.5)));
+    assert_eq!(map.turn_range(), (d(-0.64), d(0.64)));
+    let mut c = HeadingController::new(gains, map, base(30.0), 0.0).unwrap();
+    assert_relative_eq!(c.step(0.0, -1.0), d(-7.5), epsilon = 1e-15);
+    assert_relative_eq!(c.step(0.02, 1.0), d(7.5), epsilon = 1e-15);
 }

@@ -43,7 +43,14 @@ static GLOBAL: Counting = Counting;
 fn ticks<S: ShapeSource>(sim: &mut Simulation<S>, base: GaitParams, n: usize) -> usize {
     let mut ctl = HeadingController::new(
         HeadingGains::default(),
-        TurnSense::PositivePsiTurnsClockwise,
+        // The fine-sand map's authority at 15 deg, as a straight line (the table's size does not
+        // change what a tick allocates: nothing).
+        TurnMap::linear(
+            TurnSense::PositivePsiTurnsClockwise,
+            26f64.to_radians(),
+            15f64.to_radians(),
+        )
+        .unwrap(),
         base,
         0.5,
     )

@@ -5,7 +5,7 @@
 use gaits::GaitParams;
 use nalgebra::Vector2;
 use nereis_control::{
-    Controller, HeadingController, HeadingGains, Sensed, TurnSense, WaypointFollower,
+    Controller, HeadingController, HeadingGains, Sensed, TurnMap, TurnSense, WaypointFollower,
 };
 
 /// Forward speed (m/s) and turn rate per rad of psi (1/s): at the default 15 deg clamp the
@@ -46,7 +46,13 @@ fn follow(waypoints: Vec<Vector2<f64>>, radius: f64, max_s: f64) -> (Vec<f64>, u
     };
     let heading = HeadingController::new(
         HeadingGains::default(),
-        TurnSense::PositivePsiTurnsCounterClockwise,
+        // The unicycle's exact map: K psi rad/s, K psi / f per cycle.
+        TurnMap::linear(
+            TurnSense::PositivePsiTurnsCounterClockwise,
+            K * 15f64.to_radians() / base.frequency_hz,
+            15f64.to_radians(),
+        )
+        .unwrap(),
         base,
         0.0,
     )

@@ -23,13 +23,13 @@ pub enum ControlKind {
     Waypoints,
 }
 
-/// `[control] turn_sense`: which way a positive offset psi turns the body in this environment
-/// (`nereis_control::TurnSense`; measured: clockwise for the polychaete-like turning gait on
-/// fine sand).
+/// `[control] turn_sense`: which way a positive offset psi turns the body at the largest
+/// offsets (`nereis_control::TurnSense`). Optional: the closed loop measures the turn map
+/// (`nereis_control::TurnMap::probe`) and checks a given sense against it.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum TurnSenseName {
-    /// `+psi` turns clockwise (the default).
+    /// `+psi` turns clockwise.
     #[default]
     Clockwise,
     /// `+psi` turns counter-clockwise.
@@ -40,7 +40,7 @@ fn default_kp() -> f64 {
     1.0
 }
 fn default_ki() -> f64 {
-    0.1
+    0.2
 }
 fn default_rate() -> f64 {
     50.0
@@ -64,23 +64,29 @@ fn default_max_time() -> f64 {
 /// kind = "waypoints"            # or "heading" with target_heading_deg
 /// waypoints = [[0.5, 0.0], [0.5, 0.5], [0.0, 0.5], [0.0, 0.0]]
 /// arrival_radius_m = 0.05       # default 0.05
-/// kp = 1.0                      # rad of psi per rad of heading error (default 1)
-/// ki = 0.1                      # 1/s (default 0.1)
+/// kp = 1.0                      # 1/s: heading rate per heading error (default 1)
+/// ki = 0.2                      # 1/s^2 (default 0.2)
 /// rate_hz = 50                  # controller rate (default 50)
-/// max_offset_deg = 15           # |psi| clamp (default 15)
+/// max_offset_deg = 15           # |psi| clamp and the turn map's range (default 15)
 /// max_time_s = 120              # default 120
-/// turn_sense = "clockwise"      # which way +psi turns here (default clockwise)
+/// # turn_sense = "clockwise"    # optional: checked against the measured turn map
 /// ```
+///
+/// Before the run the turn map of the scenario's robot, substrate and gait is measured
+/// (`nereis_control::TurnMap::probe` at its defaults, psi up to `max_offset_deg`: 25 short
+/// open-loop runs of 3 cycles), and the heading controller inverts it: on fine sand the turn of
+/// the turning gait reverses between small and large psi.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ControlSpec {
     /// `heading` or `waypoints` (default heading).
     #[serde(default)]
     pub kind: ControlKind,
-    /// Proportional gain (rad/rad, 0 to 100; default 1).
+    /// Proportional gain (1/s: rad/s of commanded heading rate per rad of heading error, 0 to
+    /// 100; default 1).
     #[serde(default = "default_kp")]
     pub kp: f64,
-    /// Integral gain (1/s, 0 to 100; default 0.1).
+    /// Integral gain (1/s^2, 0 to 100; default 0.2).
     #[serde(default = "default_ki")]
     pub ki: f64,
     /// Controller rate (Hz, from `1 / max_time_s` (one tick in the run) up to 1000; default 50).
@@ -99,15 +105,17 @@ pub struct ControlSpec {
     /// Arrival radius (m, above 0 up to 100; default 0.05).
     #[serde(default = "default_radius")]
     pub arrival_radius_m: f64,
-    /// Clamp of the offset psi (deg, above 0 up to 90; default 15).
+    /// Clamp of the offset psi and the range of the measured turn map (deg, above 0 up to 90;
+    /// default 15).
     #[serde(default = "default_max_offset")]
     pub max_offset_deg: f64,
     /// End of the run if not done (s, above 0 up to 1e5; default 120).
     #[serde(default = "default_max_time")]
     pub max_time_s: f64,
-    /// Which way `+psi` turns (default clockwise).
-    #[serde(default)]
-    pub turn_sense: TurnSenseName,
+    /// Which way `+psi` turns at the largest offsets (optional; default: as measured). When
+    /// given, the run stops with an error if the measured turn map says otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub turn_sense: Option<TurnSenseName>,
 }
 
 impl Default for ControlSpec {
@@ -122,7 +130,7 @@ impl Default for ControlSpec {
             arrival_radius_m: default_radius(),
             max_offset_deg: default_max_offset(),
             max_time_s: default_max_time(),
-            turn_sense: TurnSenseName::Clockwise,
+            turn_sense: None,
         }
     }
 }

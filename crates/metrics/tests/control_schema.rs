@@ -19,14 +19,24 @@ fn a_waypoint_scenario_parses_with_defaults_and_round_trips() {
     let c = s.control.as_ref().unwrap();
     assert_eq!(c.kind, ControlKind::Waypoints);
     assert_eq!(c.waypoints, vec![[0.5, 0.0], [0.5, 0.5]]);
-    assert_eq!((c.kp, c.ki, c.rate_hz), (1.0, 0.1, 50.0));
+    assert_eq!((c.kp, c.ki, c.rate_hz), (1.0, 0.2, 50.0));
     assert_eq!(
         (c.arrival_radius_m, c.max_offset_deg, c.max_time_s),
         (0.05, 15.0, 120.0)
     );
-    assert_eq!(c.turn_sense, TurnSenseName::Clockwise);
+    assert_eq!(c.turn_sense, None);
     let text = serde_json::to_string(&s).unwrap();
     assert_eq!(parse(&text).unwrap(), s);
+    let given = parse(&format!(
+        r#"{{ {BASE}, "gait": {{"kind": "forward", "amplitude_deg": 30}},
+             "control": {{"kind": "heading", "target_heading_deg": 0,
+                          "turn_sense": "counter-clockwise"}} }}"#
+    ))
+    .unwrap();
+    assert_eq!(
+        given.control.unwrap().turn_sense,
+        Some(TurnSenseName::CounterClockwise)
+    );
 }
 
 #[test]

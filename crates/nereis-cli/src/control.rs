@@ -5,8 +5,9 @@ use std::io::{BufWriter, Write};
 use std::path::Path;
 
 use nereis::control::{
-    ClosedLoop, Controller, HeadingController, HeadingGains, Plant, RunLimits, RunSummary, Sensed,
-    Sensor, TurnSense, WaypointFollower, run as run_loop,
+    ClosedLoop, ControlError, Controller, GaitCommand, HeadingController, HeadingGains, Plant,
+    RunLimits, RunSummary, Sensed, Sensor, TurnMap, TurnProbe, TurnSense, WaypointFollower,
+    run as run_loop,
 };
 use nereis::dynamics::{Environment, InitialVelocity, QuasiStatic, Simulation};
 use nereis::gaits::{
@@ -88,13 +89,17 @@ pub fn run(
             if scenario.gait.cpg.start_steady {
                 cpg = cpg.at_steady_state();
             }
-            drive_source(scenario, control, cpg, params).map_err(failed)?
+            let map = turn_map(scenario, control, params).map_err(failed)?;
+            check_sense(&map, control).map_err(user)?;
+            drive_source(scenario, control, cpg, params, map).map_err(failed)?
         }
         _ => {
             let (kind, params, links) = paper(scenario).map_err(user)?;
             let gait =
                 CommandedGait::paper(kind, links, params).map_err(|e| user(e.to_string()))?;
-            drive_source(scenario, control, gait, params).map_err(failed)?
+            let map = turn_map(scenario, control, params).map_err(failed)?;
+            check_sense(&map, control).map_err(user)?;
+            drive_source(scenario, control, gait, params, map).map_err(failed)?
         }
     };
     if let Some(out) = trajectory {
@@ -157,30 +162,93 @@ fn drive_source<S: ShapeSource + Send + 'static>(
     control: &ControlSpec,
     source: S,
     base: GaitParams,
+    map: TurnMap,
 ) -> Result<Report, String> {
     let links = scenario.robot.link_count();
     let scale = source.time_scale().unwrap_or(1.0);
     let mut plant = boxed_plant(scenario, source)?;
-    drive(&mut *plant, control, base, links, scale)
+    drive(&mut *plant, control, base, map, links, scale)
 }
 
-/// The heading controller of `control` on the base gait `base`.
+/// An error of the turn map's probe: the model's message.
+struct ProbeError(String);
+
+impl From<ControlError> for ProbeError {
+    fn from(e: ControlError) -> Self {
+        Self(e.to_string())
+    }
+}
+
+/// The turn map of `scenario`'s robot, substrate and base gait `base` (the library's probe,
+/// `TurnMap::probe`, on the scenario's own model, psi up to `control.max_offset_deg`).
+fn turn_map(
+    scenario: &Scenario,
+    control: &ControlSpec,
+    base: GaitParams,
+) -> Result<TurnMap, String> {
+    let links = scenario.robot.link_count();
+    let probe = TurnProbe {
+        max_offset_rad: control.max_offset_deg.to_radians(),
+        ..TurnProbe::default()
+    };
+    TurnMap::probe(
+        |c: GaitCommand| {
+            let gait = CommandedGait::paper(c.kind, links, c.params)
+                .map_err(|e| ProbeError(e.to_string()))?;
+            boxed_plant(scenario, gait).map_err(ProbeError)
+        },
+        base,
+        &probe,
+    )
+    .map_err(|ProbeError(e)| format!("measuring the turn map: {e}"))
+}
+
+/// Checks a `turn_sense` the file gives against the measured `map`.
+fn check_sense(map: &TurnMap, control: &ControlSpec) -> Result<(), String> {
+    if let Some(given) = control.turn_sense {
+        let want = match given {
+            TurnSenseName::Clockwise => TurnSense::PositivePsiTurnsClockwise,
+            TurnSenseName::CounterClockwise => TurnSense::PositivePsiTurnsCounterClockwise,
+        };
+        if map.sense() != want {
+            let (lo, hi) = map.turn_range();
+            let at = |turn: f64| {
+                map.samples()
+                    .find(|&(_, m)| m == turn)
+                    .map_or(f64::NAN, |(p, _)| p.to_degrees())
+            };
+            return Err(format!(
+                "control.turn_sense = \"{}\" disagrees with the measured turn map: the most \
+                 counter-clockwise turn ({:+.3} deg per cycle) is at psi {:+.2} deg and the most \
+                 clockwise ({:+.3}) at psi {:+.2} deg; drop turn_sense (the map is measured) or \
+                 check the substrate",
+                match given {
+                    TurnSenseName::Clockwise => "clockwise",
+                    TurnSenseName::CounterClockwise => "counter-clockwise",
+                },
+                hi.to_degrees(),
+                at(hi),
+                lo.to_degrees(),
+                at(lo),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The heading controller of `control` on the base gait `base`, inverting `map`.
 fn heading_controller(
     control: &ControlSpec,
     base: GaitParams,
+    map: TurnMap,
 ) -> Result<HeadingController, String> {
     let gains = HeadingGains {
         kp: control.kp,
         ki: control.ki,
-        max_offset_rad: control.max_offset_deg.to_radians(),
         rate_hz: control.rate_hz,
     };
-    let sense = match control.turn_sense {
-        TurnSenseName::Clockwise => TurnSense::PositivePsiTurnsClockwise,
-        TurnSenseName::CounterClockwise => TurnSense::PositivePsiTurnsCounterClockwise,
-    };
     let target = control.target_heading_deg.unwrap_or(0.0).to_radians();
-    HeadingController::new(gains, sense, base, target).map_err(|e| e.to_string())
+    HeadingController::new(gains, map, base, target).map_err(|e| e.to_string())
 }
 
 /// The sensor at `control`'s rate: the heading filter spans one gait time scale, with room for
@@ -194,11 +262,12 @@ fn drive<P: Plant + ?Sized>(
     plant: &mut P,
     control: &ControlSpec,
     base: GaitParams,
+    map: TurnMap,
     links: usize,
     time_scale: f64,
 ) -> Result<Report, String> {
     let err = |e: &dyn std::fmt::Display| e.to_string();
-    let heading = heading_controller(control, base)?;
+    let heading = heading_controller(control, base, map)?;
     let mut sensor = sensor(control, links, time_scale)?;
     let limits = RunLimits {
         max_time_s: control.max_time_s,
@@ -245,16 +314,31 @@ pub(crate) struct Looping {
     pub(crate) plant: Box<dyn Plant + Send>,
     /// The controller and the sensor at the controller's rate.
     pub(crate) lp: ClosedLoop<Box<dyn Controller + Send>, Box<Sensor>>,
+    /// The turn map the heading controller inverts.
+    pub(crate) map: TurnMap,
 }
 
 /// Builds the model, the online gait, the controller and the sensor of `scenario` as `nereis
-/// simulate` does.
+/// simulate` does (the turn map measured first).
 pub(crate) fn looping(scenario: &Scenario) -> Result<Looping, String> {
+    looping_with(scenario, None)
+}
+
+/// [`looping`] with the turn map measured already (`None`: measure it).
+fn looping_with(scenario: &Scenario, map: Option<&TurnMap>) -> Result<Looping, String> {
     let control = scenario
         .control
         .as_ref()
         .ok_or_else(|| "no [control] section".to_string())?;
     let (kind, params, links) = paper(scenario)?;
+    let map = match map {
+        Some(m) => m.clone(),
+        None => {
+            let m = turn_map(scenario, control, params)?;
+            check_sense(&m, control)?;
+            m
+        }
+    };
     let cmd = WaveCommand::paper(kind, links, params).map_err(|e| e.to_string())?;
     let plant = match scenario.gait.kind {
         GaitName::Cpg => {
@@ -274,7 +358,7 @@ pub(crate) fn looping(scenario: &Scenario) -> Result<Looping, String> {
             ));
         }
     };
-    let heading = heading_controller(control, params)?;
+    let heading = heading_controller(control, params, map.clone())?;
     let controller: Box<dyn Controller + Send> = match control.kind {
         ControlKind::Heading => Box::new(heading),
         ControlKind::Waypoints => Box::new(
@@ -295,7 +379,7 @@ pub(crate) fn looping(scenario: &Scenario) -> Result<Looping, String> {
         max_time_s: control.max_time_s,
     };
     let lp = ClosedLoop::new(&*plant, controller, sensor, limits).map_err(|e| e.to_string())?;
-    Ok(Looping { plant, lp })
+    Ok(Looping { plant, lp, map })
 }
 
 fn boxed_plant<S: ShapeSource + Send + 'static>(
@@ -334,10 +418,12 @@ pub(crate) fn stream_source(
     scenario.validate().map_err(|e| e.to_string())?;
     let scenario = scenario.clone();
     let mut state = looping(&scenario)?;
+    // Measured once: a restart reuses it.
+    let map = state.map.clone();
     let mut last_t = f64::NEG_INFINITY;
     Ok(move |t: f64, out: &mut [f64]| {
         if t < last_t {
-            state = looping(&scenario)?;
+            state = looping_with(&scenario, Some(&map))?;
         }
         last_t = t;
         let failed =

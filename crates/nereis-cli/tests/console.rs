@@ -1275,7 +1275,6 @@ amplitude_deg = 30.0
 kind = "heading"
 target_heading_deg = 90.0
 max_offset_deg = 10.0
-turn_sense = "counter-clockwise"
 max_time_s = 10.0
 "#;
     let file = write_file(&dir, "heading.toml", heading);

@@ -131,7 +131,6 @@ kind = "heading"
 target_heading_deg = 45.0
 max_offset_deg = 10.0
 max_time_s = 4.0
-turn_sense = "counter-clockwise"
 "#
         ),
     );
@@ -188,8 +187,9 @@ turn_sense = "counter-clockwise"
             }
         }
     }
-    // Steering towards +45 deg holds the offset psi at its 10 deg bound: the joints' mean over
-    // the last second is near 10 deg (the open-loop forward gait's is 0).
+    // Steering towards +45 deg holds the offset psi where the measured turn map turns fastest
+    // (this 5-link robot's turn peaks at 7.5 deg and falls to 10 deg): the joints' mean over the
+    // last second is far from the open-loop forward gait's 0.
     for (j, mean) in last_second.iter().enumerate() {
         assert!(
             mean.to_degrees().abs() > 5.0,
@@ -261,4 +261,40 @@ fn schema_mistakes_are_user_errors() {
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.contains(needle), "{name}: {err}");
     }
+}
+
+/// The turn map is measured before a closed-loop run, and a `turn_sense` that disagrees with it
+/// is refused (exit 2) with the measured table: this 5-link robot under viscous friction
+/// (`c_T / c_N = 4`) turns clockwise for `+psi`, unlike the 11-link one.
+#[test]
+fn a_turn_sense_that_disagrees_with_the_measured_map_is_refused() {
+    let dir = tempdir("sense");
+    let file = write(
+        &dir,
+        "heading.toml",
+        &format!(
+            r#"{VISCOUS4}
+[robot]
+links = 5
+[gait]
+kind = "forward"
+amplitude_deg = 30.0
+[control]
+kind = "heading"
+target_heading_deg = 45.0
+max_offset_deg = 10.0
+max_time_s = 1.0
+turn_sense = "counter-clockwise"
+"#
+        ),
+    );
+    let out = nereis(&["simulate", &file]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains(
+            "control.turn_sense = \"counter-clockwise\" disagrees with the measured turn map"
+        ) && err.contains("(+0.641 deg per cycle) is at psi -7.50 deg"),
+        "{err}"
+    );
 }

@@ -101,8 +101,9 @@ function controlSpec() {
     kind,
     kp: num("kp"), ki: num("ki"), rate_hz: num("control-rate"),
     max_offset_deg: num("max-offset"), max_time_s: num("max-time"),
-    turn_sense: $("turn-sense").value,
   };
+  // Empty: the turn map is measured (a given sense is checked against it).
+  if ($("turn-sense").value) c.turn_sense = $("turn-sense").value;
   if (kind === "waypoints") {
     c.waypoints = state.waypoints;
     c.arrival_radius_m = num("arrival-radius");
@@ -639,7 +640,7 @@ async function init() {
       ["max-time", "max_time_s"], ["arrival-radius", "arrival_radius_m"], ["target-heading", "target_heading_deg"]]) {
       if (c[key] !== undefined) $(id).value = c[key];
     }
-    if (c.turn_sense) $("turn-sense").value = c.turn_sense;
+    $("turn-sense").value = c.turn_sense || "";
   }
   $("waypoints").value = waypointsText();
   $("max-time").max = info.limits.control_time_s;
