@@ -29,6 +29,13 @@
 //! (`crates/nereis-cli`), and the paper's studies and SVG figures (`crates/nereis-paper`, driven
 //! by `examples/`).
 //!
+//! **Start pose.** `dynamics::Simulation::new` takes the central link's pose (`Pose::identity()`
+//! leaves a bent start shape's body axis off `+x`: 53 deg for the 11-link forward gait at A 30 deg).
+//! Every front end starts with the body axis along the heading instead: take the pose from
+//! [`dynamics::Chain::body_axis_start`] (the closed loops' start; see `chain-dynamics`' "Start
+//! pose"); scenarios' open-loop runs and Python's `Simulation` also turn it so that the first
+//! cycle's mean body axis is along the heading (`[start] heading = "mean-axis"`, the default).
+//!
 //! # Example: the stride of the 11-link robot, polychaete-like against eel-like
 //!
 //! With viscous drag (3), a larger tangential coefficient makes the body move the way its wave

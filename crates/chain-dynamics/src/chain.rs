@@ -199,4 +199,83 @@ impl Chain {
     pub fn body_length(&self) -> f64 {
         self.body_length
     }
+
+    /// The body axis (rad) relative to the central link for the joint angles `phi` (rad,
+    /// length `N - 1`): the angle of `sum_i L_i t_i` (model page §8; what
+    /// `nereis_control::Sensor` reads as the heading) with the central link along `+x`; 0 if
+    /// the sum vanishes.
+    ///
+    /// # Errors
+    /// [`ChainError::JointCountMismatch`] if `phi` has another length than `N - 1`.
+    pub fn body_axis_angle(&self, phi: &[f64]) -> Result<f64, ChainError> {
+        let n = self.links.len();
+        if phi.len() != n - 1 {
+            return Err(ChainError::JointCountMismatch {
+                chain: n - 1,
+                other: phi.len(),
+            });
+        }
+        // th_{k+1} = th_k + phi_k (0-based: link k+1 = link k + phi[k]), th_c = 0.
+        let c = self.central;
+        let mut th = vec![0.0; n];
+        for k in c..n - 1 {
+            th[k + 1] = th[k] + phi[k];
+        }
+        for k in (0..c).rev() {
+            th[k] = th[k + 1] - phi[k];
+        }
+        let (mut sx, mut sy) = (0.0, 0.0);
+        for (link, t) in self.links.iter().zip(&th) {
+            sx += link.length * t.cos();
+            sy += link.length * t.sin();
+        }
+        Ok(if sx == 0.0 && sy == 0.0 {
+            0.0
+        } else {
+            sy.atan2(sx)
+        })
+    }
+
+    /// **The start-pose helper.** The pose of the central link (what [`Simulation::new`] and
+    /// [`QuasiStatic::new`] take) that puts the body axis of the shape `gait(0)` along
+    /// `heading_rad` (world frame, CCW from `+x`) with the central link's centre at
+    /// `(x_m, y_m)`: the default start of every front end's closed loop (`nereis simulate` of a
+    /// scenario with `[control]`, the console, `nereis_metrics::Scenario::start_pose` with
+    /// `heading = "mean-axis"`), so that the sensed heading starts at `heading_rad`. Open-loop
+    /// scenario runs (`Scenario::build`, Python's `Simulation` and `Scenario.simulate`) go one
+    /// step further and turn this pose so that the first cycle's mean body axis is along the
+    /// angle.
+    ///
+    /// [`Simulation::new`]: crate::Simulation::new
+    /// [`QuasiStatic::new`]: crate::QuasiStatic::new
+    ///
+    /// # Example
+    /// ```
+    /// use chain_dynamics::Chain;
+    /// use gaits::{PaperGait, ShapeTrajectory, one_wavelength_phase_lag};
+    ///
+    /// let chain = Chain::prototype_11_link();
+    /// let gait = PaperGait::forward_deg(11, 30.0, 1.0, one_wavelength_phase_lag(11)).unwrap();
+    /// let pose = chain.body_axis_start(&gait, 0.0, 0.0, 0.0).unwrap();
+    /// let mut phi = vec![0.0; 10];
+    /// gait.angles(0.0, &mut phi).unwrap();
+    /// // The central link is turned back by the shape's body axis.
+    /// approx::assert_relative_eq!(pose.theta(), -chain.body_axis_angle(&phi).unwrap());
+    /// ```
+    ///
+    /// # Errors
+    /// The gait's error at `t = 0`, and [`ChainError::JointCountMismatch`] if its joint count
+    /// is not the chain's.
+    pub fn body_axis_start(
+        &self,
+        gait: &(impl gaits::ShapeTrajectory + ?Sized),
+        x_m: f64,
+        y_m: f64,
+        heading_rad: f64,
+    ) -> Result<lie_se2::Pose, ChainError> {
+        let mut phi = vec![0.0; self.links.len() - 1];
+        gait.angles(0.0, &mut phi)?;
+        let axis = self.body_axis_angle(&phi)?;
+        Ok(lie_se2::Pose::new(x_m, y_m, heading_rad - axis))
+    }
 }

@@ -48,6 +48,18 @@
 //! laws' choice. [`QuasiStatic`] is the inertia-free fast path (model page §7): the viscous
 //! resistive connection, and the Coulomb box law by convex dissipation minimisation.
 //!
+//! ## Start pose
+//! [`Simulation::new`] and [`QuasiStatic::new`] take the pose of the **central link**
+//! (`Pose::identity()`: the central link's centre at the origin, along `+x`; the body axis of a
+//! bent start shape is then off `+x`, by 53 deg for the 11-link robot's forward gait at A 30 deg,
+//! and so is the heading `nereis_control::Sensor` reads). The front ends start elsewhere by
+//! default, and [`Chain::body_axis_start`] gives their pose: the body axis of the shape at
+//! `t = 0` along a heading (what every closed loop starts from: `nereis simulate` with
+//! `[control]`, the console, `nereis_metrics::Scenario::start_pose`). Open-loop scenario runs
+//! (`nereis simulate`, `nereis_metrics::Scenario::build`, Python's `Scenario.simulate()` and
+//! `Simulation`) then turn it so that the first cycle's mean body axis is along the heading
+//! (`[start] heading = "mean-axis"`, the default).
+//!
 //! ## Exact stick-slip (opt-in, fixed steps)
 //! [`Simulation::with_stick_slip`]`(`[`StickSlip::Exact`]`)` replaces the regularisation band of
 //! the Coulomb-type laws by an exact solve of each implicit step (model page §9): the step is the

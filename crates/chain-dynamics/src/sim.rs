@@ -607,7 +607,8 @@ pub(crate) const BDF2_ESTIMATE: f64 = 2.0 / 11.0;
 
 impl<G: ShapeTrajectory> Simulation<G> {
     /// A simulation starting at `t = 0` with the central link at `initial_pose` and the given
-    /// initial velocity.
+    /// initial velocity. To start with the body axis along a heading, as the front ends do,
+    /// take `initial_pose` from [`Chain::body_axis_start`] (see the crate page's "Start pose").
     ///
     /// # Errors
     /// [`ChainError::JointCountMismatch`] if the gait's joint count is not the chain's,

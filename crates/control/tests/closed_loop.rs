@@ -485,3 +485,55 @@ fn a_reversing_map_is_inverted_on_its_outer_branches() {
     assert_relative_eq!(c.step(0.0, -1.0), d(-7.5), epsilon = 1e-15);
     assert_relative_eq!(c.step(0.02, 1.0), d(7.5), epsilon = 1e-15);
 }
+
+/// The start-pose helper puts the sensed heading (the Sensor's body axis, computed from the link
+/// poses) on the asked angle at `t = 0`, for either model, and it is the pose a scenario's closed
+/// loop starts from; `Pose::identity()` leaves the start shape's body axis off `+x`.
+#[test]
+fn the_start_pose_helper_puts_the_sensed_heading_on_the_asked_angle() {
+    let chain = Chain::prototype_11_link();
+    let g = gait(GaitKind::Forward, base(30.0));
+    let mut sensor = Sensor::new(11, 0.02, 1.0).unwrap();
+    let identity = Simulation::new(
+        chain.clone(),
+        sand(&chain),
+        g.clone(),
+        Accuracy::default(),
+        Pose::identity(),
+        InitialVelocity::Rest,
+    )
+    .unwrap();
+    let off = sensor.read(&identity, 1.0).unwrap().body_axis_rad;
+    eprintln!("Pose::identity(): sensed heading {} deg", off.to_degrees());
+    assert!(off.abs() > 0.5, "{off}");
+    for heading in [0.0, 0.3, -2.0] {
+        let pose = chain.body_axis_start(&g, 0.1, -0.2, heading).unwrap();
+        let sim = Simulation::new(
+            chain.clone(),
+            sand(&chain),
+            g.clone(),
+            Accuracy::default(),
+            pose,
+            InitialVelocity::Rest,
+        )
+        .unwrap();
+        let mut sensor = Sensor::new(11, 0.02, 1.0).unwrap();
+        let s = sensor.read(&sim, 1.0).unwrap();
+        assert_relative_eq!(wrap(s.body_axis_rad - heading), 0.0, epsilon = 1e-12);
+        assert_relative_eq!(s.heading_rad, s.body_axis_rad, epsilon = 1e-15);
+        let centre = s.link_poses[chain.central_link()].translation();
+        assert_relative_eq!(centre.x, 0.1, epsilon = 1e-15);
+        assert_relative_eq!(centre.y, -0.2, epsilon = 1e-15);
+        let qs = QuasiStatic::new(
+            chain.clone(),
+            viscous(&chain, 0.88, 0.22),
+            g.clone(),
+            Accuracy::default(),
+            pose,
+        )
+        .unwrap();
+        let mut sensor = Sensor::new(11, 0.02, 1.0).unwrap();
+        let b = sensor.read(&qs, 1.0).unwrap().body_axis_rad;
+        assert_relative_eq!(wrap(b - heading), 0.0, epsilon = 1e-12);
+    }
+}

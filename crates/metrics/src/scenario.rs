@@ -1512,28 +1512,9 @@ impl Start {
 
 /// The angle of `sum_i L_i t_i` at `t = 0` in the central link's frame (rad).
 fn body_axis_angle(chain: &Chain, gait: &dyn ShapeTrajectory) -> Result<f64, MetricsError> {
-    let n = chain.link_count();
-    let mut phi = vec![0.0; n - 1];
+    let mut phi = vec![0.0; chain.link_count() - 1];
     gait.angles(0.0, &mut phi)?;
-    let c = chain.central_link();
-    // th_{i+1} = th_i + phi_i (0-based: link k+1 = link k + phi[k]), th_c = 0.
-    let mut th = vec![0.0; n];
-    for k in c..n - 1 {
-        th[k + 1] = th[k] + phi[k];
-    }
-    for k in (0..c).rev() {
-        th[k] = th[k + 1] - phi[k];
-    }
-    let (mut sx, mut sy) = (0.0, 0.0);
-    for (link, t) in chain.links().iter().zip(&th) {
-        sx += link.length() * t.cos();
-        sy += link.length() * t.sin();
-    }
-    Ok(if sx == 0.0 && sy == 0.0 {
-        0.0
-    } else {
-        sy.atan2(sx)
-    })
+    Ok(chain.body_axis_angle(&phi)?)
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -286,7 +286,10 @@ fn record(
     Ok(rec)
 }
 
-/// Every time step of a run from rest (the central link starts at the origin, heading 0).
+/// Every time step of a run from rest, placed as the scenario's `start` says: by default
+/// (`start.heading = "mean-axis"`) the mean body axis over the first cycle along +x, so the
+/// central link's angle `pose[0, 2]` is not 0 (-0.555 rad for the 11-link forward gait,
+/// A 30 deg, on fine sand); with `"central-link"` the central link starts at `start.pose`.
 ///
 /// Attributes:
 ///     time_s: float64 array (T,), time (s).

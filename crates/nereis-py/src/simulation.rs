@@ -4,7 +4,7 @@ use nereis::dynamics::{
     ChainError, Environment, InitialVelocity, Locomotor, QuasiStatic, Simulation,
 };
 use nereis::gaits::PaperGait;
-use nereis::metrics::{GaitName, GaitSpec, MetricsError, ModelKind, Scenario};
+use nereis::metrics::{GaitName, GaitSpec, Heading, MetricsError, ModelKind, Scenario};
 use nereis::se2::Pose;
 use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1, PyArray2};
@@ -22,8 +22,9 @@ enum Model {
 
 impl Model {
     /// The scenario's model at `t = 0` under a commanded gait that starts as the scenario's
-    /// gait: at rest, the central link at the `[start]` pose (`[x, y, theta]`, read as
-    /// `heading = "central-link"`).
+    /// gait: at rest, placed as `[start]` says, at the pose `Scenario::build` starts from (the
+    /// one `Scenario.simulate()` and `nereis simulate` run; by default `heading = "mean-axis"`,
+    /// the first cycle's mean body axis along `start.pose`'s angle).
     fn build(s: &Scenario) -> PyResult<Self> {
         let err = |e: MetricsError| value_error(format!("invalid scenario: {e}"));
         let chain = s.robot.chain().map_err(err)?;
@@ -32,8 +33,7 @@ impl Model {
         let gait = CommandedGait::new(s.gait.gait(s.robot.links).map_err(err)?)
             .map_err(|e| value_error(format!("invalid scenario: {e}")))?;
         let accuracy = s.simulation.accuracy().map_err(err)?;
-        let [x, y, theta] = s.start.pose;
-        let pose = Pose::new(x, y, theta);
+        let pose = start_pose(s).map_err(err)?;
         Ok(match s.simulation.model {
             ModelKind::Dynamic => Model::Dynamic(Box::new(
                 Simulation::new(chain, env, gait, accuracy, pose, InitialVelocity::Rest)
@@ -67,13 +67,28 @@ impl Model {
     }
 }
 
+/// The central link's pose at `t = 0` of the scenario's own run (`Scenario::build`): `[start]`
+/// as given for `heading = "central-link"`; for `"mean-axis"` (the default) turned so that the
+/// first cycle's mean body axis is along the angle (a probe cycle, as `nereis simulate` runs).
+fn start_pose(s: &Scenario) -> Result<Pose, MetricsError> {
+    if s.start.heading == Heading::CentralLink {
+        let [x, y, theta] = s.start.pose;
+        return Ok(Pose::new(x, y, theta));
+    }
+    Ok(s.build()?.0.pose())
+}
+
 /// A simulation of a scenario's robot, advanced by the caller in chunks of any length, whose
 /// gait commands can be changed between chunks (a Python controller or an RL loop at its own
 /// rate, with no Python callback inside the integrator).
 ///
-/// `Simulation(scenario)` starts at t = 0 s from rest with the central link at the scenario's
-/// `start.pose` (`[x_m, y_m, theta_rad]`, default the origin along +x; the angle is the central
-/// link's, as with `start.heading = "central-link"`). Paper gaits only (forward, turning,
+/// `Simulation(scenario)` starts at t = 0 s from rest where the scenario's own run starts
+/// (`Scenario.simulate()`, `nereis simulate`): `start.pose` is `[x_m, y_m, theta_rad]` (default
+/// the origin and 0), and with `start.heading = "mean-axis"` (the default) the body is placed
+/// so that its mean body axis over the first cycle points along theta (the central link's angle
+/// `pose()[2]` is then not theta: -0.555 rad for the 11-link forward gait, A 30 deg, on fine
+/// sand); with
+/// `"central-link"` the central link is at `start.pose`. Paper gaits only (forward, turning,
 /// rotation, parking).
 /// `set_amplitude(deg)`, `set_frequency(hz)`, `set_phase_lag(rad)`, `set_offset(deg)`,
 /// `set_kind(name)` check their value with the scenario file's checks (`ValueError` with its

@@ -148,6 +148,44 @@ def test_without_commands_it_follows_the_scenario_run() -> None:
     assert sim.joint_angles().shape == (4,) and sim.link_forces().shape == (5, 2)
 
 
+SAND = {"substrate": {"preset": "fine-sand-single-blade-transverse"}, "gait": {"amplitude_deg": 30.0}}
+
+
+def first_cycle_mean_axis(r: Any) -> float:
+    """The angle (rad) of the first cycle's mean body axis of a recorded run: the cycle mean
+    (trapezoidal, over the recorded steps) of the centre of link N - 1 minus that of link 0."""
+    per_cycle = (len(r.trajectory.time_s) - 1) // r.cycles
+    c = r.trajectory.link_centres_m[: per_cycle + 1]
+    e = c[:, -1] - c[:, 0]
+    m = 0.5 * (e[:-1] + e[1:]).mean(axis=0)
+    return math.atan2(m[1], m[0])
+
+
+@pytest.mark.parametrize("scenario", [SAND, QS], ids=["fine-sand-11", "viscous-5-quasi-static"])
+def test_simulation_starts_where_the_scenario_run_starts(scenario: dict[str, Any]) -> None:
+    # The default start (start.heading = "mean-axis"): Simulation(s) starts at the pose and the
+    # link centres of s.simulate()'s run (it put the central link along +x before).
+    s = nereis.Scenario.from_dict(scenario)
+    r = s.simulate(trajectory=True)
+    assert r.trajectory is not None
+    sim = nereis.Simulation(s)
+    assert sim.pose() == pytest.approx(r.trajectory.pose[0], abs=1e-12)
+    assert sim.link_centres() == pytest.approx(r.trajectory.link_centres_m[0], abs=1e-12)
+
+
+def test_the_trajectory_starts_as_its_docstring_says() -> None:
+    # Trajectory's docstring: the first cycle's mean body axis along +x, so pose[0, 2] is not 0
+    # (-0.555 rad for the 11-link forward gait, A 30 deg, on fine sand).
+    r = nereis.Scenario.from_dict(SAND).simulate(trajectory=True)
+    assert r.trajectory is not None
+    assert abs(first_cycle_mean_axis(r)) < 1e-9
+    assert r.trajectory.pose[0, 2] == pytest.approx(-0.555, abs=5e-4)
+    assert "pose[0, 2]" in (nereis.Trajectory.__doc__ or "")
+    # With start.heading = "central-link" the central link starts along start.pose's angle.
+    central = nereis.Scenario.from_dict(dict(SAND, start={"heading": "central-link", "pose": [0.0, 0.0, 0.3]}))
+    assert nereis.Simulation(central).pose() == pytest.approx([0.0, 0.0, 0.3], abs=1e-15)
+
+
 def test_quasi_static_viscous_stride_is_rate_independent() -> None:
     # Without inertia a viscous body moves the same distance per cycle at any frequency, so
     # doubling f doubles the distance per second.

@@ -13,7 +13,11 @@ FloatArray = npt.NDArray[np.float64]
 AxisValues = Union[npt.ArrayLike, Sequence[str], Sequence[Mapping[str, Any]]]
 
 class Trajectory:
-    """Every time step of a run: time (s), central-link pose (x m, y m, theta rad), link centres (m)."""
+    """Every time step of a run: time (s), central-link pose (x m, y m, theta rad), link centres (m).
+
+    The run starts where the scenario's ``start`` places it: by default (``heading = "mean-axis"``)
+    the first cycle's mean body axis along +x, so ``pose[0, 2]`` is not 0 (-0.555 rad for the
+    default 11-link forward gait)."""
 
     @property
     def time_s(self) -> FloatArray: ...
@@ -158,7 +162,10 @@ class Gait:
     def angles(self, t: npt.NDArray[np.float64]) -> FloatArray: ...
 
 class Simulation:
-    """A run advanced by the caller; gait commands apply at the next ``advance``."""
+    """A run advanced by the caller; gait commands apply at the next ``advance``.
+
+    It starts where ``Scenario.simulate()`` (and ``nereis simulate``) start: placed as the
+    scenario's ``start`` says, by default the first cycle's mean body axis along +x."""
 
     def __init__(self, scenario: Scenario) -> None: ...
     def advance(self, duration_s: float) -> None:
