@@ -186,10 +186,10 @@ fn hold_from(error_deg: f64, settle_s: f64, end_s: f64) -> f64 {
 }
 
 /// The start error is taken out and the heading then held: within 1 deg of the target from 15
-/// to 40 s (the controller starts at 1 s). Measured: within 0.25 deg from 12 s on. The former
-/// controller (PI on psi with one sign, `TurnSense::PositivePsiTurnsClockwise`), run the same
-/// way, crept along the zero crossing at psi 6.8 deg and was still 1.6, 2.3 and 3.7 deg off at
-/// 15 s.
+/// to 40 s (the controller starts at 1 s). Measured: worst 0.07, 0.15 and 0.07 deg over 15-40 s.
+/// The former controller (PI on psi with one sign, `TurnSense::PositivePsiTurnsClockwise`), run
+/// the same way on the code before the turn map, crept along the zero crossing at psi 6.8 deg:
+/// worst 1.67, 2.32 and 3.75 deg over 15-40 s.
 #[test]
 fn the_heading_is_held_on_fine_sand_from_start_errors_of_5_45_and_120_deg() {
     for error in [5.0, -45.0, 120.0] {
