@@ -29,6 +29,23 @@ pub enum ControlError {
         /// What is wrong.
         reason: &'static str,
     },
+    /// A turn sense given by the user disagrees with the measured turn map
+    /// (`TurnMap::check_sense`).
+    #[error(
+        "the measured turn map turns the other way: the most counter-clockwise turn \
+         ({ccw_turn_deg:+.3} deg per cycle) is at psi {ccw_psi_deg:+.2} deg and the most \
+         clockwise ({cw_turn_deg:+.3}) at psi {cw_psi_deg:+.2} deg"
+    )]
+    TurnSenseMismatch {
+        /// The most counter-clockwise turn (deg per cycle).
+        ccw_turn_deg: f64,
+        /// Its offset (deg).
+        ccw_psi_deg: f64,
+        /// The most clockwise turn (deg per cycle).
+        cw_turn_deg: f64,
+        /// Its offset (deg).
+        cw_psi_deg: f64,
+    },
     /// The model failed.
     #[error(transparent)]
     Chain(#[from] ChainError),

@@ -390,6 +390,25 @@ impl TurnMap {
         }
     }
 
+    /// Checks a sense the user states against the map's [`sense`](Self::sense).
+    ///
+    /// # Errors
+    /// [`ControlError::TurnSenseMismatch`] (naming where the map turns most each way) if they
+    /// differ.
+    pub fn check_sense(&self, given: TurnSense) -> Result<(), ControlError> {
+        if self.sense() == given {
+            return Ok(());
+        }
+        let (lo, hi) = extremes(&self.turn_rad_per_cycle);
+        let deg = |v: f64| v.to_degrees();
+        Err(ControlError::TurnSenseMismatch {
+            ccw_turn_deg: deg(self.turn_rad_per_cycle[hi]),
+            ccw_psi_deg: deg(self.psi_rad[hi]),
+            cw_turn_deg: deg(self.turn_rad_per_cycle[lo]),
+            cw_psi_deg: deg(self.psi_rad[lo]),
+        })
+    }
+
     /// Whether the turn reverses: the map is not strictly monotonic over its offsets.
     pub fn reverses(&self) -> bool {
         let m = &self.turn_rad_per_cycle;

@@ -481,6 +481,19 @@ fn a_reversing_map_is_inverted_on_its_outer_branches() {
     assert_eq!(map.branch_offsets(false), (d(-7.5), d(7.5)));
     assert_eq!(map.branch_offsets(true), (d(-7.5), d(7.5)));
     assert_eq!(map.turn_range(), (d(-0.64), d(0.64)));
+    // +psi turns clockwise here: a counter-clockwise claim is refused, naming the extremes.
+    assert!(
+        map.check_sense(TurnSense::PositivePsiTurnsClockwise)
+            .is_ok()
+    );
+    let e = map
+        .check_sense(TurnSense::PositivePsiTurnsCounterClockwise)
+        .unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("(+0.640 deg per cycle) is at psi -7.50 deg"),
+        "{e}"
+    );
     let mut c = HeadingController::new(gains, map, base(30.0), 0.0).unwrap();
     assert_relative_eq!(c.step(0.0, -1.0), d(-7.5), epsilon = 1e-15);
     assert_relative_eq!(c.step(0.02, 1.0), d(7.5), epsilon = 1e-15);

@@ -203,37 +203,24 @@ fn turn_map(
     .map_err(|ProbeError(e)| format!("measuring the turn map: {e}"))
 }
 
-/// Checks a `turn_sense` the file gives against the measured `map`.
+/// Checks a `turn_sense` the file gives against the measured `map` (`TurnMap::check_sense`).
 fn check_sense(map: &TurnMap, control: &ControlSpec) -> Result<(), String> {
-    if let Some(given) = control.turn_sense {
-        let want = match given {
-            TurnSenseName::Clockwise => TurnSense::PositivePsiTurnsClockwise,
-            TurnSenseName::CounterClockwise => TurnSense::PositivePsiTurnsCounterClockwise,
-        };
-        if map.sense() != want {
-            let (lo, hi) = map.turn_range();
-            let at = |turn: f64| {
-                map.samples()
-                    .find(|&(_, m)| m == turn)
-                    .map_or(f64::NAN, |(p, _)| p.to_degrees())
-            };
-            return Err(format!(
-                "control.turn_sense = \"{}\" disagrees with the measured turn map: the most \
-                 counter-clockwise turn ({:+.3} deg per cycle) is at psi {:+.2} deg and the most \
-                 clockwise ({:+.3}) at psi {:+.2} deg; drop turn_sense (the map is measured) or \
-                 check the substrate",
-                match given {
-                    TurnSenseName::Clockwise => "clockwise",
-                    TurnSenseName::CounterClockwise => "counter-clockwise",
-                },
-                hi.to_degrees(),
-                at(hi),
-                lo.to_degrees(),
-                at(lo),
-            ));
-        }
-    }
-    Ok(())
+    let Some(given) = control.turn_sense else {
+        return Ok(());
+    };
+    let (sense, name) = match given {
+        TurnSenseName::Clockwise => (TurnSense::PositivePsiTurnsClockwise, "clockwise"),
+        TurnSenseName::CounterClockwise => (
+            TurnSense::PositivePsiTurnsCounterClockwise,
+            "counter-clockwise",
+        ),
+    };
+    map.check_sense(sense).map_err(|e| {
+        format!(
+            "control.turn_sense = \"{name}\" disagrees with the measured turn map: {e}; drop \
+             turn_sense (the map is measured) or check the substrate"
+        )
+    })
 }
 
 /// The heading controller of `control` on the base gait `base`, inverting `map`.
