@@ -95,7 +95,7 @@ impl HeadingGains {
 /// w   = clamp(kp e + ki I, f r_min, f r_max)              (commanded heading rate, rad/s)
 /// I  += e dt  only while w is not clamped, or when e drives it back inside (anti-windup by
 ///             conditional integration)
-/// psi = map^-1(w / f)  on an outer branch of the map     (rad)
+/// psi = map^-1(w / f)  on one of the two branches (below) (rad)
 /// ```
 ///
 /// `f` is the base gait's frequency and `[r_min, r_max]` the turns per cycle the map reaches

@@ -444,7 +444,7 @@ fn the_pi_output_is_clamped_and_does_not_wind_up() {
     assert!(psi > -max, "{psi}");
 }
 
-/// The controller inverts a reversing map on its outer branches, with hysteresis: a table shaped
+/// The controller inverts a reversing map on its two branches, with hysteresis: a table shaped
 /// like fine sand's (weakly counter-clockwise for small +psi, strongly clockwise beyond).
 #[test]
 fn a_reversing_map_is_inverted_on_its_outer_branches() {
