@@ -529,7 +529,7 @@ fn to_port<S: AngleSource>(
 ) -> Result<(), CliError> {
     Err(CliError::user(format!(
         "--port {port}: this nereis was built without serial ports; rebuild with \
-         `--features serialport` (e.g. cargo install --path crates/nereis-cli --features \
-         serialport), or use --capture FILE for a dry run"
+         `--features serialport` (e.g. cargo install --locked --path crates/nereis-cli \
+         --features serialport), or use --capture FILE for a dry run"
     )))
 }

@@ -1388,3 +1388,40 @@ fn capped_servo_runs_wrong_array_lengths_and_coasting_bodies() {
     assert_eq!(v["slow_relaxation"], serde_json::json!(true));
     assert!(stderr(&o).contains("barely resists"), "{}", stderr(&o));
 }
+
+/// Issue 30 (8): the README said `cargo install --path crates/nereis-cli`, which re-resolves
+/// the dependencies to the newest semver-compatible versions instead of the tested
+/// `Cargo.lock`. Every `cargo install --path` the README, the docs and the command's own
+/// messages show is `--locked`.
+#[test]
+fn every_install_of_the_command_from_the_repository_is_locked() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let mut files = vec![
+        root.join("README.md"),
+        root.join("crates/nereis-py/README.md"),
+    ];
+    for dir in ["docs", "crates/nereis-cli/src"] {
+        for entry in std::fs::read_dir(root.join(dir)).unwrap() {
+            let p = entry.unwrap().path();
+            if p.extension().is_some_and(|e| e == "md" || e == "rs") {
+                files.push(p);
+            }
+        }
+    }
+    let mut seen = 0;
+    for f in files.iter().filter(|f| f.exists()) {
+        // Joined lines: a message's string may continue `cargo install ... \` on the next line.
+        let text = std::fs::read_to_string(f).unwrap().replace("\\\n", " ");
+        for line in text
+            .lines()
+            .filter(|l| l.contains("cargo install") && l.contains("--path"))
+        {
+            seen += 1;
+            assert!(line.contains("--locked"), "{}: {line}", f.display());
+        }
+    }
+    assert!(
+        seen >= 2,
+        "the README's and the serial-port message's install lines"
+    );
+}
