@@ -185,6 +185,18 @@ pub enum MetricsError {
         /// rayon's message.
         message: String,
     },
+    /// A trajectory would have more rows than its bound allows ([`crate::Trajectory::plan`]);
+    /// refused before any row.
+    #[error(
+        "the trajectory would have {rows} rows, more than the bound of {max_rows} rows \
+         (sample at a lower rate, or raise the bound)"
+    )]
+    TrajectoryTooLong {
+        /// The rows the trajectory would have.
+        rows: u64,
+        /// The bound.
+        max_rows: u64,
+    },
     /// The simulation failed.
     #[error(transparent)]
     Chain(#[from] chain_dynamics::ChainError),

@@ -177,6 +177,7 @@ mod report;
 mod scenario;
 mod sweep;
 mod torques;
+mod trajectory;
 
 pub use actuators::{
     ActuatorModel, ActuatorsSpec, JointServo, ServoSpec, servo_model, servo_tracking,
@@ -206,6 +207,7 @@ pub use sweep::{
     write_csv,
 };
 pub use torques::JointRequirements;
+pub use trajectory::{DEFAULT_MAX_TRAJECTORY_ROWS, Sampling, Trajectory, TrajectoryRow};
 
 /// Maximum size of a scenario file the readers accept (bytes): 1 MiB.
 pub const MAX_SCENARIO_BYTES: u64 = 1 << 20;

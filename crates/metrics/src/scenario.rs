@@ -1936,7 +1936,7 @@ impl Scenario {
 
     /// Builds the model at `t = 0` placed with the pose `pose` for the central link (the
     /// `[start]` angle is not applied), and the gait's wave direction.
-    fn build_at(
+    pub(crate) fn build_at(
         &self,
         pose: impl Fn(&Chain, &dyn ShapeTrajectory) -> Result<Pose, MetricsError>,
     ) -> Result<(Box<dyn Locomotor + Send>, Option<WaveDirection>), MetricsError> {
@@ -2030,7 +2030,7 @@ impl Scenario {
 
     /// The first guess of the start pose: the `[start]` pose for `central-link`; for
     /// `mean-axis`, the body axis at `t = 0` along the angle.
-    fn first_pose(
+    pub(crate) fn first_pose(
         &self,
     ) -> impl Fn(&Chain, &dyn ShapeTrajectory) -> Result<Pose, MetricsError> + '_ {
         |chain, gait| {
@@ -2044,7 +2044,7 @@ impl Scenario {
 
     /// The rotation (rad) that turns the first cycle's mean body axis `e` (a unit vector) onto
     /// the `[start]` angle: 0 for `central-link`.
-    fn mean_axis_correction(&self, first_cycle_axis: [f64; 2]) -> f64 {
+    pub(crate) fn mean_axis_correction(&self, first_cycle_axis: [f64; 2]) -> f64 {
         match self.start.heading {
             Heading::CentralLink => 0.0,
             Heading::MeanAxis => {

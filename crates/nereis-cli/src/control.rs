@@ -42,6 +42,7 @@ pub fn run(
     scenario: &Scenario,
     json: bool,
     trajectory: Option<&Path>,
+    trajectory_options: &crate::simulate::TrajectoryOptions,
     verify: bool,
 ) -> Result<(), CliError> {
     let user = |m: String| CliError::user(format!("{}: {m}", path.display()));
@@ -50,6 +51,13 @@ pub fn run(
     if verify {
         return Err(user(
             "--verify compares steady-state cycles; a [control] run has none (drop --verify)"
+                .into(),
+        ));
+    }
+    if trajectory_options.sample_hz.is_some() {
+        return Err(user(
+            "--sample-hz: a [control] run's trajectory has one row per control tick \
+             (control.rate_hz); drop --sample-hz"
                 .into(),
         ));
     }
@@ -98,6 +106,15 @@ pub fn run(
         }
     };
     if let Some(out) = trajectory {
+        let max_rows = trajectory_options.max_rows;
+        if report.rows.len() as u64 > max_rows {
+            return Err(CliError::user(format!(
+                "--trajectory {}: the trajectory would have {} rows (one a control tick), more \
+                 than --max-rows {max_rows}; nothing was written (raise --max-rows)",
+                out.display(),
+                report.rows.len()
+            )));
+        }
         write_rows(&report.rows, out, path)?;
     }
     let s = &report.summary;

@@ -10,8 +10,9 @@
 //! * `nereis simulate SCENARIO.toml [--json] [--trajectory FILE.csv]`: runs whole gait cycles
 //!   from rest to the steady state and prints the steady cycle's metrics (stride, velocity,
 //!   power, efficiency, head-link force, heading change and lateral displacement per cycle);
-//!   `--json` prints exactly one JSON object; `--trajectory` writes every time step of the whole
-//!   run (time, central-link pose, every link's centre); `--torques` adds a table of each
+//!   `--json` prints exactly one JSON object; `--trajectory` writes the start and every step of the
+//!   whole run (time, central-link pose, every link's centre; `--sample-hz HZ` for rows at a
+//!   set rate, `--max-rows N` the bound refused before writing, default 200,000); `--torques` adds a table of each
 //!   joint's peak and RMS torque, peak speed and power (in `--json` always, as `joint_*` arrays).
 //! * `nereis sweep SCENARIO.toml --vary KEY=START:STOP:COUNT [--vary ...] --out FILE.csv
 //!   [--shard K/N] [--resume [--retry-failed]] [--threads N]`: a grid over any numeric key of the
@@ -99,9 +100,26 @@ enum Command {
         /// Print exactly one JSON object on stdout.
         #[arg(long)]
         json: bool,
-        /// Write every time step of the run (time, pose, link centres) to this CSV file.
+        /// Write the run's trajectory (time, pose, link centres) to this CSV file: a row at the
+        /// start and one after every step the run took (under error control the steps it
+        /// chose), or with --sample-hz rows at that rate. A [control] run writes one row per
+        /// control tick.
         #[arg(long, value_name = "FILE.csv")]
         trajectory: Option<PathBuf>,
+        /// With --trajectory: rows at t = k / HZ instead of one a step (the model lands on
+        /// each sample time with advance_to, so under error control its steps are cut there
+        /// and the trajectory's run is not step for step the measured one).
+        #[arg(long, value_name = "HZ", requires = "trajectory")]
+        sample_hz: Option<f64>,
+        /// With --trajectory: refuse, before writing anything, a trajectory of more than N
+        /// rows (each row 4 + 2 x links numbers, some 500 bytes for 11 links).
+        #[arg(
+            long,
+            value_name = "N",
+            default_value_t = nereis::metrics::DEFAULT_MAX_TRAJECTORY_ROWS,
+            requires = "trajectory"
+        )]
+        max_rows: u64,
         /// Re-run at 10x tighter accuracy and report each metric's difference.
         #[arg(long)]
         verify: bool,
@@ -158,9 +176,21 @@ fn run(cli: Cli) -> Result<(), CliError> {
             scenario,
             json,
             trajectory,
+            sample_hz,
+            max_rows,
             verify,
             torques,
-        } => simulate::run(&scenario, json, trajectory.as_deref(), verify, torques),
+        } => simulate::run(
+            &scenario,
+            json,
+            trajectory.as_deref(),
+            &simulate::TrajectoryOptions {
+                sample_hz,
+                max_rows,
+            },
+            verify,
+            torques,
+        ),
         Command::Sweep {
             scenario,
             vary,

@@ -1,11 +1,11 @@
 //! `nereis simulate`: one scenario to the steady state; metrics as text or JSON; trajectory CSV.
 
-use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::Path;
 
 use nereis::metrics::{
-    CycleMeter, CycleMetrics, MetricDifferences, MetricsError, Outcome, Scenario, gait_kind_name,
+    CycleMetrics, MetricDifferences, MetricsError, Outcome, Sampling, Scenario, Trajectory,
+    TrajectoryRow, gait_kind_name,
 };
 
 use crate::{CliError, scenario};
@@ -15,16 +15,31 @@ pub fn run(
     path: &Path,
     json: bool,
     trajectory: Option<&Path>,
+    trajectory_options: &TrajectoryOptions,
     verify: bool,
     torques: bool,
 ) -> Result<(), CliError> {
+    if let Some(hz) = trajectory_options.sample_hz
+        && !(hz.is_finite() && hz > 0.0)
+    {
+        return Err(CliError::user(format!(
+            "--sample-hz {hz}: expected a positive, finite rate (Hz)"
+        )));
+    }
     let (_, scenario) = scenario::load(path)?;
     // Checked before the run (and again when the file is renamed into place).
     if let Some(out) = trajectory {
         crate::files::check_output("--trajectory", out, &[("the scenario file", path)])?;
     }
     if scenario.control.is_some() {
-        return crate::control::run(path, &scenario, json, trajectory, verify);
+        return crate::control::run(
+            path,
+            &scenario,
+            json,
+            trajectory,
+            trajectory_options,
+            verify,
+        );
     }
     let failed =
         |e: MetricsError| CliError::run(format!("{}: the simulation failed: {e}", path.display()));
@@ -53,7 +68,7 @@ pub fn run(
         .last()
         .ok_or_else(|| CliError::run(format!("{}: no cycle was simulated", path.display())))?;
     if let Some(out) = trajectory {
-        write_trajectory(&scenario, outcome.state.cycles, out, path)?;
+        write_trajectory(&scenario, &outcome, trajectory_options, out, path)?;
     }
     let verified = verification
         .as_ref()
@@ -218,12 +233,14 @@ fn print_text(path: &Path, s: &Scenario, o: &Outcome, m: &CycleMetrics) -> Resul
     Ok(())
 }
 
-/// Replays the run on a fresh model (the models are deterministic) on the meter's step grid and
-/// writes every step: `time_s,x_m,y_m,theta_rad,link0_x_m,link0_y_m,...`, into a temporary
-/// file renamed onto `out` when complete (a failed write leaves an existing `out` as it was).
+/// Writes the run's trajectory (the library's [`Trajectory`]: every step of the run, or rows at
+/// `--sample-hz`): `time_s,x_m,y_m,theta_rad,link0_x_m,link0_y_m,...`, into a temporary file
+/// renamed onto `out` when complete (a failed write leaves an existing `out` as it was). A
+/// trajectory of more than `--max-rows` rows is refused before the file is made.
 fn write_trajectory(
     s: &Scenario,
-    cycles: usize,
+    outcome: &Outcome,
+    options: &TrajectoryOptions,
     out: &Path,
     scenario_path: &Path,
 ) -> Result<(), CliError> {
@@ -233,17 +250,21 @@ fn write_trajectory(
             out.display()
         ))
     };
-    let (mut model, wave) = s
-        .build()
-        .map_err(|e| CliError::run(format!("trajectory: {e}")))?;
-    let meter = CycleMeter::new(model.as_ref(), wave)
-        .map_err(|e| CliError::run(format!("trajectory: {e}")))?;
-    let steps = meter.steps_per_cycle();
-    let period = model
-        .period()
-        .ok_or_else(|| CliError::run("trajectory: the gait has no period"))?;
-    let h = period / steps as f64;
-    let n = model.chain().link_count();
+    let sampling = options.sample_hz.map_or(Sampling::Steps, Sampling::Rate);
+    let plan = Trajectory::plan(s, outcome, sampling, options.max_rows).map_err(|e| match e {
+        MetricsError::TrajectoryTooLong { rows, max_rows } => CliError::user(format!(
+            "--trajectory {}: the trajectory would have {rows} rows ({}), more than \
+             --max-rows {max_rows}; nothing was written (raise --max-rows, or sample fewer \
+             rows with --sample-hz HZ)",
+            out.display(),
+            match sampling {
+                Sampling::Steps => "one a step of the run".to_owned(),
+                Sampling::Rate(hz) => format!("{hz} a second"),
+            }
+        )),
+        e => CliError::run(format!("trajectory: {e}")),
+    })?;
+    let n = s.robot.link_count();
     let mut replacement = crate::files::Replacement::create(
         "--trajectory",
         out,
@@ -256,40 +277,42 @@ fn write_trajectory(
     }
     writeln!(w, "{header}").map_err(|e| fail(&e))?;
     let mut line = String::new();
-    let mut sample = |model: &dyn nereis::dynamics::Locomotor,
-                      w: &mut BufWriter<&mut File>|
-     -> Result<(), CliError> {
+    plan.rows(|r: &TrajectoryRow| -> Result<(), RowError> {
         use std::fmt::Write as _;
         line.clear();
-        let pose = model.pose();
-        let _ = write!(
-            line,
-            "{},{},{},{}",
-            model.time(),
-            pose.x(),
-            pose.y(),
-            model.heading()
-        );
-        for i in 0..n {
-            let p = model
-                .link_pose(i)
-                .ok_or_else(|| CliError::run(format!("trajectory: no link {i}")))?
-                .translation();
-            let _ = write!(line, ",{},{}", p.x, p.y);
+        let [x, y, theta] = r.pose;
+        let _ = write!(line, "{},{x},{y},{theta}", r.time_s);
+        for [px, py] in &r.link_centres_m {
+            let _ = write!(line, ",{px},{py}");
         }
-        writeln!(w, "{line}").map_err(|e| fail(&e))
-    };
-    sample(model.as_ref(), &mut w)?;
-    for _ in 0..cycles {
-        let t0 = model.time();
-        for j in 1..=steps {
-            model
-                .advance_to(t0 + j as f64 * h)
-                .map_err(|e| CliError::run(format!("trajectory: {e}")))?;
-            sample(model.as_ref(), &mut w)?;
-        }
-    }
+        writeln!(w, "{line}").map_err(RowError::Io)
+    })
+    .map_err(|e| match e {
+        RowError::Io(e) => fail(&e),
+        RowError::Run(e) => CliError::run(format!("trajectory: {e}")),
+    })?;
     w.flush().map_err(|e| fail(&e))?;
     drop(w);
     replacement.commit()
+}
+
+/// `--trajectory`'s sampling and bound.
+#[derive(Clone, Copy, Debug)]
+pub struct TrajectoryOptions {
+    /// Rows at this rate (Hz) instead of one a step.
+    pub sample_hz: Option<f64>,
+    /// The most rows written.
+    pub max_rows: u64,
+}
+
+/// A failure while writing the trajectory's rows.
+enum RowError {
+    Io(std::io::Error),
+    Run(MetricsError),
+}
+
+impl From<MetricsError> for RowError {
+    fn from(e: MetricsError) -> Self {
+        RowError::Run(e)
+    }
 }

@@ -1425,3 +1425,134 @@ fn every_install_of_the_command_from_the_repository_is_locked() {
         "the README's and the serial-port message's install lines"
     );
 }
+
+/// The rows of a trajectory CSV (header dropped) and its size in bytes.
+fn csv_rows(path: &Path) -> (Vec<Vec<f64>>, u64) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let rows = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|c| c.parse().unwrap()).collect())
+        .collect();
+    (rows, std::fs::metadata(path).unwrap().len())
+}
+
+/// Issue 30 (1): under error control `--trajectory` re-ran the model on a grid made from the
+/// first (microsecond) step: a one-cycle fine-sand run at tolerance 1e-6 wrote 1,000,002 rows
+/// (535 MB) where the run took about 2,200 steps. Now a row at the start and one after every
+/// step of the run (exactly the run: the centre of mass moves the displacement the metrics
+/// report), `--sample-hz` rows at a set rate, and `--max-rows` refuses a longer trajectory
+/// before anything is written.
+#[test]
+fn an_error_controlled_trajectory_has_one_row_per_step_of_the_run() {
+    let dir = scratch("trajectory-error-control");
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/forward-fine-sand.toml"),
+    )
+    .unwrap()
+    .replace(
+        "max_cycles = 50",
+        "max_cycles = 1\nmin_cycles = 1\ntolerance = 1e-6",
+    );
+    let scenario = dir.join("one-cycle.toml");
+    std::fs::write(&scenario, text).unwrap();
+    let scenario = scenario.to_str().unwrap();
+    let csv = dir.join("steps.csv");
+    let o = ok(nereis(&[
+        "simulate",
+        scenario,
+        "--json",
+        "--trajectory",
+        csv.to_str().unwrap(),
+    ]));
+    let v: serde_json::Value = serde_json::from_str(stdout(&o).trim()).unwrap();
+    let steps = v["accuracy"]["steps_accepted"].as_u64().unwrap() as usize;
+    assert!(steps > 100 && steps < 10_000, "{steps} steps");
+    let (rows, bytes) = csv_rows(&csv);
+    // The bound: the run's steps plus the start, 26 numbers a row of at most 25 characters.
+    assert_eq!(rows.len(), steps + 1, "one row per step and the start");
+    assert!(
+        bytes <= 400 + rows.len() as u64 * 26 * 25,
+        "{bytes} bytes for {} rows",
+        rows.len()
+    );
+    assert!(rows.windows(2).all(|w| w[1][0] > w[0][0]), "time increases");
+    assert_eq!(rows[0][0], 0.0);
+    assert!(
+        (rows.last().unwrap()[0] - 1.0).abs() < 1e-12,
+        "one cycle of 1 s"
+    );
+    // Equal links: the centre of mass is the mean of the link centres; over the cycle it
+    // moves the displacement the metrics report (the same run, in the same frame).
+    let com = |r: &[f64]| {
+        let (mut x, mut y) = (0.0, 0.0);
+        for i in 0..11 {
+            x += r[4 + 2 * i] / 11.0;
+            y += r[5 + 2 * i] / 11.0;
+        }
+        [x, y]
+    };
+    let (a, b) = (com(&rows[0]), com(rows.last().unwrap()));
+    let d = &v["displacement_m"];
+    for (k, moved) in [b[0] - a[0], b[1] - a[1]].into_iter().enumerate() {
+        let want = d[k].as_f64().unwrap();
+        assert!((moved - want).abs() < 1e-12, "{moved} vs {want}");
+    }
+
+    // --sample-hz: rows at k / 100 s, the model landing on each: the same motion to within
+    // the tolerance (1e-6 of the 0.385 m body is 4e-7 m).
+    let sampled = dir.join("rate.csv");
+    ok(nereis(&[
+        "simulate",
+        scenario,
+        "--trajectory",
+        sampled.to_str().unwrap(),
+        "--sample-hz",
+        "100",
+    ]));
+    let (at_rate, _) = csv_rows(&sampled);
+    assert_eq!(at_rate.len(), 101);
+    for (k, r) in at_rate.iter().enumerate() {
+        assert!(
+            (r[0] - k as f64 / 100.0).abs() < 1e-12,
+            "row {k} at {}",
+            r[0]
+        );
+    }
+    let (p, q) = (at_rate.last().unwrap(), rows.last().unwrap());
+    for c in 1..p.len() {
+        assert!(
+            (p[c] - q[c]).abs() < 1e-5,
+            "column {c}: {} vs {}",
+            p[c],
+            q[c]
+        );
+    }
+
+    // The bound: refused before anything is written, an existing file kept.
+    let kept = dir.join("kept.csv");
+    std::fs::write(&kept, "the old trajectory\n").unwrap();
+    let o = nereis(&[
+        "simulate",
+        scenario,
+        "--trajectory",
+        kept.to_str().unwrap(),
+        "--max-rows",
+        "100",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(
+        e.contains(&format!("{} rows", steps + 1)) && e.contains("--max-rows 100"),
+        "{e}"
+    );
+    assert_eq!(
+        std::fs::read_to_string(&kept).unwrap(),
+        "the old trajectory\n"
+    );
+    assert_eq!(
+        std::fs::read_dir(&dir).unwrap().count(),
+        4,
+        "no temporary left"
+    );
+}

@@ -3,13 +3,13 @@
 use std::io::Read;
 use std::path::PathBuf;
 
-use nereis::dynamics::Locomotor;
 use nereis::metrics::{
-    CycleMeter, MAX_SCENARIO_BYTES, MetricsError, Scenario, run_to_steady, simulate_report,
+    DEFAULT_MAX_TRAJECTORY_ROWS, MAX_SCENARIO_BYTES, MetricsError, Sampling, Scenario,
+    Trajectory as RunTrajectory, TrajectoryRow, run_to_steady, simulate_report,
 };
 use numpy::ndarray::{Array1, Array2, Array3};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3};
-use pyo3::exceptions::{PyAttributeError, PyOSError, PyRuntimeError};
+use pyo3::exceptions::{PyAttributeError, PyOSError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -160,11 +160,19 @@ impl PyScenario {
     /// Runs whole gait cycles from rest until successive cycles agree (the steady state) or
     /// the cycle cap, with the GIL released. Returns a `SimulationResult` (the last cycle's
     /// metrics, named like `nereis simulate --json`'s keys). With `trajectory=True` the run is
-    /// replayed and every time step is kept in `result.trajectory`. Ctrl-C (KeyboardInterrupt)
-    /// stops the run within a time step (checked every 20 ms) and propagates, as does an
-    /// exception raised by any other Python signal handler.
-    #[pyo3(signature = (trajectory = false))]
-    fn simulate(&self, py: Python<'_>, trajectory: bool) -> PyResult<SimulationResult> {
+    /// replayed and kept in `result.trajectory`: the start and every step the run took (under
+    /// error control the steps it chose), as `nereis simulate --trajectory` writes them; a
+    /// trajectory of more than `max_rows` rows (default 200,000) is refused with a ValueError
+    /// before it is recorded. Ctrl-C (KeyboardInterrupt) stops the run within a time step (the
+    /// replay within a cycle; checked every 20 ms) and propagates, as does an exception raised
+    /// by any other Python signal handler.
+    #[pyo3(signature = (trajectory = false, max_rows = DEFAULT_MAX_TRAJECTORY_ROWS))]
+    fn simulate(
+        &self,
+        py: Python<'_>,
+        trajectory: bool,
+        max_rows: u64,
+    ) -> PyResult<SimulationResult> {
         let scenario = &self.inner;
         let mut signals = Signals::new(py);
         let result = py.detach(|| -> PyResult<_> {
@@ -180,7 +188,14 @@ impl PyScenario {
                 })
                 .map_err(failed)?;
             let traj = if trajectory {
-                Some(record(scenario, outcome.state.cycles, &mut signals).map_err(failed)?)
+                Some(
+                    record(scenario, &outcome, max_rows, &mut signals).map_err(|e| match e {
+                        MetricsError::TrajectoryTooLong { .. } => PyValueError::new_err(format!(
+                            "{e}: pass a larger max_rows to simulate(trajectory=True, max_rows=...)"
+                        )),
+                        e => failed(e),
+                    })?,
+                )
             } else {
                 None
             };
@@ -221,22 +236,13 @@ struct Recorded {
 }
 
 impl Recorded {
-    fn sample(&mut self, model: &dyn Locomotor) -> Result<(), MetricsError> {
-        let pose = model.pose();
-        self.time.push(model.time());
-        self.pose.push([pose.x(), pose.y(), model.heading()]);
-        for i in 0..self.n {
-            let p = model
-                .link_pose(i)
-                .ok_or(MetricsError::InvalidOption {
-                    name: "link",
-                    value: i as f64,
-                })?
-                .translation();
-            self.links.push(p.x);
-            self.links.push(p.y);
+    fn push(&mut self, r: &TrajectoryRow) {
+        self.time.push(r.time_s);
+        self.pose.push(r.pose);
+        for [x, y] in &r.link_centres_m {
+            self.links.push(*x);
+            self.links.push(*y);
         }
-        Ok(())
     }
 
     fn into_py(self, py: Python<'_>) -> PyResult<Trajectory> {
@@ -252,41 +258,32 @@ impl Recorded {
     }
 }
 
-/// Replays `cycles` cycles of `scenario` from rest on the metrics' step grid (the models are
-/// deterministic, so this is the run that was measured) and keeps every step.
+/// Replays the run of `outcome` (the library's [`RunTrajectory`]: the start and every step of
+/// the measured run; the models are deterministic) and keeps every row.
 fn record(
     scenario: &Scenario,
-    cycles: usize,
+    outcome: &nereis::metrics::Outcome,
+    max_rows: u64,
     signals: &mut Signals,
 ) -> Result<Recorded, MetricsError> {
-    let (mut model, wave) = scenario.build()?;
-    let steps = CycleMeter::new(model.as_ref(), wave)?.steps_per_cycle();
-    let period = model.period().ok_or(MetricsError::InvalidOption {
-        name: "period",
-        value: f64::NAN,
-    })?;
-    let h = period / steps as f64;
-    let n = model.chain().link_count();
-    let total = cycles * steps + 1;
+    let plan = RunTrajectory::plan(scenario, outcome, Sampling::Steps, max_rows)?;
+    let n = scenario.robot.link_count();
+    let total = usize::try_from(plan.len()).unwrap_or(usize::MAX);
     let mut rec = Recorded {
         time: Vec::with_capacity(total),
         pose: Vec::with_capacity(total),
-        links: Vec::with_capacity(total * n * 2),
+        links: Vec::with_capacity(total.saturating_mul(n * 2)),
         n,
     };
-    rec.sample(model.as_ref())?;
-    for _ in 0..cycles {
-        let t0 = model.time();
-        for j in 1..=steps {
-            signals.poll()?;
-            model.advance_to(t0 + j as f64 * h)?;
-            rec.sample(model.as_ref())?;
-        }
-    }
+    plan.rows(|r: &TrajectoryRow| -> Result<(), MetricsError> {
+        signals.poll()?;
+        rec.push(r);
+        Ok(())
+    })?;
     Ok(rec)
 }
 
-/// Every time step of a run from rest (the central link starts at the origin, heading 0).
+/// The start and every step of a run from rest (the central link starts at the origin, heading 0).
 ///
 /// Attributes:
 ///     time_s: float64 array (T,), time (s).

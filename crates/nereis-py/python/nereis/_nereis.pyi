@@ -13,7 +13,8 @@ FloatArray = npt.NDArray[np.float64]
 AxisValues = Union[npt.ArrayLike, Sequence[str], Sequence[Mapping[str, Any]]]
 
 class Trajectory:
-    """Every time step of a run: time (s), central-link pose (x m, y m, theta rad), link centres (m)."""
+    """The start and every step of a run (under error control the steps it chose): time (s),
+    central-link pose (x m, y m, theta rad), link centres (m)."""
 
     @property
     def time_s(self) -> FloatArray: ...
@@ -106,8 +107,10 @@ class Scenario:
     @staticmethod
     def from_dict(d: Mapping[str, Any]) -> Scenario: ...
     def to_dict(self) -> dict[str, Any]: ...
-    def simulate(self, trajectory: bool = False) -> SimulationResult:
-        """Runs to the steady state (GIL released); Ctrl-C raises KeyboardInterrupt within a step."""
+    def simulate(self, trajectory: bool = False, max_rows: int = 200_000) -> SimulationResult:
+        """Runs to the steady state (GIL released); Ctrl-C raises KeyboardInterrupt within a step.
+        ``trajectory=True`` keeps the start and every step of the run; more than ``max_rows``
+        rows raise ValueError before any is recorded."""
 
 def sweep(
     scenario: Scenario,
