@@ -15,6 +15,48 @@ pub(crate) fn cut(text: &str) -> String {
     }
 }
 
+/// Longest message [`message_line`] prints whole (characters): far above any message listing
+/// allowed values (the longest, a misspelt `[simulation]` key's, is about 360), a safety net
+/// against unquoted input (a long path) only.
+pub const MAX_MESSAGE_CHARS: usize = 4000;
+
+/// A message for a terminal or an exception: on one line, each backtick-quoted span (an echoed
+/// key, name or value) longer than [`MAX_QUOTED_CHARS`] cut to its start and its length, and
+/// the whole cut at [`MAX_MESSAGE_CHARS`]. Lists of allowed values (short names, quoted or not)
+/// are never cut; the command and the Python bindings print every message through it.
+///
+/// # Example
+/// ```
+/// use nereis_metrics::message_line;
+/// let long = "x".repeat(500);
+/// let m = message_line(&format!("unknown field `{long}`, expected one of `model`, `tolerance`"));
+/// assert!(m.ends_with("expected one of `model`, `tolerance`"), "{m}");
+/// assert!(m.len() < 150, "{m}");
+/// ```
+pub fn message_line(text: &str) -> String {
+    let one = text.replace(['\n', '\r'], " ");
+    let mut out = String::with_capacity(one.len().min(MAX_MESSAGE_CHARS + 32));
+    // Even pieces are outside backticks, odd ones inside (an unmatched last one is left as is).
+    let pieces: Vec<&str> = one.split('`').collect();
+    let last = pieces.len() - 1;
+    for (i, piece) in pieces.iter().enumerate() {
+        if i > 0 {
+            out.push('`');
+        }
+        if i % 2 == 1 && i < last {
+            out.push_str(&cut(piece));
+        } else {
+            out.push_str(piece);
+        }
+    }
+    if out.chars().count() <= MAX_MESSAGE_CHARS {
+        out
+    } else {
+        let head: String = out.chars().take(MAX_MESSAGE_CHARS).collect();
+        format!("{head}... (message cut)")
+    }
+}
+
 /// What went wrong measuring a simulation or running a sweep.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]

@@ -189,7 +189,7 @@ pub use cycle::{
     AccuracyReport, CycleMeter, CycleMetrics, MetricDifferences, STILL_FRACTION, SteadyOptions,
     SteadyState, Verification, run_to_steady, transient_tail, verify,
 };
-pub use error::{MAX_QUOTED_CHARS, MetricsError};
+pub use error::{MAX_MESSAGE_CHARS, MAX_QUOTED_CHARS, MetricsError, message_line};
 pub use report::{
     joint_requirements_json, metrics_json, servo_tracking_json, simulate_json, simulate_report,
 };

@@ -673,7 +673,7 @@ impl Substrate {
         match (&self.preset, &self.tangential, &self.normal) {
             (Some(name), None, None) => {
                 let preset = Preset::from_name(name)
-                    .map_err(|e| conflict(format!("{key}.preset"), cut(&e.to_string())))?;
+                    .map_err(|e| conflict(format!("{key}.preset"), e.to_string()))?;
                 Ok(match preset.contact_law() {
                     ContactLaw::Separable { tangential, normal } => {
                         let sc = |d: DirectionalLaw| match d {

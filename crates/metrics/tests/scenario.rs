@@ -225,6 +225,22 @@ fn out_of_range_values_are_rejected() {
     assert!(e.len() < 1000, "{} bytes", e.len());
 }
 
+/// Issue 30 (5): the unknown-preset message was cut at 64 characters, the list of valid names
+/// with it ("valid names are: fine-sand-single-bl... (185 bytes)"). Every valid name is in
+/// the message; the echoed name is still cut when long.
+#[test]
+fn an_unknown_preset_lists_every_valid_name() {
+    let mut s = viscous_qs(5, GaitSpec::default());
+    for given in ["sand".to_owned(), "y".repeat(5_000)] {
+        s.substrate = Substrate::preset(given.clone());
+        let e = expect_err(&s, "substrate.preset");
+        for p in resistive_friction::Preset::ALL {
+            assert!(e.contains(p.name()), "{} in {e}", p.name());
+        }
+        assert!(e.len() < 600, "{} bytes: {e}", e.len());
+    }
+}
+
 /// No resistance at all is refused, unless allowed: then the body starts with zero momentum
 /// and its centre of mass stays put (issue 15: it reported 57.6 m/h).
 #[test]

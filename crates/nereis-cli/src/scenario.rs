@@ -35,18 +35,10 @@ impl ScenarioFile {
     }
 }
 
-/// Longest message line the command prints (characters); longer ones are cut.
-pub const MAX_MESSAGE_CHARS: usize = 400;
-
-/// `text` on one line, cut to [`MAX_MESSAGE_CHARS`].
+/// `text` on one line with echoed input cut, lists of allowed values whole: the library's
+/// [`nereis::metrics::message_line`].
 pub fn cut_message(text: &str) -> String {
-    let one = text.replace(['\n', '\r'], " ");
-    if one.chars().count() <= MAX_MESSAGE_CHARS {
-        one
-    } else {
-        let head: String = one.chars().take(MAX_MESSAGE_CHARS).collect();
-        format!("{head}... (message cut)")
-    }
+    nereis::metrics::message_line(text)
 }
 
 /// Reads a regular file of at most [`MAX_SCENARIO_BYTES`], with a one-line message on failure.

@@ -1556,3 +1556,45 @@ fn an_error_controlled_trajectory_has_one_row_per_step_of_the_run() {
         "no temporary left"
     );
 }
+
+/// Issue 30 (5): lists of allowed values are never cut: the unknown preset's valid names (cut
+/// at 64 characters before) and a long misspelt key's allowed keys (the whole message was cut
+/// at 400 characters); the echoed input is still cut.
+#[test]
+fn messages_list_every_allowed_value() {
+    let dir = scratch("allowed-values");
+    let presets = dir.join("preset.toml");
+    std::fs::write(
+        &presets,
+        "[substrate]\npreset = \"sand\"\n[gait]\namplitude_deg = 30.0\n",
+    )
+    .unwrap();
+    let names: Vec<&str> = nereis::friction::Preset::ALL
+        .iter()
+        .map(|p| p.name())
+        .collect();
+    let mut want = vec!["substrate.preset", "`sand`"];
+    want.extend(&names);
+    user_error(&["simulate", presets.to_str().unwrap()], &want);
+    let key = dir.join("key.toml");
+    let long = "t".repeat(300);
+    std::fs::write(
+        &key,
+        format!(
+            "[substrate]\npreset = \"{}\"\n[gait]\namplitude_deg = 30.0\n[simulation]\n{long} = 1\n",
+            names[0]
+        ),
+    )
+    .unwrap();
+    let allowed = [
+        "`model`",
+        "`tolerance`",
+        "`max_cycles`",
+        "`atol_heading`",
+        "`consecutive`",
+        "`gravity_m_per_s2`",
+    ];
+    user_error(&["simulate", key.to_str().unwrap()], &allowed);
+    let o = nereis(&["simulate", key.to_str().unwrap()]);
+    assert!(!stderr(&o).contains(&long), "the echoed key is cut");
+}

@@ -16,18 +16,10 @@ use pyo3::types::PyDict;
 use crate::convert::{from_py, to_py, value_error};
 use crate::interrupt::{Interruptible, Signals};
 
-/// Longest message (characters) before it is cut, as the `nereis` command cuts its messages.
-const MAX_MESSAGE_CHARS: usize = 400;
-
-/// `text` on one line, cut to [`MAX_MESSAGE_CHARS`] (the command's `cut_message`).
+/// `text` on one line, echoed input cut and lists of allowed values whole (the command's
+/// `cut_message`: [`nereis::metrics::message_line`]).
 fn one_line(text: &str) -> String {
-    let one = text.replace(['\n', '\r'], " ");
-    if one.chars().count() <= MAX_MESSAGE_CHARS {
-        one
-    } else {
-        let head: String = one.chars().take(MAX_MESSAGE_CHARS).collect();
-        format!("{head}... (message cut)")
-    }
+    nereis::metrics::message_line(text)
 }
 
 /// Checks a scenario the way `nereis simulate` does before it runs: every range and

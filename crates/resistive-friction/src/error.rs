@@ -134,7 +134,7 @@ pub enum FrictionError {
     /// [`Preset::from_name`](crate::Preset::from_name) got a name it does not know.
     #[error("unknown preset `{name}`; valid names are: {}", crate::Preset::ALL.map(|p| p.name()).join(", "))]
     UnknownPreset {
-        /// The name that was given.
+        /// The name that was given (its first 64 characters and its length if longer).
         name: String,
     },
     /// A calibration sample is NaN/infinite or has a negative traction velocity.

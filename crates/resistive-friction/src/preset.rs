@@ -176,13 +176,21 @@ impl Preset {
     /// The preset with this kebab-case name (exact match).
     ///
     /// # Errors
-    /// [`FrictionError::UnknownPreset`], whose message lists the valid names.
+    /// [`FrictionError::UnknownPreset`], whose message lists every valid name (the name given
+    /// is quoted up to 64 characters).
     pub fn from_name(name: &str) -> Result<Preset, FrictionError> {
         Preset::ALL
             .into_iter()
             .find(|p| p.name() == name)
             .ok_or_else(|| FrictionError::UnknownPreset {
-                name: name.to_owned(),
+                // The echoed input is cut (a name is a few dozen characters); the list of
+                // valid names in the message never is.
+                name: if name.chars().count() <= 64 {
+                    name.to_owned()
+                } else {
+                    let head: String = name.chars().take(64).collect();
+                    format!("{head}... ({} bytes)", name.len())
+                },
             })
     }
 
