@@ -137,8 +137,10 @@
 //! ## The actuated model
 //! [`ActuatedSimulation`] makes the joint angles state (`N + 2` degrees of freedom) under joint
 //! torques from a [`JointActuation`] (a servo model, an ideal [`TorqueFeed`], a user's model), in
-//! the same friction laws: Kane's equations with the joint-space mass matrix, fixed BDF2 steps
-//! with Newton on the implicit step (see the [`ActuatedSimulation`] docs). It implements
+//! the same friction laws: Kane's equations with the joint-space mass matrix, BDF2 steps with
+//! Newton on the implicit step, fixed by default or error controlled with
+//! [`Accuracy::tolerance`] (the same controller and tolerance semantics as [`Simulation`]; see
+//! the [`ActuatedSimulation`] docs). It implements
 //! [`Locomotor`], so the cycle metrics run on it. Tests check that forward dynamics of the
 //! inverse-dynamics torques is the prescribed motion (to 1e-9 at sampled states, viscous, Coulomb
 //! and fine sand), the work-energy identity over a torque-driven run, and conservation of
@@ -174,8 +176,7 @@
 //!
 //! ## Out of scope
 //! Contact between links, out-of-plane motion, forces that depend on acceleration (added mass);
-//! actuator physics beyond a torque input (servo models live in `nereis-servo`); error control
-//! of the actuated model (it takes fixed steps).
+//! actuator physics beyond a torque input (servo models live in `nereis-servo`).
 //!
 //! ## The model page
 //! "Model page §N" refers to the workspace's page of conventions, equations and definitions:

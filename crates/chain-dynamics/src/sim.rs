@@ -83,8 +83,10 @@ pub struct Accuracy {
     /// `[1e-10, 0.1]`; default `None`, fixed steps). [`Accuracy::DEFAULT_TOLERANCE`] is the
     /// recommended value. Ignored when `steps_per_cycle` or `time_step` is set.
     pub tolerance: Option<f64>,
-    /// Fixed-step mode: time steps per period of a periodic gait (>= 4; default `None`, error
-    /// control). With stiction the fixed-step stride converges only to first order in the step
+    /// Fixed-step mode: time steps per period of a periodic gait (>= 4; default `None`: with
+    /// `time_step` also `None` and no `tolerance`, as in [`Accuracy::default`], the laws'
+    /// automatic count [`steps_per_cycle_for`](Self::steps_per_cycle_for) per period, fixed
+    /// steps; error control only with `tolerance` set). With stiction the fixed-step stride converges only to first order in the step
     /// (stick and slip switch within steps); the automatic count is
     /// [`steps_per_cycle_for`](Self::steps_per_cycle_for).
     pub steps_per_cycle: Option<usize>,

@@ -36,7 +36,8 @@ pub struct CycleMetrics {
     /// Average mechanical power `P = (1/T) int sum_i |tau_i phi_i'| dt` (W).
     pub power_w: f64,
     /// Efficiency `eta = k S_L / P`, `k = m N g / T` (dimensionless, signed like `S_L`; 0 when
-    /// `P = 0`).
+    /// `P = 0`): weight times stride over the work of a cycle, not a fraction (values above 1
+    /// are ordinary: the body carries its weight farther than the work would lift it).
     pub efficiency: f64,
     /// Head-link force `F_h` (N): cycle average of the environment force on the foremost link,
     /// projected on the direction of motion; `> 0` pushes the way the body goes.

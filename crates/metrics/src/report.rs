@@ -7,7 +7,8 @@ use crate::{CycleMetrics, JointRequirements, MetricsError, Outcome, Scenario, ga
 
 /// The steady cycle's metrics as the JSON object `nereis simulate --json` starts with (also the
 /// console's `metrics` object): `stride_m` (m per cycle), `stride_body_lengths`,
-/// `velocity_m_per_s`, `velocity_m_per_h`, `power_w` (W), `efficiency` (dimensionless),
+/// `velocity_m_per_s`, `velocity_m_per_h`, `power_w` (W), `efficiency` (`k S_L / P`, `k = m N g / T`;
+/// dimensionless, not a fraction: above 1 is ordinary),
 /// `head_force_n` (N), `foremost_link` (0-based), `heading_change_deg_per_cycle`,
 /// `lateral_m_per_cycle` (m), `displacement_m` (`[dx, dy]`, m, world frame) and `period_s` (s).
 ///

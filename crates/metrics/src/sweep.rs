@@ -1232,19 +1232,10 @@ impl PartialEq for Sweep {
 }
 
 fn deserialize(value: Value) -> Result<Scenario, MetricsError> {
+    // Echoed input cut, the schema's list of allowed keys whole.
     serde_json::from_value::<Scenario>(value).map_err(|e| MetricsError::Deserialize {
-        message: cut_long(&e.to_string()),
+        message: crate::message_line(&e.to_string()),
     })
-}
-
-/// Cuts a message to 300 characters (it may quote the input).
-fn cut_long(text: &str) -> String {
-    if text.chars().count() <= 300 {
-        text.to_owned()
-    } else {
-        let head: String = text.chars().take(300).collect();
-        format!("{head}...")
-    }
 }
 
 impl Sweep {
@@ -1252,7 +1243,8 @@ impl Sweep {
     ///
     /// # Errors
     /// [`MetricsError::InvalidPath`] for an axis that is not a dotted path of the scenario
-    /// (or names a key the base does not have, other than a missing last key),
+    /// (it names a key the base does not have, or a last key the schema does not know: a
+    /// misspelt key is refused before the first point, with the allowed keys),
     /// [`MetricsError::GridTooLarge`], and [`MetricsError::Deserialize`] if the base does not
     /// serialise. Values that fail only at some points give error rows when run (or are found
     /// up front by [`Sweep::scenario`]).
@@ -1279,6 +1271,17 @@ impl Sweep {
                                 reason,
                             }
                         })?;
+                        // A last key the schema does not know (a misspelt key) is refused here,
+                        // not as an error row at every point; other errors of the first value
+                        // (out of range, wrong kind) may hold at some points only.
+                        if let Err(MetricsError::Deserialize { message }) = deserialize(probe)
+                            && message.contains("unknown field")
+                        {
+                            return Err(MetricsError::InvalidPath {
+                                path: cut(&axis.parameter),
+                                reason: message,
+                            });
+                        }
                     }
                 }
                 Ok(Target::Closure(_)) => {}

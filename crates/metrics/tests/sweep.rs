@@ -90,15 +90,23 @@ fn setters_and_unknown_parameters() {
             .to_string()
             .contains("gait.amplitude_deg = -5")
     );
-    // An unknown key: the schema rejects it and names it.
+    // An unknown key (issue 30, 5: `Sweep::new` took it and every row was an error): refused
+    // before the first point, the key named and the allowed keys listed whole.
     let err = Sweep::new(
         cheap_base(),
         Grid::new(vec![Axis::new("gait.amplitude", [1.0])]),
     )
-    .unwrap()
-    .scenario(0)
     .unwrap_err();
-    assert!(err.to_string().contains("amplitude"), "{err}");
+    assert!(matches!(err, MetricsError::InvalidPath { .. }), "{err}");
+    let text = err.to_string();
+    for want in [
+        "gait.amplitude",
+        "`amplitude_deg`",
+        "`frequency_hz`",
+        "`kind`",
+    ] {
+        assert!(text.contains(want), "{want} in {err}");
+    }
     // A path into a table the scenario does not have.
     let err = Sweep::new(
         cheap_base(),

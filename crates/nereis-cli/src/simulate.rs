@@ -215,7 +215,14 @@ fn print_text(path: &Path, s: &Scenario, o: &Outcome, m: &CycleMetrics) -> Resul
             ),
         ),
         ("power", format!("{:.6e} W", m.power_w)),
-        ("efficiency", format!("{:.6e}", m.efficiency)),
+        (
+            "efficiency",
+            format!(
+                "{:.6e} (k S_L / P, k = m N g / T: weight times stride over work, not a \
+                 fraction; model page §5)",
+                m.efficiency
+            ),
+        ),
         (
             "head-link force",
             format!("{:.6e} N (link {})", m.head_force_n, m.foremost_link),

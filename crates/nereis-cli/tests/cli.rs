@@ -1598,3 +1598,22 @@ fn messages_list_every_allowed_value() {
     let o = nereis(&["simulate", key.to_str().unwrap()]);
     assert!(!stderr(&o).contains(&long), "the echoed key is cut");
 }
+
+/// Issue 30 (5): `efficiency 1.90` read as a fraction above 1; the printed line carries its
+/// definition.
+#[test]
+fn the_printed_efficiency_carries_its_definition() {
+    let o = ok(nereis(&[
+        "simulate",
+        scenarios().join("viscous-ratio2.toml").to_str().unwrap(),
+    ]));
+    let out = stdout(&o);
+    let line = out
+        .lines()
+        .find(|l| l.trim_start().starts_with("efficiency"))
+        .unwrap();
+    assert!(
+        line.contains("k S_L / P") && line.contains("not a fraction"),
+        "{line}"
+    );
+}

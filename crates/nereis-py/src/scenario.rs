@@ -302,7 +302,8 @@ pub struct Trajectory {
 ///     stride_body_lengths: S_L in body lengths.
 ///     velocity_m_per_s, velocity_m_per_h: mean velocity f S_L (m/s, m/h).
 ///     power_w: average mechanical power (W).
-///     efficiency: k S_L / P with k = m N g / T (dimensionless, signed like S_L).
+///     efficiency: k S_L / P with k = m N g / T (dimensionless, signed like S_L; weight times
+///         stride over work per cycle, not a fraction: values above 1 are ordinary).
 ///     head_force_n: cycle-averaged environment force on the foremost link along the motion (N).
 ///     foremost_link: index of the foremost link (0-based).
 ///     heading_change_deg_per_cycle: heading change of the central link (deg per cycle).

@@ -38,7 +38,9 @@ class SimulationResult:
     @property
     def power_w(self) -> float: ...
     @property
-    def efficiency(self) -> float: ...
+    def efficiency(self) -> float:
+        """k S_L / P with k = m N g / T: weight times stride over work per cycle (not a
+        fraction; values above 1 are ordinary)."""
     @property
     def head_force_n(self) -> float: ...
     @property
