@@ -757,7 +757,7 @@ impl From<Law> for Substrate {
 // [gait]
 
 /// The gait kinds of a scenario, spelled one way everywhere: `forward`, `turning`, `rotation`,
-/// `parking` (the paper's (6)-(8), as [`GaitKind::name`]), `serpenoid`, `table`.
+/// `parking` (the paper's (6)-(8), as [`GaitKind::name`]), `serpenoid`, `table`, `cpg`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum GaitName {

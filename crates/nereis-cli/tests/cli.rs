@@ -1617,3 +1617,47 @@ fn the_printed_efficiency_carries_its_definition() {
         "{line}"
     );
 }
+
+/// Issue 30 (5): the README's list of gait kinds omitted `cpg`. Every kind of the schema is in
+/// the README's and the shipped scenario files' `kind = ` comments.
+#[test]
+fn the_documented_gait_kinds_are_the_schemas() {
+    let schema = nereis::metrics::json_schema();
+    let kinds: Vec<String> = schema["$defs"]["GaitName"]["oneOf"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|k| k["const"].as_str().unwrap().to_owned())
+        .collect();
+    assert!(kinds.len() >= 7 && kinds.contains(&"cpg".to_owned()));
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let mut files = vec![root.join("README.md")];
+    for e in std::fs::read_dir(root.join("scenarios")).unwrap() {
+        files.push(e.unwrap().path());
+    }
+    let mut lists = 0;
+    for f in files {
+        let text = std::fs::read_to_string(&f).unwrap();
+        for line in text
+            .lines()
+            .filter(|l| l.trim_start().starts_with("kind =") && l.contains(" | "))
+        {
+            lists += 1;
+            let listed: Vec<&str> = line
+                .split('#')
+                .nth(1)
+                .unwrap()
+                .split('|')
+                .map(str::trim)
+                .collect();
+            for k in &kinds {
+                assert!(
+                    listed.contains(&k.as_str()),
+                    "{}: `{k}` in {line}",
+                    f.display()
+                );
+            }
+        }
+    }
+    assert!(lists >= 2, "{lists} lists of gait kinds");
+}
