@@ -56,8 +56,10 @@
 //! body's yaw oscillates within the cycle); heading change and `P` do not.
 //!
 //! ## Scenarios
-//! A [`Scenario`] is one schema, read from TOML files (`nereis simulate`), the console's JSON
-//! and sweep points alike (serde, unknown keys rejected; [`json_schema`] for editors):
+//! A [`Scenario`] is one schema, read from TOML files (`nereis simulate`, and here
+//! [`Scenario::from_path`] / [`Scenario::from_toml_str`] with the command's checks and
+//! messages, errors [`ScenarioFileError`] with the line and column), the console's JSON and
+//! sweep points alike (serde, unknown keys rejected; [`json_schema`] for editors):
 //!
 //! * `[robot]`: `links`, `length_m`, `width_m`, `mass_kg` (identical links), or
 //!   `[[robot.link]]` entries with `length_m`, `width_m`, `mass_kg`, optional `inertia_kg_m2`
@@ -158,8 +160,7 @@
 //! (give each shard `threads: Some(1)`), then merge as above.
 //!
 //! ## Out of scope
-//! Plotting, command-line parsing (the `nereis` command parses TOML into [`Scenario`]),
-//! aperiodic gaits.
+//! Plotting, command-line parsing, aperiodic gaits.
 //!
 //! ## The model page
 //! "Model page §N" refers to the workspace's page of conventions, equations and definitions:
@@ -175,6 +176,7 @@ mod error;
 mod fixed;
 mod report;
 mod scenario;
+mod scenario_file;
 mod sweep;
 mod torques;
 mod trajectory;
@@ -200,6 +202,7 @@ pub use scenario::{
     ModelKind, Outcome, Robot, Scenario, SimulationSpec, Start, StartVelocity, Substrate, Travel,
     json_schema, parse_phase_lag,
 };
+pub use scenario_file::{ScenarioFileError, build_error_message, parse_toml, read_scenario_text};
 pub use sweep::{
     Axis, AxisEntry, AxisValue, FINGERPRINT_COLUMN, FileRun, Fingerprint, Grid, MAX_GRID_POINTS,
     Progress, Row, RowMetrics, RunOptions, Setter, Shard, Sweep, VERSION, check_output_path,

@@ -231,8 +231,7 @@ pub fn run(a: &ConsoleArgs) -> Result<(), CliError> {
     };
     let file = scenario::ScenarioFile::parse(&name, &text)?;
     let checked = scenario::checked(&name, &file)?;
-    let table: toml::Table =
-        toml::from_str(&text).map_err(|e| scenario::toml_error(&name, &text, &e))?;
+    let table: toml::Table = scenario::parse(&name, &text)?;
     let mut initial = serde_json::to_value(&table)
         .map_err(|e| CliError::user(format!("{}: {e}", name.display())))?;
     // The page has one phase-lag field, in radians: resolve "2pi/N", "pi/4", ... here, for the

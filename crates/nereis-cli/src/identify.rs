@@ -28,7 +28,7 @@ use serde::Deserialize;
 
 use crate::CliError;
 use crate::keypath::{scenario_at, valid_key};
-use crate::scenario::{checked, read_text, toml_error};
+use crate::scenario::{checked, parse, read_text};
 
 /// The arguments of `nereis identify`.
 #[derive(Debug, clap::Args)]
@@ -166,7 +166,7 @@ pub fn run(args: &IdentifyArgs) -> Result<(), CliError> {
     };
     check_residuals(&inputs)?;
     let text = read_text(path)?;
-    let file: RunsFile = toml::from_str(&text).map_err(|e| toml_error(path, &text, &e))?;
+    let file: RunsFile = parse(path, &text)?;
     let dir = path.parent().unwrap_or(Path::new("."));
     if file.fit.is_empty() || file.run.is_empty() {
         return Err(CliError::user(format!(

@@ -192,8 +192,7 @@ fn calibration(path: Option<&Path>, joints: usize) -> Result<(Calibration, Limit
     let (file, name) = match path {
         Some(p) => {
             let text = scenario::read_text(p)?;
-            let file: CalibrationFile =
-                toml::from_str(&text).map_err(|e| scenario::toml_error(p, &text, &e))?;
+            let file: CalibrationFile = scenario::parse(p, &text)?;
             (file, p.display().to_string())
         }
         None => (CalibrationFile::default(), "calibration".to_owned()),

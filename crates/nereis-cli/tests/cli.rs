@@ -1661,3 +1661,33 @@ fn the_documented_gait_kinds_are_the_schemas() {
     }
     assert!(lists >= 2, "{lists} lists of gait kinds");
 }
+
+/// Issue 30 (6): the Rust library had no TOML reader. `Scenario::from_path` reads a README
+/// scenario file to the same run as `nereis simulate` (the same JSON), and a bad file to the
+/// command's message (which names the line).
+#[test]
+fn the_library_reads_scenario_files_as_the_command_does() {
+    use nereis::metrics::{Scenario, simulate_json};
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let file = root.join("scenarios/table-turning-viscous.toml");
+    let o = ok(nereis(&["simulate", file.to_str().unwrap(), "--json"]));
+    let cli: serde_json::Value = serde_json::from_str(stdout(&o).trim()).unwrap();
+    let s = Scenario::from_path(&file).unwrap();
+    let outcome = s.run().unwrap();
+    let lib = simulate_json(&s, &outcome, outcome.state.last().unwrap());
+    assert_eq!(cli, lib);
+
+    let dir = scratch("library-reader");
+    let bad = dir.join("bad.toml");
+    std::fs::write(
+        &bad,
+        "[substrate]\npreset = \"fine-sand-single-blade-transverse\"\n[gait]\n\
+         amplitude_deg = 30.0\nfrequncy_hz = 1.0\n",
+    )
+    .unwrap();
+    let e = Scenario::from_path(&bad).unwrap_err().to_string();
+    assert!(e.starts_with(&format!("{}:5:1: ", bad.display())), "{e}");
+    let o = nereis(&["simulate", bad.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(stderr(&o).trim(), format!("nereis: error: {e}"));
+}

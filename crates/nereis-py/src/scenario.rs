@@ -1,10 +1,9 @@
 //! `nereis.Scenario`, `nereis.SimulationResult`, `nereis.Trajectory`.
 
-use std::io::Read;
 use std::path::PathBuf;
 
 use nereis::metrics::{
-    DEFAULT_MAX_TRAJECTORY_ROWS, MAX_SCENARIO_BYTES, MetricsError, Sampling, Scenario,
+    DEFAULT_MAX_TRAJECTORY_ROWS, MetricsError, Sampling, Scenario, ScenarioFileError,
     Trajectory as RunTrajectory, TrajectoryRow, run_to_steady, simulate_report,
 };
 use numpy::ndarray::{Array1, Array2, Array3};
@@ -22,39 +21,26 @@ fn one_line(text: &str) -> String {
     nereis::metrics::message_line(text)
 }
 
-/// Checks a scenario the way `nereis simulate` does before it runs: every range and
-/// combination ([`Scenario::validate`]), then one build of the model ([`Scenario::check`]), so
-/// every error surfaces when the scenario is made. The message is the command's, prefixed with
-/// `what` (the file name, or `scenario` for a dict).
+/// Checks a scenario the way `nereis simulate` does before it runs ([`Scenario::checked`]:
+/// every range and combination, then one build of the model), so every error surfaces when the
+/// scenario is made. The message is the command's, prefixed with `what` (`scenario` for a
+/// dict).
 fn validated(scenario: Scenario, what: &str) -> PyResult<Scenario> {
     scenario
-        .validate()
-        .map_err(|e| value_error(format!("{what}: {}", one_line(&e.to_string()))))?;
-    scenario.check().map_err(|e| {
-        let text = one_line(&e.to_string());
-        // The command's hints for build errors (crates/nereis-cli/src/scenario.rs).
-        let text = match e {
-            MetricsError::OutOfRange { .. } | MetricsError::Conflict { .. } => text,
-            _ if text.contains("quasi-static") => {
-                format!("{text} (set simulation.model = \"dynamic\")")
-            }
-            _ => format!("invalid scenario: {text}"),
-        };
-        value_error(format!("{what}: {text}"))
-    })?;
-    Ok(scenario)
+        .checked(None)
+        .map_err(|e| value_error(format!("{what}: {}", one_line(&e.to_string()))))
 }
 
-/// A TOML error as `FILE:LINE:COL: message` (line and column 1-based, where toml knows them).
-fn toml_error(what: &str, text: &str, e: &toml::de::Error) -> PyErr {
-    let message = one_line(e.message().trim());
-    let at = e.span().map_or_else(String::new, |span| {
-        let before = text.get(..span.start.min(text.len())).unwrap_or(text);
-        let line = before.matches('\n').count() + 1;
-        let col = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
-        format!(":{line}:{col}")
-    });
-    value_error(format!("{what}{at}: {message}"))
+/// A scenario file's error as Python's: OSError for a file that cannot be read, ValueError for
+/// its content (the message is the command's).
+fn file_error(e: ScenarioFileError) -> PyErr {
+    let text = one_line(&e.to_string());
+    match e {
+        ScenarioFileError::Read { .. } | ScenarioFileError::NotRegular { .. } => {
+            PyOSError::new_err(text)
+        }
+        _ => value_error(text),
+    }
 }
 
 /// A scenario: the robot, the substrate (contact laws), the gait, the start and the simulation
@@ -106,32 +92,8 @@ impl PyScenario {
     /// `OSError` if the file cannot be read.
     #[staticmethod]
     fn from_file(path: PathBuf) -> PyResult<Self> {
-        let what = path.display().to_string();
-        let fail = |e: &dyn std::fmt::Display| {
-            PyOSError::new_err(format!("{what}: cannot read the file: {e}"))
-        };
-        let file = std::fs::File::open(&path).map_err(|e| fail(&e))?;
-        if file.metadata().is_ok_and(|m| m.is_dir()) {
-            return Err(fail(&"it is a directory"));
-        }
-        let mut bytes = Vec::new();
-        file.take(MAX_SCENARIO_BYTES + 1)
-            .read_to_end(&mut bytes)
-            .map_err(|e| fail(&e))?;
-        if bytes.len() as u64 > MAX_SCENARIO_BYTES {
-            return Err(value_error(format!(
-                "{what}: the file is larger than {MAX_SCENARIO_BYTES} bytes (1 MiB), the most a \
-                 scenario file may be"
-            )));
-        }
-        let text = String::from_utf8(bytes).map_err(|e| {
-            value_error(format!(
-                "{what}: cannot read the file: not UTF-8 text ({e})"
-            ))
-        })?;
-        let scenario: Scenario = toml::from_str(&text).map_err(|e| toml_error(&what, &text, &e))?;
         Ok(Self {
-            inner: validated(scenario, &what)?,
+            inner: Scenario::from_path(&path).map_err(file_error)?,
         })
     }
 
