@@ -280,3 +280,32 @@ def test_ctrl_c_stops_a_single_run(sigint_raises: None) -> None:
     # Still usable afterwards.
     short = nereis.Scenario.from_dict(with_required({"simulation": {"min_cycles": 1, "max_cycles": 2}}))
     assert short.simulate().cycles == 2
+
+
+def test_an_error_controlled_trajectory_has_a_row_per_step_and_a_bound() -> None:
+    # Issue 30 (1): the replay sampled every cycle at the first (microsecond) error-control
+    # step: a million rows a cycle. Now the start and every step of the run, and max_rows
+    # refuses a longer one before recording it.
+    s = nereis.Scenario.from_dict(
+        {
+            "robot": {"links": 5},
+            "substrate": viscous(0.44, 0.22),
+            "gait": {"amplitude_deg": 30.0},
+            "simulation": {"model": "dynamic", "tolerance": 1e-5, "max_cycles": 2, "min_cycles": 1},
+        }
+    )
+    r = s.simulate(trajectory=True)
+    assert r.trajectory is not None
+    steps = r.accuracy["steps_accepted"]
+    assert len(r.trajectory.time_s) == steps + 1 < 5000
+    assert r.trajectory.time_s[-1] == pytest.approx(r.cycles * r.period_s, rel=1e-12)
+    with pytest.raises(ValueError, match=rf"{steps + 1} rows.*max_rows"):
+        s.simulate(trajectory=True, max_rows=steps)
+
+
+def test_an_unknown_preset_lists_every_valid_name() -> None:
+    # Issue 30 (5): the list was cut ("fine-sand-single-bl... (185 bytes)").
+    with pytest.raises(ValueError) as e:
+        nereis.Scenario.from_dict({"substrate": {"preset": "sand"}, "gait": {"amplitude_deg": 30.0}})
+    for name in nereis.presets():
+        assert name in str(e.value)
