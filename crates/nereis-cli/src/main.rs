@@ -9,7 +9,8 @@
 //! # Subcommands
 //! * `nereis simulate SCENARIO.toml [--json] [--trajectory FILE.csv]`: runs whole gait cycles
 //!   from rest to the steady state and prints the steady cycle's metrics (stride, velocity,
-//!   power, efficiency, head-link force, heading change and lateral displacement per cycle);
+//!   power, efficiency `k S_L / P` (weight times stride over work, not a fraction), head-link
+//!   force, heading change and lateral displacement per cycle);
 //!   `--json` prints exactly one JSON object; `--trajectory` writes the start and every step of the
 //!   whole run (time, central-link pose, every link's centre; `--sample-hz HZ` for rows at a
 //!   set rate, `--max-rows N` the bound refused before writing, default 200,000); `--torques` adds a table of each
