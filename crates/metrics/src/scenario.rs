@@ -673,7 +673,7 @@ impl Substrate {
         match (&self.preset, &self.tangential, &self.normal) {
             (Some(name), None, None) => {
                 let preset = Preset::from_name(name)
-                    .map_err(|e| conflict(format!("{key}.preset"), cut(&e.to_string())))?;
+                    .map_err(|e| conflict(format!("{key}.preset"), e.to_string()))?;
                 Ok(match preset.contact_law() {
                     ContactLaw::Separable { tangential, normal } => {
                         let sc = |d: DirectionalLaw| match d {
@@ -757,7 +757,7 @@ impl From<Law> for Substrate {
 // [gait]
 
 /// The gait kinds of a scenario, spelled one way everywhere: `forward`, `turning`, `rotation`,
-/// `parking` (the paper's (6)-(8), as [`GaitKind::name`]), `serpenoid`, `table`.
+/// `parking` (the paper's (6)-(8), as [`GaitKind::name`]), `serpenoid`, `table`, `cpg`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum GaitName {
@@ -1917,7 +1917,7 @@ impl Scenario {
 
     /// Builds the model at `t = 0` placed with the pose `pose` for the central link (the
     /// `[start]` angle is not applied), and the gait's wave direction.
-    fn build_at(
+    pub(crate) fn build_at(
         &self,
         pose: impl Fn(&Chain, &dyn ShapeTrajectory) -> Result<Pose, MetricsError>,
     ) -> Result<(Box<dyn Locomotor + Send>, Option<WaveDirection>), MetricsError> {
@@ -2011,7 +2011,7 @@ impl Scenario {
 
     /// The first guess of the start pose: the `[start]` pose for `central-link`; for
     /// `mean-axis`, the body axis at `t = 0` along the angle.
-    fn first_pose(
+    pub(crate) fn first_pose(
         &self,
     ) -> impl Fn(&Chain, &dyn ShapeTrajectory) -> Result<Pose, MetricsError> + '_ {
         |chain, gait| {
@@ -2025,7 +2025,7 @@ impl Scenario {
 
     /// The rotation (rad) that turns the first cycle's mean body axis `e` (a unit vector) onto
     /// the `[start]` angle: 0 for `central-link`.
-    fn mean_axis_correction(&self, first_cycle_axis: [f64; 2]) -> f64 {
+    pub(crate) fn mean_axis_correction(&self, first_cycle_axis: [f64; 2]) -> f64 {
         match self.start.heading {
             Heading::CentralLink => 0.0,
             Heading::MeanAxis => {

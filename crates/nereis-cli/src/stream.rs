@@ -192,8 +192,7 @@ fn calibration(path: Option<&Path>, joints: usize) -> Result<(Calibration, Limit
     let (file, name) = match path {
         Some(p) => {
             let text = scenario::read_text(p)?;
-            let file: CalibrationFile =
-                toml::from_str(&text).map_err(|e| scenario::toml_error(p, &text, &e))?;
+            let file: CalibrationFile = scenario::parse(p, &text)?;
             (file, p.display().to_string())
         }
         None => (CalibrationFile::default(), "calibration".to_owned()),
@@ -529,7 +528,7 @@ fn to_port<S: AngleSource>(
 ) -> Result<(), CliError> {
     Err(CliError::user(format!(
         "--port {port}: this nereis was built without serial ports; rebuild with \
-         `--features serialport` (e.g. cargo install --path crates/nereis-cli --features \
-         serialport), or use --capture FILE for a dry run"
+         `--features serialport` (e.g. cargo install --locked --path crates/nereis-cli \
+         --features serialport), or use --capture FILE for a dry run"
     )))
 }

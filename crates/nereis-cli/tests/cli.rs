@@ -1388,3 +1388,306 @@ fn capped_servo_runs_wrong_array_lengths_and_coasting_bodies() {
     assert_eq!(v["slow_relaxation"], serde_json::json!(true));
     assert!(stderr(&o).contains("barely resists"), "{}", stderr(&o));
 }
+
+/// Issue 30 (8): the README said `cargo install --path crates/nereis-cli`, which re-resolves
+/// the dependencies to the newest semver-compatible versions instead of the tested
+/// `Cargo.lock`. Every `cargo install --path` the README, the docs and the command's own
+/// messages show is `--locked`.
+#[test]
+fn every_install_of_the_command_from_the_repository_is_locked() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let mut files = vec![
+        root.join("README.md"),
+        root.join("crates/nereis-py/README.md"),
+    ];
+    for dir in ["docs", "crates/nereis-cli/src"] {
+        for entry in std::fs::read_dir(root.join(dir)).unwrap() {
+            let p = entry.unwrap().path();
+            if p.extension().is_some_and(|e| e == "md" || e == "rs") {
+                files.push(p);
+            }
+        }
+    }
+    let mut seen = 0;
+    for f in files.iter().filter(|f| f.exists()) {
+        // Joined lines: a message's string may continue `cargo install ... \` on the next line.
+        let text = std::fs::read_to_string(f).unwrap().replace("\\\n", " ");
+        for line in text
+            .lines()
+            .filter(|l| l.contains("cargo install") && l.contains("--path"))
+        {
+            seen += 1;
+            assert!(line.contains("--locked"), "{}: {line}", f.display());
+        }
+    }
+    assert!(
+        seen >= 2,
+        "the README's and the serial-port message's install lines"
+    );
+}
+
+/// The rows of a trajectory CSV (header dropped) and its size in bytes.
+fn csv_rows(path: &Path) -> (Vec<Vec<f64>>, u64) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let rows = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|c| c.parse().unwrap()).collect())
+        .collect();
+    (rows, std::fs::metadata(path).unwrap().len())
+}
+
+/// Issue 30 (1): under error control `--trajectory` re-ran the model on a grid made from the
+/// first (microsecond) step: a one-cycle fine-sand run at tolerance 1e-6 wrote 1,000,002 rows
+/// (535 MB) where the run took about 2,200 steps. Now a row at the start and one after every
+/// step of the run (exactly the run: the centre of mass moves the displacement the metrics
+/// report), `--sample-hz` rows at a set rate, and `--max-rows` refuses a longer trajectory
+/// before anything is written.
+#[test]
+fn an_error_controlled_trajectory_has_one_row_per_step_of_the_run() {
+    let dir = scratch("trajectory-error-control");
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/forward-fine-sand.toml"),
+    )
+    .unwrap()
+    .replace(
+        "max_cycles = 50",
+        "max_cycles = 1\nmin_cycles = 1\ntolerance = 1e-6",
+    );
+    let scenario = dir.join("one-cycle.toml");
+    std::fs::write(&scenario, text).unwrap();
+    let scenario = scenario.to_str().unwrap();
+    let csv = dir.join("steps.csv");
+    let o = ok(nereis(&[
+        "simulate",
+        scenario,
+        "--json",
+        "--trajectory",
+        csv.to_str().unwrap(),
+    ]));
+    let v: serde_json::Value = serde_json::from_str(stdout(&o).trim()).unwrap();
+    let steps = v["accuracy"]["steps_accepted"].as_u64().unwrap() as usize;
+    assert!(steps > 100 && steps < 10_000, "{steps} steps");
+    let (rows, bytes) = csv_rows(&csv);
+    // The bound: the run's steps plus the start, 26 numbers a row of at most 25 characters.
+    assert_eq!(rows.len(), steps + 1, "one row per step and the start");
+    assert!(
+        bytes <= 400 + rows.len() as u64 * 26 * 25,
+        "{bytes} bytes for {} rows",
+        rows.len()
+    );
+    assert!(rows.windows(2).all(|w| w[1][0] > w[0][0]), "time increases");
+    assert_eq!(rows[0][0], 0.0);
+    assert!(
+        (rows.last().unwrap()[0] - 1.0).abs() < 1e-12,
+        "one cycle of 1 s"
+    );
+    // Equal links: the centre of mass is the mean of the link centres; over the cycle it
+    // moves the displacement the metrics report (the same run, in the same frame).
+    let com = |r: &[f64]| {
+        let (mut x, mut y) = (0.0, 0.0);
+        for i in 0..11 {
+            x += r[4 + 2 * i] / 11.0;
+            y += r[5 + 2 * i] / 11.0;
+        }
+        [x, y]
+    };
+    let (a, b) = (com(&rows[0]), com(rows.last().unwrap()));
+    let d = &v["displacement_m"];
+    for (k, moved) in [b[0] - a[0], b[1] - a[1]].into_iter().enumerate() {
+        let want = d[k].as_f64().unwrap();
+        assert!((moved - want).abs() < 1e-12, "{moved} vs {want}");
+    }
+
+    // --sample-hz: rows at k / 100 s, the model landing on each: the same motion to within
+    // the tolerance (1e-6 of the 0.385 m body is 4e-7 m).
+    let sampled = dir.join("rate.csv");
+    ok(nereis(&[
+        "simulate",
+        scenario,
+        "--trajectory",
+        sampled.to_str().unwrap(),
+        "--sample-hz",
+        "100",
+    ]));
+    let (at_rate, _) = csv_rows(&sampled);
+    assert_eq!(at_rate.len(), 101);
+    for (k, r) in at_rate.iter().enumerate() {
+        assert!(
+            (r[0] - k as f64 / 100.0).abs() < 1e-12,
+            "row {k} at {}",
+            r[0]
+        );
+    }
+    let (p, q) = (at_rate.last().unwrap(), rows.last().unwrap());
+    for c in 1..p.len() {
+        assert!(
+            (p[c] - q[c]).abs() < 1e-5,
+            "column {c}: {} vs {}",
+            p[c],
+            q[c]
+        );
+    }
+
+    // The bound: refused before anything is written, an existing file kept.
+    let kept = dir.join("kept.csv");
+    std::fs::write(&kept, "the old trajectory\n").unwrap();
+    let o = nereis(&[
+        "simulate",
+        scenario,
+        "--trajectory",
+        kept.to_str().unwrap(),
+        "--max-rows",
+        "100",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(
+        e.contains(&format!("{} rows", steps + 1)) && e.contains("--max-rows 100"),
+        "{e}"
+    );
+    assert_eq!(
+        std::fs::read_to_string(&kept).unwrap(),
+        "the old trajectory\n"
+    );
+    assert_eq!(
+        std::fs::read_dir(&dir).unwrap().count(),
+        4,
+        "no temporary left"
+    );
+}
+
+/// Issue 30 (5): lists of allowed values are never cut: the unknown preset's valid names (cut
+/// at 64 characters before) and a long misspelt key's allowed keys (the whole message was cut
+/// at 400 characters); the echoed input is still cut.
+#[test]
+fn messages_list_every_allowed_value() {
+    let dir = scratch("allowed-values");
+    let presets = dir.join("preset.toml");
+    std::fs::write(
+        &presets,
+        "[substrate]\npreset = \"sand\"\n[gait]\namplitude_deg = 30.0\n",
+    )
+    .unwrap();
+    let names: Vec<&str> = nereis::friction::Preset::ALL
+        .iter()
+        .map(|p| p.name())
+        .collect();
+    let mut want = vec!["substrate.preset", "`sand`"];
+    want.extend(&names);
+    user_error(&["simulate", presets.to_str().unwrap()], &want);
+    let key = dir.join("key.toml");
+    let long = "t".repeat(300);
+    std::fs::write(
+        &key,
+        format!(
+            "[substrate]\npreset = \"{}\"\n[gait]\namplitude_deg = 30.0\n[simulation]\n{long} = 1\n",
+            names[0]
+        ),
+    )
+    .unwrap();
+    let allowed = [
+        "`model`",
+        "`tolerance`",
+        "`max_cycles`",
+        "`atol_heading`",
+        "`consecutive`",
+        "`gravity_m_per_s2`",
+    ];
+    user_error(&["simulate", key.to_str().unwrap()], &allowed);
+    let o = nereis(&["simulate", key.to_str().unwrap()]);
+    assert!(!stderr(&o).contains(&long), "the echoed key is cut");
+}
+
+/// Issue 30 (5): `efficiency 1.90` read as a fraction above 1; the printed line carries its
+/// definition.
+#[test]
+fn the_printed_efficiency_carries_its_definition() {
+    let o = ok(nereis(&[
+        "simulate",
+        scenarios().join("viscous-ratio2.toml").to_str().unwrap(),
+    ]));
+    let out = stdout(&o);
+    let line = out
+        .lines()
+        .find(|l| l.trim_start().starts_with("efficiency"))
+        .unwrap();
+    assert!(
+        line.contains("k S_L / P") && line.contains("not a fraction"),
+        "{line}"
+    );
+}
+
+/// Issue 30 (5): the README's list of gait kinds omitted `cpg`. Every kind of the schema is in
+/// the README's and the shipped scenario files' `kind = ` comments.
+#[test]
+fn the_documented_gait_kinds_are_the_schemas() {
+    let schema = nereis::metrics::json_schema();
+    let kinds: Vec<String> = schema["$defs"]["GaitName"]["oneOf"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|k| k["const"].as_str().unwrap().to_owned())
+        .collect();
+    assert!(kinds.len() >= 7 && kinds.contains(&"cpg".to_owned()));
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let mut files = vec![root.join("README.md")];
+    for e in std::fs::read_dir(root.join("scenarios")).unwrap() {
+        files.push(e.unwrap().path());
+    }
+    let mut lists = 0;
+    for f in files {
+        let text = std::fs::read_to_string(&f).unwrap();
+        for line in text
+            .lines()
+            .filter(|l| l.trim_start().starts_with("kind =") && l.contains(" | "))
+        {
+            lists += 1;
+            let listed: Vec<&str> = line
+                .split('#')
+                .nth(1)
+                .unwrap()
+                .split('|')
+                .map(str::trim)
+                .collect();
+            for k in &kinds {
+                assert!(
+                    listed.contains(&k.as_str()),
+                    "{}: `{k}` in {line}",
+                    f.display()
+                );
+            }
+        }
+    }
+    assert!(lists >= 2, "{lists} lists of gait kinds");
+}
+
+/// Issue 30 (6): the Rust library had no TOML reader. `Scenario::from_path` reads a README
+/// scenario file to the same run as `nereis simulate` (the same JSON), and a bad file to the
+/// command's message (which names the line).
+#[test]
+fn the_library_reads_scenario_files_as_the_command_does() {
+    use nereis::metrics::{Scenario, simulate_json};
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let file = root.join("scenarios/table-turning-viscous.toml");
+    let o = ok(nereis(&["simulate", file.to_str().unwrap(), "--json"]));
+    let cli: serde_json::Value = serde_json::from_str(stdout(&o).trim()).unwrap();
+    let s = Scenario::from_path(&file).unwrap();
+    let outcome = s.run().unwrap();
+    let lib = simulate_json(&s, &outcome, outcome.state.last().unwrap());
+    assert_eq!(cli, lib);
+
+    let dir = scratch("library-reader");
+    let bad = dir.join("bad.toml");
+    std::fs::write(
+        &bad,
+        "[substrate]\npreset = \"fine-sand-single-blade-transverse\"\n[gait]\n\
+         amplitude_deg = 30.0\nfrequncy_hz = 1.0\n",
+    )
+    .unwrap();
+    let e = Scenario::from_path(&bad).unwrap_err().to_string();
+    assert!(e.starts_with(&format!("{}:5:1: ", bad.display())), "{e}");
+    let o = nereis(&["simulate", bad.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(stderr(&o).trim(), format!("nereis: error: {e}"));
+}

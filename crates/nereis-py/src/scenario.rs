@@ -1,68 +1,46 @@
 //! `nereis.Scenario`, `nereis.SimulationResult`, `nereis.Trajectory`.
 
-use std::io::Read;
 use std::path::PathBuf;
 
-use nereis::dynamics::Locomotor;
 use nereis::metrics::{
-    CycleMeter, MAX_SCENARIO_BYTES, MetricsError, Scenario, run_to_steady, simulate_report,
+    DEFAULT_MAX_TRAJECTORY_ROWS, MetricsError, Sampling, Scenario, ScenarioFileError,
+    Trajectory as RunTrajectory, TrajectoryRow, run_to_steady, simulate_report,
 };
 use numpy::ndarray::{Array1, Array2, Array3};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3};
-use pyo3::exceptions::{PyAttributeError, PyOSError, PyRuntimeError};
+use pyo3::exceptions::{PyAttributeError, PyOSError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use crate::convert::{from_py, to_py, value_error};
 use crate::interrupt::{Interruptible, Signals};
 
-/// Longest message (characters) before it is cut, as the `nereis` command cuts its messages.
-const MAX_MESSAGE_CHARS: usize = 400;
-
-/// `text` on one line, cut to [`MAX_MESSAGE_CHARS`] (the command's `cut_message`).
+/// `text` on one line, echoed input cut and lists of allowed values whole (the command's
+/// `cut_message`: [`nereis::metrics::message_line`]).
 fn one_line(text: &str) -> String {
-    let one = text.replace(['\n', '\r'], " ");
-    if one.chars().count() <= MAX_MESSAGE_CHARS {
-        one
-    } else {
-        let head: String = one.chars().take(MAX_MESSAGE_CHARS).collect();
-        format!("{head}... (message cut)")
-    }
+    nereis::metrics::message_line(text)
 }
 
-/// Checks a scenario the way `nereis simulate` does before it runs: every range and
-/// combination ([`Scenario::validate`]), then one build of the model ([`Scenario::check`]), so
-/// every error surfaces when the scenario is made. The message is the command's, prefixed with
-/// `what` (the file name, or `scenario` for a dict).
+/// Checks a scenario the way `nereis simulate` does before it runs ([`Scenario::checked`]:
+/// every range and combination, then one build of the model), so every error surfaces when the
+/// scenario is made. The message is the command's, prefixed with `what` (`scenario` for a
+/// dict).
 fn validated(scenario: Scenario, what: &str) -> PyResult<Scenario> {
     scenario
-        .validate()
-        .map_err(|e| value_error(format!("{what}: {}", one_line(&e.to_string()))))?;
-    scenario.check().map_err(|e| {
-        let text = one_line(&e.to_string());
-        // The command's hints for build errors (crates/nereis-cli/src/scenario.rs).
-        let text = match e {
-            MetricsError::OutOfRange { .. } | MetricsError::Conflict { .. } => text,
-            _ if text.contains("quasi-static") => {
-                format!("{text} (set simulation.model = \"dynamic\")")
-            }
-            _ => format!("invalid scenario: {text}"),
-        };
-        value_error(format!("{what}: {text}"))
-    })?;
-    Ok(scenario)
+        .checked(None)
+        .map_err(|e| value_error(format!("{what}: {}", one_line(&e.to_string()))))
 }
 
-/// A TOML error as `FILE:LINE:COL: message` (line and column 1-based, where toml knows them).
-fn toml_error(what: &str, text: &str, e: &toml::de::Error) -> PyErr {
-    let message = one_line(e.message().trim());
-    let at = e.span().map_or_else(String::new, |span| {
-        let before = text.get(..span.start.min(text.len())).unwrap_or(text);
-        let line = before.matches('\n').count() + 1;
-        let col = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
-        format!(":{line}:{col}")
-    });
-    value_error(format!("{what}{at}: {message}"))
+/// A scenario file's error as Python's: OSError for a file that cannot be read, ValueError for
+/// its content (the message is the command's).
+fn file_error(e: ScenarioFileError) -> PyErr {
+    let text = one_line(&e.to_string());
+    match e {
+        ScenarioFileError::Read { .. } | ScenarioFileError::NotRegular { .. } => {
+            PyOSError::new_err(text)
+        }
+        _ => value_error(text),
+    }
 }
 
 /// A scenario: the robot, the substrate (contact laws), the gait, the start and the simulation
@@ -114,32 +92,8 @@ impl PyScenario {
     /// `OSError` if the file cannot be read.
     #[staticmethod]
     fn from_file(path: PathBuf) -> PyResult<Self> {
-        let what = path.display().to_string();
-        let fail = |e: &dyn std::fmt::Display| {
-            PyOSError::new_err(format!("{what}: cannot read the file: {e}"))
-        };
-        let file = std::fs::File::open(&path).map_err(|e| fail(&e))?;
-        if file.metadata().is_ok_and(|m| m.is_dir()) {
-            return Err(fail(&"it is a directory"));
-        }
-        let mut bytes = Vec::new();
-        file.take(MAX_SCENARIO_BYTES + 1)
-            .read_to_end(&mut bytes)
-            .map_err(|e| fail(&e))?;
-        if bytes.len() as u64 > MAX_SCENARIO_BYTES {
-            return Err(value_error(format!(
-                "{what}: the file is larger than {MAX_SCENARIO_BYTES} bytes (1 MiB), the most a \
-                 scenario file may be"
-            )));
-        }
-        let text = String::from_utf8(bytes).map_err(|e| {
-            value_error(format!(
-                "{what}: cannot read the file: not UTF-8 text ({e})"
-            ))
-        })?;
-        let scenario: Scenario = toml::from_str(&text).map_err(|e| toml_error(&what, &text, &e))?;
         Ok(Self {
-            inner: validated(scenario, &what)?,
+            inner: Scenario::from_path(&path).map_err(file_error)?,
         })
     }
 
@@ -160,11 +114,19 @@ impl PyScenario {
     /// Runs whole gait cycles from rest until successive cycles agree (the steady state) or
     /// the cycle cap, with the GIL released. Returns a `SimulationResult` (the last cycle's
     /// metrics, named like `nereis simulate --json`'s keys). With `trajectory=True` the run is
-    /// replayed and every time step is kept in `result.trajectory`. Ctrl-C (KeyboardInterrupt)
-    /// stops the run within a time step (checked every 20 ms) and propagates, as does an
-    /// exception raised by any other Python signal handler.
-    #[pyo3(signature = (trajectory = false))]
-    fn simulate(&self, py: Python<'_>, trajectory: bool) -> PyResult<SimulationResult> {
+    /// replayed and kept in `result.trajectory`: the start and every step the run took (under
+    /// error control the steps it chose), as `nereis simulate --trajectory` writes them; a
+    /// trajectory of more than `max_rows` rows (default 200,000) is refused with a ValueError
+    /// before it is recorded. Ctrl-C (KeyboardInterrupt) stops the run within a time step (the
+    /// replay within a cycle; checked every 20 ms) and propagates, as does an exception raised
+    /// by any other Python signal handler.
+    #[pyo3(signature = (trajectory = false, max_rows = DEFAULT_MAX_TRAJECTORY_ROWS))]
+    fn simulate(
+        &self,
+        py: Python<'_>,
+        trajectory: bool,
+        max_rows: u64,
+    ) -> PyResult<SimulationResult> {
         let scenario = &self.inner;
         let mut signals = Signals::new(py);
         let result = py.detach(|| -> PyResult<_> {
@@ -180,7 +142,14 @@ impl PyScenario {
                 })
                 .map_err(failed)?;
             let traj = if trajectory {
-                Some(record(scenario, outcome.state.cycles, &mut signals).map_err(failed)?)
+                Some(
+                    record(scenario, &outcome, max_rows, &mut signals).map_err(|e| match e {
+                        MetricsError::TrajectoryTooLong { .. } => PyValueError::new_err(format!(
+                            "{e}: pass a larger max_rows to simulate(trajectory=True, max_rows=...)"
+                        )),
+                        e => failed(e),
+                    })?,
+                )
             } else {
                 None
             };
@@ -221,22 +190,13 @@ struct Recorded {
 }
 
 impl Recorded {
-    fn sample(&mut self, model: &dyn Locomotor) -> Result<(), MetricsError> {
-        let pose = model.pose();
-        self.time.push(model.time());
-        self.pose.push([pose.x(), pose.y(), model.heading()]);
-        for i in 0..self.n {
-            let p = model
-                .link_pose(i)
-                .ok_or(MetricsError::InvalidOption {
-                    name: "link",
-                    value: i as f64,
-                })?
-                .translation();
-            self.links.push(p.x);
-            self.links.push(p.y);
+    fn push(&mut self, r: &TrajectoryRow) {
+        self.time.push(r.time_s);
+        self.pose.push(r.pose);
+        for [x, y] in &r.link_centres_m {
+            self.links.push(*x);
+            self.links.push(*y);
         }
-        Ok(())
     }
 
     fn into_py(self, py: Python<'_>) -> PyResult<Trajectory> {
@@ -252,44 +212,36 @@ impl Recorded {
     }
 }
 
-/// Replays `cycles` cycles of `scenario` from rest on the metrics' step grid (the models are
-/// deterministic, so this is the run that was measured) and keeps every step.
+/// Replays the run of `outcome` (the library's [`RunTrajectory`]: the start and every step of
+/// the measured run; the models are deterministic) and keeps every row.
 fn record(
     scenario: &Scenario,
-    cycles: usize,
+    outcome: &nereis::metrics::Outcome,
+    max_rows: u64,
     signals: &mut Signals,
 ) -> Result<Recorded, MetricsError> {
-    let (mut model, wave) = scenario.build()?;
-    let steps = CycleMeter::new(model.as_ref(), wave)?.steps_per_cycle();
-    let period = model.period().ok_or(MetricsError::InvalidOption {
-        name: "period",
-        value: f64::NAN,
-    })?;
-    let h = period / steps as f64;
-    let n = model.chain().link_count();
-    let total = cycles * steps + 1;
+    let plan = RunTrajectory::plan(scenario, outcome, Sampling::Steps, max_rows)?;
+    let n = scenario.robot.link_count();
+    let total = usize::try_from(plan.len()).unwrap_or(usize::MAX);
     let mut rec = Recorded {
         time: Vec::with_capacity(total),
         pose: Vec::with_capacity(total),
-        links: Vec::with_capacity(total * n * 2),
+        links: Vec::with_capacity(total.saturating_mul(n * 2)),
         n,
     };
-    rec.sample(model.as_ref())?;
-    for _ in 0..cycles {
-        let t0 = model.time();
-        for j in 1..=steps {
-            signals.poll()?;
-            model.advance_to(t0 + j as f64 * h)?;
-            rec.sample(model.as_ref())?;
-        }
-    }
+    plan.rows(|r: &TrajectoryRow| -> Result<(), MetricsError> {
+        signals.poll()?;
+        rec.push(r);
+        Ok(())
+    })?;
     Ok(rec)
 }
 
-/// Every time step of a run from rest, placed as the scenario's `start` says: by default
-/// (`start.heading = "mean-axis"`) the mean body axis over the first cycle along +x, so the
-/// central link's angle `pose[0, 2]` is not 0 (-0.555 rad for the 11-link forward gait,
-/// A 30 deg, on fine sand); with `"central-link"` the central link starts at `start.pose`.
+/// The start and every step of a run from rest (under error control the steps it chose),
+/// placed as the scenario's `start` says: by default (`start.heading = "mean-axis"`) the mean
+/// body axis over the first cycle along +x, so the central link's angle `pose[0, 2]` is not 0
+/// (-0.555 rad for the 11-link forward gait, A 30 deg, on fine sand); with `"central-link"` the
+/// central link starts at `start.pose`.
 ///
 /// Attributes:
 ///     time_s: float64 array (T,), time (s).
@@ -316,7 +268,8 @@ pub struct Trajectory {
 ///     stride_body_lengths: S_L in body lengths.
 ///     velocity_m_per_s, velocity_m_per_h: mean velocity f S_L (m/s, m/h).
 ///     power_w: average mechanical power (W).
-///     efficiency: k S_L / P with k = m N g / T (dimensionless, signed like S_L).
+///     efficiency: k S_L / P with k = m N g / T (dimensionless, signed like S_L; weight times
+///         stride over work per cycle, not a fraction: values above 1 are ordinary).
 ///     head_force_n: cycle-averaged environment force on the foremost link along the motion (N).
 ///     foremost_link: index of the foremost link (0-based).
 ///     heading_change_deg_per_cycle: heading change of the central link (deg per cycle).
