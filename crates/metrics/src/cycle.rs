@@ -936,19 +936,67 @@ impl MetricDifferences {
     /// `|d| / max(rtol |m_ref|, floor)` with the floors of [`max_error`](Self::max_error); `<= 1`
     /// means every metric is within `rtol` relative or within its absolute floor.
     pub fn worst_ratio(&self, reference: &CycleMetrics, body_length: f64, rtol: f64) -> f64 {
+        self.allowance_ratios(reference, body_length, rtol).worst()
+    }
+
+    /// Each metric's difference over its allowance, `|d| / max(rtol |m_ref|, floor)` (floors
+    /// 1e-5 body lengths, 1e-6 W, 1e-6 N, 1e-4 rad; model page §8): `<= 1` holds. A metric near
+    /// zero (a straight gait's lateral displacement) is measured against its floor, so a
+    /// sub-micrometre difference does not read as a large relative error.
+    pub fn allowance_ratios(
+        &self,
+        reference: &CycleMetrics,
+        body_length: f64,
+        rtol: f64,
+    ) -> AllowanceRatios {
         let len = 1e-5 * body_length;
-        [
-            (self.stride_m, reference.stride_m, len),
-            (self.lateral_m, reference.lateral_m, len),
-            (self.power_w, reference.power_w, 1e-6),
-            (self.head_force_n, reference.head_force_n, 1e-6),
-            (self.heading_change_rad, reference.heading_change_rad, 1e-4),
-        ]
-        .into_iter()
-        .map(|(d, r, floor): (f64, f64, f64)| d.abs() / (rtol * r.abs()).max(floor))
-        .fold(0.0, f64::max)
+        let ratio = |d: f64, r: f64, floor: f64| d.abs() / (rtol * r.abs()).max(floor);
+        AllowanceRatios {
+            stride: ratio(self.stride_m, reference.stride_m, len),
+            lateral: ratio(self.lateral_m, reference.lateral_m, len),
+            power: ratio(self.power_w, reference.power_w, 1e-6),
+            head_force: ratio(self.head_force_n, reference.head_force_n, 1e-6),
+            heading_change: ratio(self.heading_change_rad, reference.heading_change_rad, 1e-4),
+        }
     }
 }
+
+/// Each metric's difference from a reference over its allowance
+/// ([`MetricDifferences::allowance_ratios`]): `<= 1` holds.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AllowanceRatios {
+    /// `S_L`.
+    pub stride: f64,
+    /// Lateral displacement.
+    pub lateral: f64,
+    /// `P`.
+    pub power: f64,
+    /// `F_h`.
+    pub head_force: f64,
+    /// Heading change.
+    pub heading_change: f64,
+}
+
+impl AllowanceRatios {
+    /// The largest ratio (infinite if one is NaN).
+    pub fn worst(&self) -> f64 {
+        [
+            self.stride,
+            self.lateral,
+            self.power,
+            self.head_force,
+            self.heading_change,
+        ]
+        .into_iter()
+        .fold(
+            0.0,
+            |m: f64, r| if r.is_nan() { f64::INFINITY } else { m.max(r) },
+        )
+    }
+}
+
+/// The relative allowance of a `verify` (model page §8: 0.3 %).
+pub const VERIFY_RTOL: f64 = 3e-3;
 
 /// A steady-state run and its re-run at a tighter tolerance: what `--verify` reports.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -963,6 +1011,11 @@ pub struct Verification {
     pub differences: MetricDifferences,
     /// [`MetricDifferences::max_error`] of the run against the reference.
     pub max_error: f64,
+    /// Each metric's difference over its allowance ([`VERIFY_RTOL`] relative or its floor;
+    /// [`MetricDifferences::allowance_ratios`]): `<= 1` holds.
+    pub allowance_ratios: AllowanceRatios,
+    /// The largest of `allowance_ratios`.
+    pub allowance_ratio: f64,
     /// How the run was integrated.
     pub accuracy: Option<AccuracyReport>,
     /// How the reference was integrated.
@@ -1001,14 +1054,40 @@ where
         };
     let (metrics, accuracy_report, body_length) = run(accuracy)?;
     let (reference, reference_accuracy, _) = run(accuracy.tightened(factor))?;
-    let differences = MetricDifferences::between(&metrics, &reference);
-    Ok(Verification {
+    Ok(Verification::new(
         factor,
         metrics,
         reference,
-        max_error: differences.max_error(&reference, body_length),
-        differences,
-        accuracy: accuracy_report,
+        body_length,
+        accuracy_report,
         reference_accuracy,
-    })
+    ))
+}
+
+impl Verification {
+    /// The verification of `metrics` against `reference` (the run at `factor` times tighter
+    /// accuracy) for a body of `body_length` (m): the differences, `max_error` and the
+    /// allowance ratios.
+    pub fn new(
+        factor: f64,
+        metrics: CycleMetrics,
+        reference: CycleMetrics,
+        body_length: f64,
+        accuracy: Option<AccuracyReport>,
+        reference_accuracy: Option<AccuracyReport>,
+    ) -> Self {
+        let differences = MetricDifferences::between(&metrics, &reference);
+        let allowance_ratios = differences.allowance_ratios(&reference, body_length, VERIFY_RTOL);
+        Self {
+            factor,
+            metrics,
+            reference,
+            max_error: differences.max_error(&reference, body_length),
+            allowance_ratio: allowance_ratios.worst(),
+            allowance_ratios,
+            differences,
+            accuracy,
+            reference_accuracy,
+        }
+    }
 }

@@ -188,8 +188,9 @@ pub use control::{
     ControlKind, ControlSpec, CpgSpec, MAX_WAYPOINT_M, MAX_WAYPOINTS, TurnSenseName,
 };
 pub use cycle::{
-    AccuracyReport, CycleMeter, CycleMetrics, MetricDifferences, STEADY_NOISE, STILL_FRACTION,
-    SteadyOptions, SteadyState, Verification, run_to_steady, transient_tail, verify,
+    AccuracyReport, AllowanceRatios, CycleMeter, CycleMetrics, MetricDifferences, STEADY_NOISE,
+    STILL_FRACTION, SteadyOptions, SteadyState, VERIFY_RTOL, Verification, run_to_steady,
+    transient_tail, verify,
 };
 pub use error::{MAX_MESSAGE_CHARS, MAX_QUOTED_CHARS, MetricsError, message_line};
 pub use report::{

@@ -22,8 +22,7 @@ use serde::{Deserialize, Serialize};
 use crate::control::{ControlSpec, CpgSpec};
 use crate::error::cut;
 use crate::{
-    AccuracyReport, MetricDifferences, MetricsError, SteadyOptions, SteadyState, Verification,
-    run_to_steady,
+    AccuracyReport, MetricsError, SteadyOptions, SteadyState, Verification, run_to_steady,
 };
 
 /// Most links a scenario may have.
@@ -2195,8 +2194,9 @@ impl Scenario {
 
     /// Runs the scenario and its [`tightened`](Self::tightened) copy to the steady state and
     /// reports each metric's difference (`nereis simulate --verify`): the error of a metric is
-    /// `|m - m_ref| / max(|m_ref|, floor)` with the floors of the model page §8, so `max_error`
-    /// below 3e-3 means every metric is within 0.3 % (or its floor) of the tighter run.
+    /// `|m - m_ref| / max(|m_ref|, floor)` with the floors of the model page §8, and
+    /// `allowance_ratio` (`<= 1`: every metric within 0.3 % or its floor of the tighter run)
+    /// the largest difference over its allowance.
     ///
     /// # Errors
     /// [`MetricsError::NotSteady`] if either run hit its cycle cap; any error of the runs.
@@ -2205,17 +2205,15 @@ impl Scenario {
         let metrics = *outcome.steady_metrics()?;
         let reference_outcome = self.tightened(factor)?.run()?;
         let reference = *reference_outcome.steady_metrics()?;
-        let differences = MetricDifferences::between(&metrics, &reference);
         let body_length = self.robot.chain()?.body_length();
-        Ok(Verification {
+        Ok(Verification::new(
             factor,
             metrics,
             reference,
-            max_error: differences.max_error(&reference, body_length),
-            differences,
-            accuracy: outcome.accuracy,
-            reference_accuracy: reference_outcome.accuracy,
-        })
+            body_length,
+            outcome.accuracy,
+            reference_outcome.accuracy,
+        ))
     }
 }
 

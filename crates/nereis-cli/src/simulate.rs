@@ -93,12 +93,13 @@ pub fn run(
             crate::torques::print_tracking(t)?;
         }
         if let Some(v) = &verified {
-            match v["max_error"].as_f64() {
-                Some(e) => outln!(
+            match (v["allowance_ratio"].as_f64(), v["max_error"].as_f64()) {
+                (Some(ratio), Some(e)) => outln!(
                     "verified against {VERIFY_FACTOR}x tighter accuracy: largest metric error \
-                     {e:.2e} (relative, or over its floor; <= 3e-3 is within 0.3 %)"
+                     {ratio:.2} of its allowance (0.3 % or the metric's floor; <= 1 holds; \
+                     relative error {e:.2e})"
                 )?,
-                None => outln!(
+                _ => outln!(
                     "verified against {VERIFY_FACTOR}x tighter accuracy: the re-run did not \
                      reach a steady state"
                 )?,
@@ -149,13 +150,17 @@ fn verify_json(m: &CycleMetrics, reference: &Outcome, body_length: f64) -> serde
             "factor": VERIFY_FACTOR,
             "steady": false,
             "max_error": serde_json::Value::Null,
+            "allowance_ratio": serde_json::Value::Null,
         });
     };
     let d = MetricDifferences::between(m, r);
+    let ratios = d.allowance_ratios(r, body_length, nereis::metrics::VERIFY_RTOL);
     serde_json::json!({
         "factor": VERIFY_FACTOR,
         "steady": true,
         "max_error": d.max_error(r, body_length),
+        "allowance_ratio": ratios.worst(),
+        "allowance_ratios": ratios,
         "differences": d,
         "reference": {
             "stride_m": r.stride_m,

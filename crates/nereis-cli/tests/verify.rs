@@ -96,6 +96,15 @@ fn verify_reports_error_control_within_and_a_coarse_step_outside_the_tolerance()
         ratio <= 1.0,
         "tolerance 1e-6 reported {ratio:.2} x the allowance"
     );
+    // The command reports the same ratio (issue 27: a metric near zero is measured against its
+    // floor, so `max_error` alone could read a sub-micrometre lateral difference as 10 %).
+    let reported = v["allowance_ratio"].as_f64().unwrap();
+    approx::assert_relative_eq!(reported, ratio, max_relative = 1e-12);
+    let per_metric = &v["allowance_ratios"];
+    for key in ["stride", "lateral", "power", "head_force", "heading_change"] {
+        let r = per_metric[key].as_f64().unwrap();
+        assert!(r <= reported, "{key}: {r} above the worst {reported}");
+    }
     assert_eq!(good["accuracy"]["tolerance"], 1e-6);
     assert_eq!(v["accuracy"]["tolerance"], 1e-7);
     let steps = good["accuracy"]["steps_accepted"].as_u64().unwrap();
@@ -114,6 +123,11 @@ fn verify_reports_error_control_within_and_a_coarse_step_outside_the_tolerance()
     assert!(
         ratio > 1.0,
         "4 steps per cycle reported only {ratio:.2} x the allowance"
+    );
+    approx::assert_relative_eq!(
+        bad["verify"]["allowance_ratio"].as_f64().unwrap(),
+        ratio,
+        max_relative = 1e-12
     );
     assert_eq!(bad["coarse_fixed_step"], true);
     assert!(stderr.contains("coarser"), "{stderr}");
@@ -146,7 +160,7 @@ fn verify_prints_a_line_in_text_mode() {
     assert!(out.status.success());
     let text = String::from_utf8(out.stdout).unwrap();
     assert!(
-        text.contains("verified against 10x tighter accuracy"),
+        text.contains("verified against 10x tighter accuracy") && text.contains("of its allowance"),
         "{text}"
     );
 }
