@@ -7,7 +7,9 @@
 //! - `cycle_*`: one simulated cycle, from t = 2 s to t = 3 s (start-up excluded), of the dynamic
 //!   model with viscous (3) (c_T = 0.44, c_N = 0.22 kg/s), Coulomb box (4) (mu_T = 0.44,
 //!   mu_N = 0.22) and fine-sand (5) (Table I, single blade, transverse) laws, and of the
-//!   quasi-static model with the viscous and Coulomb laws;
+//!   quasi-static model with the viscous and Coulomb laws; `cycle_error_controlled_viscous` and
+//!   `cycle_radau_viscous` run the viscous cycle at the default tolerance of error control
+//!   (5e-7) with BDF2 and with Radau IIA (`Integrator::Radau5`);
 //! - `friction_11_links`: the fine-sand law's force on 11 links, one velocity state;
 //! - `gait_10_joints`: the 10 joint angles, velocities and accelerations at one instant;
 //! - `frame_10_channels`: one Maestro multi-target frame (compact framing) of 10 channels;
@@ -25,7 +27,7 @@ use std::hint::black_box;
 
 use gungraun::{library_benchmark, library_benchmark_group, main};
 use nereis::dynamics::{
-    Accuracy, Chain, Environment, InitialVelocity, Locomotor, QuasiStatic, Simulation,
+    Accuracy, Chain, Environment, InitialVelocity, Integrator, Locomotor, QuasiStatic, Simulation,
 };
 use nereis::friction::{ContactLaw, LinkEnvironment, Preset, Regularization};
 use nereis::gaits::{PaperGait, ShapeTrajectory, one_wavelength_phase_lag};
@@ -48,14 +50,25 @@ fn law(name: &str) -> ContactLaw {
     }
 }
 
-/// A model of `kind` ("dynamic" or "quasi_static") past its first two cycles (t = 2 s).
+/// A model of `kind` ("dynamic", "error_controlled" (BDF2 at the default tolerance), "radau"
+/// (Radau IIA at the default tolerance) or "quasi_static") past its first two cycles (t = 2 s).
 fn warmed(kind: &str, law_name: &str) -> Box<dyn Locomotor> {
     let chain = Chain::prototype_11_link();
     let env = Environment::uniform(&chain, law(law_name)).expect("env");
     let (acc, start) = (Accuracy::default(), Pose::identity());
+    let ec = Accuracy::error_controlled();
     let mut model: Box<dyn Locomotor> = match kind {
         "dynamic" => Box::new(
             Simulation::new(chain, env, gait(), acc, start, InitialVelocity::Rest).expect("sim"),
+        ),
+        "error_controlled" => Box::new(
+            Simulation::new(chain, env, gait(), ec, start, InitialVelocity::Rest).expect("sim"),
+        ),
+        "radau" => Box::new(
+            Simulation::new(chain, env, gait(), ec, start, InitialVelocity::Rest)
+                .expect("sim")
+                .with_integrator(Integrator::Radau5)
+                .expect("radau"),
         ),
         _ => Box::new(QuasiStatic::new(chain, env, gait(), acc, start).expect("qs")),
     };
@@ -67,6 +80,8 @@ fn warmed(kind: &str, law_name: &str) -> Box<dyn Locomotor> {
 #[bench::dynamic_viscous(args = ("dynamic", "viscous"), setup = warmed)]
 #[bench::dynamic_coulomb(args = ("dynamic", "coulomb"), setup = warmed)]
 #[bench::dynamic_fine_sand(args = ("dynamic", "fine_sand"), setup = warmed)]
+#[bench::error_controlled_viscous(args = ("error_controlled", "viscous"), setup = warmed)]
+#[bench::radau_viscous(args = ("radau", "viscous"), setup = warmed)]
 #[bench::quasi_static_viscous(args = ("quasi_static", "viscous"), setup = warmed)]
 #[bench::quasi_static_coulomb(args = ("quasi_static", "coulomb"), setup = warmed)]
 fn cycle(mut model: Box<dyn Locomotor>) -> Vector2<f64> {
