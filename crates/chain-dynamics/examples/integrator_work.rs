@@ -2,8 +2,8 @@
 //! (11-link robot, A 30 deg, f 1 Hz), without cycle metrics: the integrator's own steps, and
 //! the centre of mass and heading after four cycles against BDF2 at 1e-10.
 //!
-//! `cargo run --release -p chain-dynamics --example integrator_work [-- TOL ... [--all]]`
-//! (default tolerance 5e-7). Radau IIA runs on the set-valued laws (Coulomb, fine sand) only
+//! `cargo run --release -p chain-dynamics --example integrator_work [-- TOL ... [--all]
+//! [--viscous]]` (default tolerance 5e-7; `--viscous`: the viscous laws only). Radau IIA runs on the set-valued laws (Coulomb, fine sand) only
 //! with `--all`: without switch location its steps there are counted in the hundreds of
 //! thousands per cycle (measured: Coulomb 0.44/0.22 406 372 accepted and 611 240 rejected steps
 //! a cycle at 5e-7, fine sand 3.3 million), minutes per run.
@@ -40,9 +40,10 @@ fn run(
 fn main() -> Result<(), Box<dyn Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let all = args.iter().any(|a| a == "--all");
+    let viscous_only = args.iter().any(|a| a == "--viscous");
     let mut tolerances = args
         .iter()
-        .filter(|a| *a != "--all")
+        .filter(|a| !a.starts_with("--"))
         .map(|t| t.parse::<f64>())
         .collect::<Result<Vec<_>, _>>()?;
     if tolerances.is_empty() {
@@ -62,6 +63,9 @@ fn main() -> Result<(), Box<dyn Error>> {
         let (reference, _) = run(&env, 1e-10, Integrator::Bdf2)?;
         let (rp, rh) = (reference.centre_of_mass(), reference.heading());
         let smooth = name.starts_with("viscous");
+        if viscous_only && !smooth {
+            continue;
+        }
         for (&tol, integrator) in tolerances
             .iter()
             .flat_map(|t| [(t, Integrator::Bdf2), (t, Integrator::Radau5)])
