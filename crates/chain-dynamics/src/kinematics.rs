@@ -164,6 +164,23 @@ impl ChainData {
         Ok(())
     }
 
+    /// The shape of `gait` at time `t` (s): its angles, rates and accelerations, checked
+    /// finite, and everything derived from them ([`ChainData::update`]).
+    pub(crate) fn load_shape<G: gaits::ShapeTrajectory + ?Sized>(
+        &mut self,
+        chain: &Chain,
+        gait: &G,
+        t: f64,
+    ) -> Result<(), ChainError> {
+        {
+            let (r, rd, rdd) = self.shape_buffers();
+            gait.evaluate(t, r, rd, rdd)?;
+        }
+        self.check_finite(t)?;
+        self.update(chain);
+        Ok(())
+    }
+
     /// The shape buffers, for a gait to write into before [`ChainData::update`].
     pub(crate) fn shape_buffers(&mut self) -> (&mut [f64], &mut [f64], &mut [f64]) {
         (&mut self.r, &mut self.rd, &mut self.rdd)

@@ -70,13 +70,7 @@ impl StageShapes {
         let k = self.next;
         self.next = (self.next + 1) % 3;
         self.times[k] = f64::NAN;
-        let data = &mut self.slots[k];
-        {
-            let (r, rd, rdd) = data.shape_buffers();
-            gait.evaluate(t, r, rd, rdd)?;
-        }
-        data.check_finite(t)?;
-        data.update(chain);
+        self.slots[k].load_shape(chain, gait, t)?;
         self.times[k] = t;
         Ok(k)
     }

@@ -676,12 +676,7 @@ impl<G: ShapeTrajectory> Simulation<G> {
             });
         }
         let mut data = ChainData::new(&chain);
-        {
-            let (r, rd, rdd) = data.shape_buffers();
-            gait.evaluate(0.0, r, rd, rdd)?;
-        }
-        data.check_finite(0.0)?;
-        data.update(&chain);
+        data.load_shape(&chain, &gait, 0.0)?;
         let time_scale = gait_time_scale(gait.time_scale(), &data);
         let auto_steps = accuracy.steps_per_cycle_for(&env);
         let (fixed_step, coarse) = fixed_step_for(&accuracy, gait.period(), time_scale, auto_steps);
@@ -912,12 +907,7 @@ impl<G: ShapeTrajectory> Simulation<G> {
             return Ok(None);
         }
         let y = last.at_fraction((t - last.t0) / last.h, run.core.nodes());
-        {
-            let (r, rd, rdd) = run.probe.shape_buffers();
-            self.gait.evaluate(t, r, rd, rdd)?;
-        }
-        run.probe.check_finite(t)?;
-        run.probe.update(&self.chain);
+        run.probe.load_shape(&self.chain, &self.gait, t)?;
         let (xi, _) = momentum_ode::body_velocity(&run.probe, &y);
         let f_w = crate::environment::wrench(
             &self.env,
@@ -1113,12 +1103,7 @@ impl<G: ShapeTrajectory> Simulation<G> {
         if self.shape_time != t0 {
             // The gait was changed at this time (`gait_mut`): the shape, and the stages'.
             self.shape_time = f64::NAN;
-            {
-                let (r, rd, rdd) = self.data.shape_buffers();
-                self.gait.evaluate(t0, r, rd, rdd)?;
-            }
-            self.data.check_finite(t0)?;
-            self.data.update(&self.chain);
+            self.data.load_shape(&self.chain, &self.gait, t0)?;
             self.shape_time = t0;
             run.stages.clear();
         }
@@ -1152,12 +1137,7 @@ impl<G: ShapeTrajectory> Simulation<G> {
         // The end's shape: the last stage's (c_3 = 1), made the current one.
         match run.stages.find(t1) {
             Some(k) => run.stages.swap_into(k, &mut self.data),
-            None => {
-                let (r, rd, rdd) = self.data.shape_buffers();
-                self.gait.evaluate(t1, r, rd, rdd)?;
-                self.data.check_finite(t1)?;
-                self.data.update(&self.chain);
-            }
+            None => self.data.load_shape(&self.chain, &self.gait, t1)?,
         }
         self.shape_time = t1;
         let y1 = accepted.y1;
@@ -1356,12 +1336,7 @@ impl<G: ShapeTrajectory> Simulation<G> {
         if self.shape_time != t1 {
             // Marked unknown first: if the gait fails, the buffers hold a partial shape.
             self.shape_time = f64::NAN;
-            {
-                let (r, rd, rdd) = self.data.shape_buffers();
-                self.gait.evaluate(t1, r, rd, rdd)?;
-            }
-            self.data.check_finite(t1)?;
-            self.data.update(&self.chain);
+            self.data.load_shape(&self.chain, &self.gait, t1)?;
             self.shape_time = t1;
         }
         if lag == Lag::Predictor {
